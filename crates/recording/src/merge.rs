@@ -1,0 +1,230 @@
+//! Time-ordered reading of chunked containers (ROS1 bags, MCAP) in bounded memory.
+//!
+//! Chunks are loaded lazily in order of their start time: a chunk is loaded only once the
+//! earliest pending message is not earlier than its start, so at any moment the chunks in
+//! memory are those whose time ranges overlap the read position, plus a small batch being
+//! decompressed ahead on the rayon pool (one chunk per thread).
+
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, VecDeque};
+
+use rayon::prelude::*;
+use roadtruth_types::Stamp;
+
+use crate::error::Result;
+use crate::limits::MAX_CHUNKS_IN_FLIGHT;
+use crate::source::SourceMessage;
+
+/// One chunk as the container's index describes it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct ChunkSpan {
+    /// Earliest log time in the chunk.
+    pub start: Stamp,
+    /// Latest log time in the chunk.
+    pub end: Stamp,
+    /// Opaque to the merger: which chunk to load (an index into the reader's own table).
+    pub key: usize,
+}
+
+/// Merges the messages of many chunks into one log-time-ordered stream.
+pub(crate) struct ChunkMerge<'a, L> {
+    spans: Vec<ChunkSpan>,
+    next_span: usize,
+    loader: L,
+    prefetched: VecDeque<Result<Vec<SourceMessage<'a>>>>,
+    chunks: Vec<VecDeque<SourceMessage<'a>>>,
+    free_slots: Vec<usize>,
+    /// (log time, order in which the chunk was loaded, slot)
+    heads: BinaryHeap<Reverse<(Stamp, u64, usize)>>,
+    loaded: u64,
+    failed: bool,
+}
+
+impl<'a, L> ChunkMerge<'a, L>
+where
+    L: Fn(&ChunkSpan) -> Result<Vec<SourceMessage<'a>>> + Sync,
+{
+    /// `spans` in any order; `loader` returns one chunk's messages of the selected channels.
+    pub(crate) fn new(mut spans: Vec<ChunkSpan>, loader: L) -> Self {
+        // Stable: chunks that start together stay in file order.
+        spans.sort_by_key(|s| s.start);
+        Self {
+            spans,
+            next_span: 0,
+            loader,
+            prefetched: VecDeque::new(),
+            chunks: Vec::new(),
+            free_slots: Vec::new(),
+            heads: BinaryHeap::new(),
+            loaded: 0,
+            failed: false,
+        }
+    }
+
+    fn next_chunk(&mut self) -> Option<Result<Vec<SourceMessage<'a>>>> {
+        if self.prefetched.is_empty() && self.next_span < self.spans.len() {
+            let batch = rayon::current_num_threads().clamp(1, MAX_CHUNKS_IN_FLIGHT);
+            let end = (self.next_span + batch).min(self.spans.len());
+            let spans = &self.spans[self.next_span..end];
+            let loader = &self.loader;
+            let loaded: Vec<_> = if spans.len() == 1 {
+                vec![loader(&spans[0])]
+            } else {
+                spans.par_iter().map(loader).collect()
+            };
+            self.prefetched.extend(loaded);
+        }
+        let chunk = self.prefetched.pop_front()?;
+        self.next_span += 1;
+        Some(chunk)
+    }
+
+    fn admit(&mut self, mut messages: Vec<SourceMessage<'a>>) {
+        if messages.is_empty() {
+            return;
+        }
+        // Stable: equal log times keep their order inside the chunk.
+        messages.sort_by_key(|m| m.log_time);
+        let queue: VecDeque<_> = messages.into();
+        let head = queue.front().map(|m| m.log_time);
+        let slot = if let Some(slot) = self.free_slots.pop() {
+            self.chunks[slot] = queue;
+            slot
+        } else {
+            self.chunks.push(queue);
+            self.chunks.len() - 1
+        };
+        if let Some(t) = head {
+            self.heads.push(Reverse((t, self.loaded, slot)));
+        }
+        self.loaded += 1;
+    }
+}
+
+impl<'a, L> Iterator for ChunkMerge<'a, L>
+where
+    L: Fn(&ChunkSpan) -> Result<Vec<SourceMessage<'a>>> + Sync,
+{
+    type Item = Result<SourceMessage<'a>>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.failed {
+            return None;
+        }
+        // Load every chunk that could hold a message earlier than the current head.
+        loop {
+            let Some(span) = self.spans.get(self.next_span) else {
+                break;
+            };
+            let needed = match self.heads.peek() {
+                None => true,
+                Some(Reverse((t, _, _))) => span.start <= *t,
+            };
+            if !needed {
+                break;
+            }
+            match self.next_chunk()? {
+                Ok(messages) => self.admit(messages),
+                Err(e) => {
+                    self.failed = true;
+                    return Some(Err(e));
+                }
+            }
+        }
+        let Reverse((_, order, slot)) = self.heads.pop()?;
+        let queue = &mut self.chunks[slot];
+        let message = queue.pop_front()?;
+        if let Some(next) = queue.front() {
+            self.heads.push(Reverse((next.log_time, order, slot)));
+        } else {
+            self.chunks[slot] = VecDeque::new();
+            self.free_slots.push(slot);
+        }
+        Some(Ok(message))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::source::{Body, Bytes};
+
+    fn msg(t: i64, tag: u8) -> SourceMessage<'static> {
+        SourceMessage {
+            channel: 0,
+            log_time: Stamp(t),
+            offset: 0,
+            body: Body::Raw(Bytes::Owned(vec![tag])),
+        }
+    }
+
+    #[test]
+    fn overlapping_chunks_come_out_in_time_order_with_ties_in_file_order() {
+        let chunks: Vec<Vec<(i64, u8)>> = vec![
+            vec![(10, 0), (30, 1), (50, 2)],
+            vec![(20, 3), (30, 4), (60, 5)],
+            vec![(70, 6), (65, 7)],
+        ];
+        let spans = chunks
+            .iter()
+            .enumerate()
+            .map(|(key, c)| ChunkSpan {
+                start: Stamp(c.iter().map(|m| m.0).min().unwrap_or(0)),
+                end: Stamp(c.iter().map(|m| m.0).max().unwrap_or(0)),
+                key,
+            })
+            .collect();
+        let merged: Vec<(i64, u8)> = ChunkMerge::new(spans, |s: &ChunkSpan| {
+            Ok(chunks[s.key].iter().map(|&(t, g)| msg(t, g)).collect())
+        })
+        .map(|m| {
+            let m = m.expect("no loader error");
+            let Body::Raw(b) = m.body else { panic!("raw") };
+            (m.log_time.0, b[0])
+        })
+        .collect();
+        assert_eq!(
+            merged,
+            vec![
+                (10, 0),
+                (20, 3),
+                (30, 1),
+                (30, 4),
+                (50, 2),
+                (60, 5),
+                (65, 7),
+                (70, 6)
+            ]
+        );
+    }
+
+    #[test]
+    fn a_loader_error_ends_the_stream_after_reporting_it() {
+        let spans = vec![
+            ChunkSpan {
+                start: Stamp(0),
+                end: Stamp(1),
+                key: 0,
+            },
+            ChunkSpan {
+                start: Stamp(5),
+                end: Stamp(6),
+                key: 1,
+            },
+        ];
+        let items: Vec<_> = ChunkMerge::new(spans, |s: &ChunkSpan| {
+            if s.key == 1 {
+                Err(crate::error::RecordingError::Mcap {
+                    path: "x".into(),
+                    what: "boom".into(),
+                })
+            } else {
+                Ok(vec![msg(0, 0)])
+            }
+        })
+        .collect();
+        assert_eq!(items.len(), 2);
+        assert!(items[0].is_ok());
+        assert!(items[1].is_err());
+    }
+}
