@@ -1,1 +1,48 @@
-fn main() {}
+//! The `roadtruth` binary: argument parsing and dispatch only. Each subcommand lives in
+//! `commands/`; the exit code is decided here, in one place, from the kind of failure.
+
+mod cli;
+mod commands;
+mod exit;
+
+use clap::Parser;
+
+use crate::cli::{Cli, Command};
+
+fn main() -> std::process::ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // clap prints help/version to stdout and usage errors to stderr, with its own code.
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return std::process::ExitCode::from(code);
+        }
+    };
+    init_logging(cli.log_json);
+    let result = match cli.command {
+        Command::Inspect(args) => commands::inspect::run(&args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(failure) => {
+            failure.report();
+            std::process::ExitCode::from(failure.code())
+        }
+    }
+}
+
+/// Logs go to stderr, so stdout stays clean for `--json`. `RUST_LOG` overrides the level.
+fn init_logging(json: bool) {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false);
+    if json {
+        builder.json().init();
+    } else {
+        builder.without_time().init();
+    }
+}

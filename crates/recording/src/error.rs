@@ -10,7 +10,7 @@ pub type Result<T, E = RecordingError> = std::result::Result<T, E>;
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
     /// The file or folder could not be opened or read.
-    #[error("{path}: {source}")]
+    #[error("cannot read {path}")]
     Io {
         path: PathBuf,
         #[source]
@@ -76,7 +76,7 @@ pub enum RecordingError {
         why: String,
     },
     /// One message's payload did not decode as its type.
-    #[error("{path}: message on {topic} ({message_type}) at log time {log_time_ns} ns: {source}")]
+    #[error("{path}: message on {topic} ({message_type}) at log time {log_time_ns} ns")]
     Message {
         path: PathBuf,
         topic: String,
@@ -93,7 +93,7 @@ pub enum RecordingError {
         what: String,
     },
     /// The sqlite3 storage of a rosbag2 failed.
-    #[error("{path}: sqlite3: {source}")]
+    #[error("{path}: sqlite3 storage failed")]
     Sqlite {
         path: PathBuf,
         #[source]

@@ -155,9 +155,9 @@ impl Warning {
 pub struct WarningSink(Arc<Mutex<Vec<Warning>>>);
 
 impl WarningSink {
-    /// Adds a warning, logging it once.
+    /// Adds a warning (kept once; the caller decides how to show it, so it is only debug-logged).
     pub fn push(&self, warning: Warning) {
-        tracing::warn!(code = %warning.code, "{}", warning.message);
+        tracing::debug!(code = %warning.code, "{}", warning.message);
         if let Ok(mut list) = self.0.lock() {
             if !list.contains(&warning) {
                 list.push(warning);

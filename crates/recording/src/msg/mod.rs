@@ -62,3 +62,14 @@ pub fn decode(
     let _ = (encoding, topic, bytes, options);
     Err(DecodeError::UnsupportedType(message_type.to_owned()))
 }
+
+/// Reads only the std_msgs/Header of a payload, if the type has one.
+#[must_use]
+pub fn header(
+    message_type: &str,
+    encoding: Encoding,
+    bytes: &[u8],
+) -> Option<roadtruth_types::Header> {
+    let _ = (message_type, encoding, bytes);
+    None
+}

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# One-time setup of a fresh machine: system packages, the Python reference venv, and a build.
+# Safe to re-run; every step checks before it installs. Needs only the package registries.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+say() { printf '\033[1m==> %s\033[0m\n' "$*"; }
+
+# PostgreSQL 15 is on the machine; PostGIS comes from Debian (used by the service; SPEC §5).
+if ! ls /usr/share/postgresql/15/extension/postgis.control >/dev/null 2>&1; then
+  say "installing PostGIS (postgresql-15-postgis-3) from Debian"
+  if command -v apt-get >/dev/null; then
+    SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+    $SUDO apt-get update -qq && $SUDO apt-get install -y -qq postgresql-15-postgis-3 >/dev/null \
+      || echo "warning: PostGIS could not be installed; the service commands will say so when run" >&2
+  else
+    echo "warning: no apt-get; install PostGIS 3 for PostgreSQL 15 by hand" >&2
+  fi
+fi
+
+# Independent Python references used by tests and benchmarks (pinned versions).
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import rosbags, mcap, numpy' 2>/dev/null; then
+  say "creating .venv with the Python reference readers (rosbags, mcap, numpy)"
+  python3 -m venv .venv
+  .venv/bin/pip install -q --disable-pip-version-check -r scripts/requirements.txt
+fi
+
+say "building roadtruth"
+cargo build --release --locked --bin roadtruth
+say "setup done"

@@ -1,0 +1,111 @@
+//! `roadtruth inspect`: the recording summary, for people or (with `--json`) for scripts.
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+
+use anyhow::Context as _;
+use roadtruth_recording::summary::{Summary, SummaryParams};
+use roadtruth_recording::{OpenOptions, Recording};
+
+use crate::cli::InspectArgs;
+use crate::exit::Failure;
+
+/// Runs the command.
+pub fn run(args: &InspectArgs) -> Result<(), Failure> {
+    let options = OpenOptions {
+        velodyne_calibration: args.velodyne_calibration.clone(),
+    };
+    let recording = Recording::open_with(&args.path, &options)?;
+    let summary = Summary::of(&recording, SummaryParams::default())?;
+    let text = if args.json {
+        let mut s = serde_json::to_string_pretty(&summary)
+            .context("serialising the summary")
+            .map_err(Failure::Environment)?;
+        s.push('\n');
+        s
+    } else {
+        human(&summary)
+    };
+    std::io::stdout()
+        .lock()
+        .write_all(text.as_bytes())
+        .context("writing to stdout")
+        .map_err(Failure::Environment)
+}
+
+fn human(s: &Summary) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "{}", s.path);
+    let _ = writeln!(
+        out,
+        "  format    {}\n  size      {}\n  duration  {:.3} s ({} messages)",
+        s.format,
+        bytes(s.size_bytes),
+        s.duration_s,
+        s.message_count
+    );
+    if let (Some(a), Some(b)) = (s.start_ns, s.end_ns) {
+        let _ = writeln!(out, "  time      {} .. {} ns", a, b);
+    }
+    let _ = writeln!(out, "\n  topics");
+    let width = s.topics.iter().map(|t| t.name.len()).max().unwrap_or(0);
+    let twidth = s.topics.iter().map(|t| t.message_type.len()).max().unwrap_or(0);
+    for t in &s.topics {
+        let rate = t.rate_hz.map_or_else(|| "-".to_owned(), |r| format!("{r:.2} Hz"));
+        let mut extra = String::new();
+        if let Some(c) = &t.cloud {
+            let _ = write!(
+                extra,
+                "  {} pts, ring {}, time {}",
+                c.points,
+                if c.has_ring { c.rings.to_string() } else { "no".into() },
+                if c.has_time { "yes" } else { "no" }
+            );
+        }
+        if let Some(i) = &t.image {
+            let _ = write!(extra, "  {}×{} {}", i.width, i.height, i.encoding);
+        }
+        let _ = writeln!(
+            out,
+            "    {:width$}  {:twidth$}  {:>6}  {:>10}{extra}",
+            t.name, t.message_type, t.count, rate
+        );
+    }
+    let r = &s.roles;
+    let _ = writeln!(out, "\n  roles");
+    let show = |o: &Option<String>| o.clone().unwrap_or_else(|| "-".into());
+    let _ = writeln!(out, "    lidar     {}", show(&r.lidar));
+    match &r.camera {
+        Some(c) => {
+            let _ = writeln!(out, "    camera    {} (info: {})", c.image, show(&c.camera_info));
+        }
+        None => {
+            let _ = writeln!(out, "    camera    -");
+        }
+    }
+    let _ = writeln!(out, "    gnss      {} ({} fixes)", show(&r.gnss), s.gnss_fixes);
+    let _ = writeln!(out, "    odometry  {}", show(&r.odometry));
+    let _ = writeln!(out, "    imu       {}", show(&r.imu));
+    let tf = if r.tf.is_empty() { "-".to_owned() } else { r.tf.join(", ") };
+    let _ = writeln!(out, "    tf        {tf}");
+    if s.warnings.is_empty() {
+        let _ = writeln!(out, "\n  no warnings");
+    } else {
+        let _ = writeln!(out, "\n  warnings");
+        for w in &s.warnings {
+            let _ = writeln!(out, "    [{}] {}", w.code, w.message);
+        }
+    }
+    out
+}
+
+fn bytes(n: u64) -> String {
+    const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut v = n as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u < UNITS.len() - 1 {
+        v /= 1024.0;
+        u += 1;
+    }
+    if u == 0 { format!("{n} B") } else { format!("{v:.1} {}", UNITS[u]) }
+}
