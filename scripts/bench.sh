@@ -29,7 +29,7 @@ cargo build --release --locked -p roadtruth-recording --example bench_gen --exam
 # --- data (regenerated only when absent or made with other parameters) ----------------------
 kitti_arg=()
 [[ -d "$KITTI/velodyne_points/data" ]] && kitti_arg=(--kitti "$KITTI")
-stamp="v1 frames=$FRAMES heavy_seconds=$HEAVY_SECONDS kitti=${#kitti_arg[@]}"
+stamp="v1 frames=$FRAMES heavy_seconds=$HEAVY_SECONDS kitti=$([[ ${#kitti_arg[@]} -gt 0 ]] && echo yes || echo no)"
 if [[ "$(cat "$DATA/.generated" 2>/dev/null)" != "$stamp" ]]; then
     echo "bench: generating data in $DATA ($stamp)"
     rm -rf "$DATA"
