@@ -9,7 +9,10 @@ use roadtruth_recording::RecordingError;
 #[derive(Debug)]
 pub enum Failure {
     /// The check the user asked for ran and failed (exit 1).
-    #[allow(dead_code, reason = "the first check (`eval --fail-under`) comes with the pipeline")]
+    #[allow(
+        dead_code,
+        reason = "the first check (`eval --fail-under`) comes with the pipeline"
+    )]
     CheckFailed(anyhow::Error),
     /// The input or the invocation is wrong (exit 2).
     BadInput(anyhow::Error),

@@ -49,16 +49,27 @@ fn human(s: &Summary) -> String {
     }
     let _ = writeln!(out, "\n  topics");
     let width = s.topics.iter().map(|t| t.name.len()).max().unwrap_or(0);
-    let twidth = s.topics.iter().map(|t| t.message_type.len()).max().unwrap_or(0);
+    let twidth = s
+        .topics
+        .iter()
+        .map(|t| t.message_type.len())
+        .max()
+        .unwrap_or(0);
     for t in &s.topics {
-        let rate = t.rate_hz.map_or_else(|| "-".to_owned(), |r| format!("{r:.2} Hz"));
+        let rate = t
+            .rate_hz
+            .map_or_else(|| "-".to_owned(), |r| format!("{r:.2} Hz"));
         let mut extra = String::new();
         if let Some(c) = &t.cloud {
             let _ = write!(
                 extra,
                 "  {} pts, ring {}, time {}",
                 c.points,
-                if c.has_ring { c.rings.to_string() } else { "no".into() },
+                if c.has_ring {
+                    c.rings.to_string()
+                } else {
+                    "no".into()
+                },
                 if c.has_time { "yes" } else { "no" }
             );
         }
@@ -77,16 +88,30 @@ fn human(s: &Summary) -> String {
     let _ = writeln!(out, "    lidar     {}", show(&r.lidar));
     match &r.camera {
         Some(c) => {
-            let _ = writeln!(out, "    camera    {} (info: {})", c.image, show(&c.camera_info));
+            let _ = writeln!(
+                out,
+                "    camera    {} (info: {})",
+                c.image,
+                show(&c.camera_info)
+            );
         }
         None => {
             let _ = writeln!(out, "    camera    -");
         }
     }
-    let _ = writeln!(out, "    gnss      {} ({} fixes)", show(&r.gnss), s.gnss_fixes);
+    let _ = writeln!(
+        out,
+        "    gnss      {} ({} fixes)",
+        show(&r.gnss),
+        s.gnss_fixes
+    );
     let _ = writeln!(out, "    odometry  {}", show(&r.odometry));
     let _ = writeln!(out, "    imu       {}", show(&r.imu));
-    let tf = if r.tf.is_empty() { "-".to_owned() } else { r.tf.join(", ") };
+    let tf = if r.tf.is_empty() {
+        "-".to_owned()
+    } else {
+        r.tf.join(", ")
+    };
     let _ = writeln!(out, "    tf        {tf}");
     if s.warnings.is_empty() {
         let _ = writeln!(out, "\n  no warnings");
@@ -107,5 +132,9 @@ fn bytes(n: u64) -> String {
         v /= 1024.0;
         u += 1;
     }
-    if u == 0 { format!("{n} B") } else { format!("{v:.1} {}", UNITS[u]) }
+    if u == 0 {
+        format!("{n} B")
+    } else {
+        format!("{v:.1} {}", UNITS[u])
+    }
 }

@@ -233,7 +233,9 @@ impl Summary {
                     _ => {}
                 },
                 Err(e) => {
-                    undecodable.entry(topic).or_insert_with(|| format!("{message_type}: {e}"));
+                    undecodable
+                        .entry(topic)
+                        .or_insert_with(|| format!("{message_type}: {e}"));
                 }
             }
         }
@@ -258,7 +260,10 @@ impl Summary {
             sink.push(w);
         }
         for (topic, why) in undecodable {
-            sink.push(Warning::new("undecodable_messages", format!("{topic}: {why}")));
+            sink.push(Warning::new(
+                "undecodable_messages",
+                format!("{topic}: {why}"),
+            ));
         }
         Ok(Self {
             path: info.path.display().to_string(),
@@ -301,7 +306,9 @@ fn topic_summary(ch: &crate::source::Channel, a: TopicAcc) -> TopicSummary {
     let median_period_s = (!periods.is_empty()).then(|| periods[periods.len() / 2] as f64 * 1e-9);
     let max_gap_s = periods.last().map(|&p| p as f64 * 1e-9);
     let rate_hz = match (first, last) {
-        (Some(f), Some(l)) if count >= 2 && l > f => Some((count - 1) as f64 / ((l - f) as f64 * 1e-9)),
+        (Some(f), Some(l)) if count >= 2 && l > f => {
+            Some((count - 1) as f64 / ((l - f) as f64 * 1e-9))
+        }
         _ => None,
     };
     TopicSummary {
@@ -402,7 +409,10 @@ fn health_warnings(
             if !c.has_ring {
                 out.push(Warning::new(
                     "cloud_without_ring",
-                    format!("{}: point clouds carry no ring field; rings are estimated from geometry", t.name),
+                    format!(
+                        "{}: point clouds carry no ring field; rings are estimated from geometry",
+                        t.name
+                    ),
                 ));
             }
             if !c.has_time {
@@ -418,15 +428,24 @@ fn health_warnings(
         if !t.decodable {
             out.push(Warning::new(
                 "unknown_type",
-                format!("{}: type {} has no decoder in roadtruth; its messages are skipped", t.name, t.message_type),
+                format!(
+                    "{}: type {} has no decoder in roadtruth; its messages are skipped",
+                    t.name, t.message_type
+                ),
             ));
         }
     }
     if roles.lidar.is_none() {
-        out.push(Warning::new("missing_lidar", "no point cloud or Velodyne packet topic"));
+        out.push(Warning::new(
+            "missing_lidar",
+            "no point cloud or Velodyne packet topic",
+        ));
     }
     match &roles.camera {
-        None => out.push(Warning::new("missing_camera", "no Image or CompressedImage topic")),
+        None => out.push(Warning::new(
+            "missing_camera",
+            "no Image or CompressedImage topic",
+        )),
         Some(CameraRole {
             image,
             camera_info: None,
@@ -443,7 +462,10 @@ fn health_warnings(
         ));
     }
     match (&roles.gnss, gnss_fixes) {
-        (None, _) => out.push(Warning::new("missing_gnss", "no NavSatFix topic: frames cannot be placed on the map")),
+        (None, _) => out.push(Warning::new(
+            "missing_gnss",
+            "no NavSatFix topic: frames cannot be placed on the map",
+        )),
         (Some(topic), 0) => out.push(Warning::new(
             "no_gnss_fix",
             format!("{topic}: none of {gnss_messages} NavSatFix messages has a valid fix"),
@@ -459,16 +481,31 @@ mod tests {
 
     #[test]
     fn camera_info_pairs_with_its_image_topic() {
-        assert_eq!(camera_namespace("/kitti/camera_color_left/image_raw/compressed"), "/kitti/camera_color_left");
-        assert_eq!(camera_namespace("/kitti/camera_color_left/camera_info"), "/kitti/camera_color_left");
+        assert_eq!(
+            camera_namespace("/kitti/camera_color_left/image_raw/compressed"),
+            "/kitti/camera_color_left"
+        );
+        assert_eq!(
+            camera_namespace("/kitti/camera_color_left/camera_info"),
+            "/kitti/camera_color_left"
+        );
         assert_eq!(camera_namespace("/front/image_rect_color"), "/front");
     }
 
     #[test]
     fn type_names_classify_in_both_ros_spellings() {
-        assert_eq!(TypeRole::of("sensor_msgs/PointCloud2"), Some(TypeRole::Lidar));
-        assert_eq!(TypeRole::of("sensor_msgs/msg/PointCloud2"), Some(TypeRole::Lidar));
-        assert_eq!(TypeRole::of("velodyne_msgs/msg/VelodyneScan"), Some(TypeRole::Lidar));
+        assert_eq!(
+            TypeRole::of("sensor_msgs/PointCloud2"),
+            Some(TypeRole::Lidar)
+        );
+        assert_eq!(
+            TypeRole::of("sensor_msgs/msg/PointCloud2"),
+            Some(TypeRole::Lidar)
+        );
+        assert_eq!(
+            TypeRole::of("velodyne_msgs/msg/VelodyneScan"),
+            Some(TypeRole::Lidar)
+        );
         assert_eq!(TypeRole::of("tf2_msgs/msg/TFMessage"), Some(TypeRole::Tf));
         assert_eq!(TypeRole::of("my_msgs/msg/Thing"), None);
     }

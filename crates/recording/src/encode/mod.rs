@@ -9,8 +9,8 @@ mod wire;
 pub use wire::{CdrWriter, Ros1Writer, WireWriter};
 
 use roadtruth_types::{
-    CameraInfo, CompressedFormat, CompressedImage, DistortionModel, GnssFix, Image, Imu,
-    Odometry, PixelEncoding, PointCloud, Stamp, StampedTransform, UnitQuaternion, Vector3,
+    CameraInfo, CompressedFormat, CompressedImage, DistortionModel, GnssFix, Image, Imu, Odometry,
+    PixelEncoding, PointCloud, Stamp, StampedTransform, UnitQuaternion, Vector3,
 };
 
 use crate::source::Encoding;

@@ -35,7 +35,10 @@ pub trait WireWriter {
 
 fn sec_nsec(stamp: Stamp) -> (i64, u32) {
     let ns = stamp.ns();
-    (ns.div_euclid(1_000_000_000), ns.rem_euclid(1_000_000_000) as u32)
+    (
+        ns.div_euclid(1_000_000_000),
+        ns.rem_euclid(1_000_000_000) as u32,
+    )
 }
 
 /// ROS1 serialization: little endian, packed.
@@ -124,7 +127,8 @@ impl CdrWriter {
 
     fn put<const N: usize>(&mut self, le: [u8; N], be: [u8; N]) {
         self.align(N);
-        self.buf.extend_from_slice(if self.big_endian { &be } else { &le });
+        self.buf
+            .extend_from_slice(if self.big_endian { &be } else { &le });
     }
 }
 
