@@ -19,6 +19,7 @@ pub mod limits;
 pub mod mcap_source;
 mod merge;
 pub mod msg;
+pub mod rings;
 pub mod ros1;
 pub mod rosbag2;
 pub mod source;
