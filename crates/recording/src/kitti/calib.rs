@@ -234,7 +234,12 @@ mod tests {
     fn numbers_are_read_and_text_values_ignored_until_asked_for() {
         let (_d, p) = calib("calib_time: 09-Jan-2012 13:57:47\nT: 1 2 3e-1\n");
         let c = Calib::read(&p).expect("reads");
-        assert_eq!(c.numbers::<3>("T").expect("T"), [1.0, 2.0, 0.3]);
+        let t = c.numbers::<3>("T").expect("T");
+        assert!(
+            t.iter()
+                .zip([1.0, 2.0, 0.3])
+                .all(|(a, b)| (a - b).abs() < 1e-15)
+        );
         let err = c.numbers::<3>("calib_time").expect_err("not numbers");
         assert!(err.to_string().contains("line 1"), "{err}");
     }

@@ -118,8 +118,8 @@ struct KittiSource {
     pose_child_frame: &'static str,
 }
 
-/// Collects channels and events; channels are added in the bags' write order (tf_static,
-/// cloud, image, camera_info, fix, imu, odom) and that order breaks ties between equal stamps.
+/// Collects channels and events; channels are added in the bags' write order (`/tf_static`,
+/// cloud, image, `camera_info`, fix, imu, odom) and that order breaks ties between equal stamps.
 #[derive(Debug, Default)]
 struct Builder {
     channels: Vec<Channel>,
@@ -283,10 +283,10 @@ impl KittiSource {
 
     /// The packet of oxts frame `i`, read once for its fix, imu and pose messages.
     fn oxts_at(&self, i: usize, cache: &mut Option<(usize, Oxts)>) -> Result<Oxts> {
-        if let Some((cached, packet)) = cache {
-            if *cached == i {
-                return Ok(*packet);
-            }
+        if let Some((cached, packet)) = cache
+            && *cached == i
+        {
+            return Ok(*packet);
         }
         let packet = Oxts::read(&self.oxts[i])?;
         *cache = Some((i, packet));
@@ -376,7 +376,7 @@ fn read_text(path: &Path) -> Result<String> {
     let bytes = read_capped(path, MAX_TEXT_FILE_BYTES, "KITTI text file")?;
     String::from_utf8(bytes).map_err(|e| {
         let valid = &e.as_bytes()[..e.utf8_error().valid_up_to()];
-        let line = valid.iter().filter(|&&b| b == b'\n').count() + 1;
+        let line = valid.split(|&b| b == b'\n').count();
         bad_line(path, line, "not UTF-8 text")
     })
 }

@@ -168,7 +168,7 @@ fn read_poses(
     Ok(poses)
 }
 
-/// CameraInfo of image_2 from calib.txt's `P2`: K = P2's left 3×3, R = identity, no distortion
+/// `CameraInfo` of `image_2` from `calib.txt`'s `P2`: K = P2's left 3×3, R = identity, no distortion
 /// (odometry images are rectified), size from the first PNG.
 fn camera_info(calib: &Calib, (width, height): (u32, u32)) -> Result<CameraInfo> {
     let p = calib.numbers::<12>("P2")?;

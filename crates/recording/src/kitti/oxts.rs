@@ -1,5 +1,5 @@
 //! OXTS RT3003 packets of KITTI raw drives (`oxts/data/*.txt`, 30 values a line) and the
-//! messages the bags derive from them: NavSatFix, Imu and the devkit's `/odom` pose.
+//! messages the bags derive from them: `NavSatFix`, `Imu` and the devkit's `/odom` pose.
 
 use std::path::Path;
 
@@ -98,7 +98,7 @@ impl Oxts {
         Vector3::new(tx, ty, self.alt_m)
     }
 
-    /// sensor_msgs/NavSatFix as the bags write it: STATUS_FIX, zero covariance of unknown type.
+    /// `sensor_msgs/NavSatFix` as the bags write it: `STATUS_FIX`, zero covariance of unknown type.
     pub(crate) fn gnss(&self, stamp: Stamp) -> GnssFix {
         GnssFix {
             stamp,
@@ -112,7 +112,7 @@ impl Oxts {
         }
     }
 
-    /// sensor_msgs/Imu as the bags write it: absolute attitude, (wf, wl, wu), (af, al, au).
+    /// `sensor_msgs/Imu` as the bags write it: absolute attitude, (wf, wl, wu), (af, al, au).
     pub(crate) fn imu(&self, stamp: Stamp) -> Imu {
         Imu {
             stamp,
@@ -123,7 +123,7 @@ impl Oxts {
         }
     }
 
-    /// nav_msgs/Odometry: the pose of `imu_link` in `world` relative to `origin` (frame 0), with
+    /// `nav_msgs/Odometry`: the pose of `imu_link` in `world` relative to `origin` (frame 0), with
     /// the twist in the child frame.
     pub(crate) fn odometry(&self, origin: &OxtsOrigin, stamp: Stamp) -> Odometry {
         let q0_inv = origin.attitude.inverse();

@@ -31,14 +31,13 @@ struct Sensor {
 /// Opens a raw drive folder.
 pub(super) fn open(dir: &Path, warnings: &WarningSink) -> Result<KittiSource> {
     let velo_dir = dir.join("velodyne_points");
-    let velo_clock = match optional_clock(&velo_dir.join("timestamps.txt"))? {
-        Some(c) => Some(c),
-        None => {
-            let start = optional_clock(&velo_dir.join("timestamps_start.txt"))?;
-            let end = optional_clock(&velo_dir.join("timestamps_end.txt"))?;
-            start.zip(end).and_then(|(s, e)| midpoint(&s, &e))
-        }
-    };
+    // Without the forward-facing stamps, the middle of the sweep is the nearest equivalent.
+    let mut velo_clock = optional_clock(&velo_dir.join("timestamps.txt"))?;
+    if velo_clock.is_none() {
+        let start = optional_clock(&velo_dir.join("timestamps_start.txt"))?;
+        let end = optional_clock(&velo_dir.join("timestamps_end.txt"))?;
+        velo_clock = start.zip(end).and_then(|(s, e)| midpoint(&s, &e));
+    }
     let mut velo = Sensor {
         name: "velodyne_points",
         frames: list_frames(&velo_dir.join("data"), "bin")?,
@@ -137,7 +136,7 @@ pub(super) fn open(dir: &Path, warnings: &WarningSink) -> Result<KittiSource> {
 }
 
 /// Gives every sensor without its own timestamps the first clock available (oxts, then
-/// image_02, then velodyne), or 10 Hz from 0 when no sensor has one, and says so.
+/// `image_02`, then velodyne), or 10 Hz from 0 when no sensor has one, and says so.
 fn lend_clocks(sensors: &mut [&mut Sensor], warnings: &WarningSink) {
     let lender = sensors
         .iter()
@@ -222,8 +221,8 @@ fn find_calib(dir: &Path, name: &str) -> Result<Option<Calib>> {
     }
 }
 
-/// sensor_msgs/CameraInfo of image_02 exactly as the bags write it: size from `S_rect_02`,
-/// plumb_bob `D_02`, the unrectified `K_02` (kitti2bag's choice), `R_rect_02`, `P_rect_02`.
+/// `sensor_msgs/CameraInfo` of `image_02` exactly as the bags write it: size from `S_rect_02`,
+/// `plumb_bob` `D_02`, the unrectified `K_02` (kitti2bag's choice), `R_rect_02`, `P_rect_02`.
 /// The images are rectified, so consumers should project with P.
 fn camera_info(c2c: &Calib) -> Result<CameraInfo> {
     let [w, h] = c2c.numbers::<2>("S_rect_02")?;
@@ -251,9 +250,9 @@ fn camera_info(c2c: &Calib) -> Result<CameraInfo> {
     })
 }
 
-/// `/tf_static` as the bags write it (pose of child in parent): base_link → imu_link identity;
-/// imu_link → velo_link = inv(calib_imu_to_velo); velo_link → camera_color_left =
-/// inv(T₂·R_rect_00·[R|T]velo_to_cam) with T₂ the rectified cam0 → cam2 baseline
+/// `/tf_static` as the bags write it (pose of child in parent): `base_link → imu_link` identity;
+/// `imu_link → velo_link` = inv(`calib_imu_to_velo`); `velo_link → camera_color_left` =
+/// inv(T₂·`R_rect_00`·[R|T]`velo_to_cam`) with T₂ the rectified cam0 → cam2 baseline
 /// (`P_rect_02[0,3] / P_rect_02[0,0]`, pykitti's `T_cam2_velo`). Empty without calibration.
 fn static_transforms(
     cam_to_cam: Option<&Calib>,
@@ -284,7 +283,7 @@ fn static_transforms(
     Ok(out)
 }
 
-/// Maps velodyne points into the rectified image_02 camera frame.
+/// Maps velodyne points into the rectified `image_02` camera frame.
 fn cam2_from_velo(v2c: &Calib, c2c: &Calib) -> Result<Matrix4<f64>> {
     let cam0_from_velo = v2c.rt("R", "T")?;
     let rect_from_cam0 = homogeneous(&c2c.matrix3("R_rect_00")?, &Vector3::zeros());
