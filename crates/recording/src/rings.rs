@@ -249,6 +249,24 @@ mod tests {
         assert_eq!(rings_from_elevation(&points, &[]), vec![0; 50]);
     }
 
+    proptest::proptest! {
+        #[test]
+        fn any_points_give_one_ring_per_point_or_none(
+            raw in proptest::collection::vec((-50.0f32..50.0, -50.0f32..50.0, -5.0f32..5.0), 0..300)
+        ) {
+            let points: Vec<PointXyzi> = raw
+                .iter()
+                .map(|&(x, y, z)| PointXyzi { x, y, z, intensity: 0.0 })
+                .collect();
+            if let Some(rings) = rings_from_azimuth_wraps(&points) {
+                proptest::prop_assert_eq!(rings.len(), points.len());
+                proptest::prop_assert!(rings.contains(&0));
+            }
+            let by_elevation = rings_from_elevation(&points, &[-0.1, 0.0, 0.1]);
+            proptest::prop_assert!(by_elevation.iter().all(|&r| r < 3));
+        }
+    }
+
     #[test]
     fn nearest_index_handles_both_ends() {
         let s = [-0.2, 0.0, 0.3];

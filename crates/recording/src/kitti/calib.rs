@@ -97,12 +97,12 @@ pub(crate) fn parse_numbers<const N: usize>(
     let mut out = [0.0; N];
     let mut count = 0;
     for word in value.split_whitespace() {
-        let Ok(v) = word.parse::<f64>() else {
+        let Some(v) = word.parse::<f64>().ok().filter(|v| v.is_finite()) else {
             return Err(bad_line(
                 path,
                 line,
                 format!(
-                    "`{key}`: value {} {:?} is not a number",
+                    "`{key}`: value {} {:?} is not a finite number",
                     count + 1,
                     clip(word)
                 ),

@@ -307,6 +307,27 @@ mod tests {
         );
     }
 
+    proptest::proptest! {
+        #[test]
+        fn any_valid_date_time_converts_like_counting_days(
+            year in 1970i64..=2200, month in 1i64..=12, day in 1i64..=31,
+            hour in 0i64..24, minute in 0i64..60, second in 0i64..60, nanos in 0i64..1_000_000_000,
+        ) {
+            let day = day.min(days_in_month(year, month));
+            let mut days = (1970..year).map(|y| if is_leap(y) { 366 } else { 365 }).sum::<i64>();
+            days += (1..month).map(|m| days_in_month(year, m)).sum::<i64>() + day - 1;
+            let expected = ((days * 24 + hour) * 60 + minute) * 60 + second;
+            let text = format!("{year:04}-{month:02}-{day:02} {hour:02}:{minute:02}:{second:02}.{nanos:09}");
+            proptest::prop_assert_eq!(parse_utc_ns(&text), Some(expected * 1_000_000_000 + nanos));
+        }
+
+        #[test]
+        fn arbitrary_text_never_panics(s in "\\PC{0,40}") {
+            let _ = parse_utc_ns(&s);
+            let _ = parse_seconds_ns(&s);
+        }
+    }
+
     #[test]
     fn trailing_blank_lines_are_not_frames() {
         let dir = tempfile::tempdir().expect("tempdir");

@@ -43,12 +43,12 @@ impl Oxts {
         let mut v = [0.0; OXTS_VALUES];
         let mut count = 0;
         for word in line.split_whitespace() {
-            let Ok(x) = word.parse::<f64>() else {
+            let Some(x) = word.parse::<f64>().ok().filter(|x| x.is_finite()) else {
                 return Err(bad_line(
                     path,
                     line_no,
                     format!(
-                        "oxts value {} {:?} is not a number",
+                        "oxts value {} {:?} is not a finite number",
                         count + 1,
                         super::calib::clip(word)
                     ),
