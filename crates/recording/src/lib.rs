@@ -14,6 +14,7 @@
 //! the file and byte offset.
 
 pub mod error;
+pub mod image_decode;
 pub mod kitti;
 pub mod limits;
 pub mod mcap_source;
