@@ -6,7 +6,7 @@ use roadtruth_types::{CameraInfo, DistortionModel};
 use super::DecodeError;
 use super::wire::Wire;
 
-/// Decodes a sensor_msgs/CameraInfo (binning and ROI are read past, not kept).
+/// Decodes a sensor_msgs/CameraInfo (binning and ROI are checked, not kept).
 pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<CameraInfo, DecodeError> {
     let header = w.header()?;
     let height = w.u32("height")?;
@@ -16,6 +16,15 @@ pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<CameraInfo, DecodeError
     let k = w.f64_array::<9>("K")?;
     let r = w.f64_array::<9>("R")?;
     let p = w.f64_array::<12>("P")?;
+    // Read so a payload cut short anywhere is reported, not half-decoded.
+    let _binning = (w.u32("binning_x")?, w.u32("binning_y")?);
+    let _roi = (
+        w.u32("roi.x_offset")?,
+        w.u32("roi.y_offset")?,
+        w.u32("roi.height")?,
+        w.u32("roi.width")?,
+        w.bool("roi.do_rectify")?,
+    );
     Ok(CameraInfo {
         stamp: header.stamp,
         frame_id: header.frame_id,

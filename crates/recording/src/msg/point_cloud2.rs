@@ -164,11 +164,8 @@ pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<PointCloud> {
     let point_step = w.u32("point_step")? as usize;
     let row_step = w.u32("row_step")? as usize;
     let data = w.byte_seq("data")?;
-    // is_dense says nothing we rely on (NaNs are kept for the pipeline to filter); a payload
-    // that ends right before it is accepted.
-    if w.remaining() > 0 {
-        let _is_dense = w.bool("is_dense")?;
-    }
+    // is_dense says nothing we rely on: NaNs are kept for the pipeline to filter.
+    let _is_dense = w.bool("is_dense")?;
 
     let (Some(x), Some(y), Some(z)) = (x, y, z) else {
         return Err(DecodeError::Invalid {
