@@ -63,7 +63,9 @@ pub fn to_rgb8(image: &Image) -> Result<RgbImage, ImageDecodeError> {
                 .for_each(|p| out.extend_from_slice(&[p[2], p[1], p[0]]));
         }),
         PixelEncoding::Mono8 => rows().for_each(|r| {
-            r.iter().for_each(|&g| out.extend_from_slice(&[g, g, g]));
+            for &g in r {
+                out.extend_from_slice(&[g, g, g]);
+            }
         }),
         PixelEncoding::Mono16 => rows().for_each(|r| {
             r.chunks_exact(2).for_each(|p| {
@@ -114,10 +116,8 @@ fn demosaic(mosaic: &[u8], w: usize, h: usize, pattern: BayerPattern, out: &mut 
             for c in 0..3 {
                 let v = if c == own {
                     mosaic[y * w + x]
-                } else if n[c] > 0 {
-                    ((sum[c] + n[c] / 2) / n[c]) as u8
                 } else {
-                    0
+                    (sum[c] + n[c] / 2).checked_div(n[c]).unwrap_or(0) as u8
                 };
                 out.push(v);
             }

@@ -1,5 +1,6 @@
 //! Typed message decoding in both wire formats: hand-built payloads, hostile payloads, and the
 //! real messages of the rosbag2 sqlite3 recording compared with its expected.json.
+#![allow(clippy::float_cmp)] // decoded floats must be bit-exact copies of what was encoded
 
 mod common;
 
@@ -51,7 +52,7 @@ impl Enc {
     }
     fn align(&mut self, n: usize) {
         if self.mode != Mode::Ros1 {
-            while (self.buf.len() - 4) % n != 0 {
+            while !(self.buf.len() - 4).is_multiple_of(n) {
                 self.buf.push(0);
             }
         }
@@ -81,9 +82,9 @@ impl Enc {
         self.prim(v.to_le_bytes())
     }
     fn f64s(&mut self, v: &[f64]) -> &mut Self {
-        v.iter().for_each(|x| {
+        for x in v {
             self.f64(*x);
-        });
+        }
         self
     }
     fn raw(&mut self, b: &[u8]) -> &mut Self {
@@ -196,8 +197,7 @@ fn tf(e: &mut Enc, rotation: [f64; 4]) {
 }
 
 fn imu(e: &mut Enc, orientation_cov0: f64) {
-    e.header(STAMP, "imu_link")
-        .f64s(&[0.0, 0.0, 0.7071, 0.7071]);
+    e.header(STAMP, "imu_link").f64s(&[0.0, 0.0, 0.6, 0.8]);
     e.f64(orientation_cov0).f64s(&[0.0; 8]);
     e.f64s(&[0.01, 0.02, 0.03]).f64s(&[0.0; 9]);
     e.f64s(&[0.1, 0.2, 9.8]).f64s(&[0.0; 9]);
@@ -345,7 +345,7 @@ fn check_payload(mode: Mode, payload: &Payload) {
         }
         Payload::Imu(i) => {
             let q = i.orientation.expect("orientation");
-            assert!((q.k - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-4);
+            assert!((q.k - 0.6).abs() < 1e-12);
             assert_eq!(i.linear_acceleration_m_s2.z, 9.8);
         }
     }
@@ -577,7 +577,7 @@ fn counts_of_0xffffffff_are_refused_before_allocating() {
     for (ty, bytes) in cases {
         match decode(Mode::CdrLe, ty, &bytes) {
             Err(DecodeError::TooLarge { declared, .. }) => {
-                assert_eq!(declared, u64::from(u32::MAX))
+                assert_eq!(declared, u64::from(u32::MAX));
             }
             Err(DecodeError::Truncated { .. }) => {}
             other => panic!("{ty}: {other:?}"),
@@ -620,7 +620,11 @@ const EXPECTED: &str = "bags/kitti_2011_09_26_0052_sqlite3.expected.json";
 const ROS1_BAG: &str = "bags/kitti_2011_09_26_0052_ros1_bz2.bag";
 
 fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
+    use std::fmt::Write;
+    bytes.iter().fold(String::new(), |mut s, b| {
+        let _ = write!(s, "{b:02x}");
+        s
+    })
 }
 
 fn f64s(v: &serde_json::Value) -> Vec<f64> {

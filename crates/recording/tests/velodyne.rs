@@ -21,7 +21,7 @@ const BAG: &str = "thirdparty/nebula_vlp16/1673400471837873222/16734004718378732
 const PCD: &str = "thirdparty/nebula_vlp16/1673400472138016708.pcd";
 const YAML: &str = "thirdparty/nebula_vlp16/VLP16.yaml";
 
-/// The four VelodyneScan payloads, in log-time order.
+/// The four `VelodyneScan` payloads, in log-time order.
 fn scans(db: &Path) -> Vec<Vec<u8>> {
     let conn =
         rusqlite::Connection::open_with_flags(db, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
@@ -35,7 +35,7 @@ fn scans(db: &Path) -> Vec<Vec<u8>> {
         .expect("blobs")
 }
 
-/// (packet stamp, packet bytes) of one CDR VelodyneScan, read with the crate's own wire reader.
+/// (packet stamp, packet bytes) of one CDR `VelodyneScan`, read with the crate's own wire reader.
 fn packets(payload: &[u8]) -> Vec<(Stamp, &[u8])> {
     let mut w = Cdr::new(payload).expect("CDR");
     let header = w.header().expect("header");
@@ -49,7 +49,7 @@ fn packets(payload: &[u8]) -> Vec<(Stamp, &[u8])> {
         .collect()
 }
 
-/// One point of nebula's PCD (PointXYZIRCAEDT).
+/// One point of nebula's PCD (`PointXYZIRCAEDT`).
 #[derive(Debug, Clone, Copy)]
 struct NebulaPoint {
     xyz: [f32; 3],
@@ -171,9 +171,8 @@ fn compare(ours: &[Vlp16Return], nebula: &[NebulaPoint]) -> (f64, f64, usize) {
         };
         let p = candidates.swap_remove(best);
         matched += 1;
-        let ours_xyz = [r.point.x, r.point.y, r.point.z];
-        for k in 0..3 {
-            worst_m = worst_m.max(f64::from((ours_xyz[k] - p.xyz[k]).abs()));
+        for (ours, theirs) in [r.point.x, r.point.y, r.point.z].iter().zip(p.xyz) {
+            worst_m = worst_m.max(f64::from((ours - theirs).abs()));
         }
         worst_ns = worst_ns.max(time_error(&p));
     }

@@ -1,4 +1,4 @@
-//! sensor_msgs/CameraInfo into a [`CameraInfo`] (ROS1 names the matrices D K R P, ROS2 d k r p;
+//! `sensor_msgs/CameraInfo` into a [`CameraInfo`] (ROS1 names the matrices D K R P, ROS2 d k r p;
 //! the layout is the same).
 
 use roadtruth_types::{CameraInfo, DistortionModel};
@@ -6,7 +6,7 @@ use roadtruth_types::{CameraInfo, DistortionModel};
 use super::DecodeError;
 use super::wire::Wire;
 
-/// Decodes a sensor_msgs/CameraInfo (binning and ROI are checked, not kept).
+/// Decodes a `sensor_msgs/CameraInfo` (binning and ROI are checked, not kept).
 pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<CameraInfo, DecodeError> {
     let header = w.header()?;
     let height = w.u32("height")?;

@@ -1,11 +1,11 @@
-//! sensor_msgs/CompressedImage into a [`CompressedImage`] (decoded later, on demand).
+//! `sensor_msgs/CompressedImage` into a [`CompressedImage`] (decoded later, on demand).
 
 use roadtruth_types::{CompressedFormat, CompressedImage};
 
 use super::DecodeError;
 use super::wire::Wire;
 
-/// Decodes a sensor_msgs/CompressedImage.
+/// Decodes a `sensor_msgs/CompressedImage`.
 pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<CompressedImage, DecodeError> {
     let header = w.header()?;
     let format = w.string("format")?;

@@ -55,7 +55,7 @@ pub fn parse(main_type: &str, text: &str) -> Result<Vec<MessageDef>, String> {
         }
         if let Some(name) = line.strip_prefix("MSG:") {
             let last = defs.last_mut().ok_or("no section")?;
-            last.type_name = name.trim().to_owned();
+            name.trim().clone_into(&mut last.type_name);
             continue;
         }
         let Some(field) = parse_line(line).map_err(|e| format!("line {}: {e}", i + 1))? else {
@@ -265,7 +265,7 @@ fn array_suffix(a: ArrayKind) -> String {
 mod tests {
     use super::*;
 
-    /// sensor_msgs/PointCloud2 as a ROS1 bag carries it (comments shortened).
+    /// `sensor_msgs/PointCloud2` as a ROS1 bag carries it (comments shortened).
     const ROS1_POINT_CLOUD2: &str = "\
 # This message holds a collection of N-dimensional points
 Header header
@@ -304,7 +304,7 @@ uint8  datatype  # Datatype enumeration, see above
 uint32 count     # How many elements in the field
 ";
 
-    /// sensor_msgs/msg/CameraInfo as an MCAP `ros2msg` schema carries it (abridged comments).
+    /// `sensor_msgs/msg/CameraInfo` as an MCAP `ros2msg` schema carries it (abridged comments).
     const ROS2_CAMERA_INFO: &str = "\
 std_msgs/Header header # Header timestamp should be acquisition time of image
 uint32 height

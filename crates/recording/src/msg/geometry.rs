@@ -1,4 +1,4 @@
-//! geometry_msgs building blocks (Point, Vector3, Quaternion, Pose, Transform) shared by the
+//! `geometry_msgs` building blocks (Point, Vector3, Quaternion, Pose, Transform) shared by the
 //! message decoders.
 
 use roadtruth_types::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -8,12 +8,12 @@ use super::wire::Wire;
 
 type Result<T> = std::result::Result<T, DecodeError>;
 
-/// A geometry_msgs/Vector3 or Point (three float64).
+/// A `geometry_msgs/Vector3` or Point (three float64).
 pub(crate) fn vector3<'a, W: Wire<'a>>(w: &mut W, field: &'static str) -> Result<Vector3<f64>> {
     Ok(Vector3::new(w.f64(field)?, w.f64(field)?, w.f64(field)?))
 }
 
-/// The four float64 of a geometry_msgs/Quaternion, x y z w.
+/// The four float64 of a `geometry_msgs/Quaternion`, x y z w.
 pub(crate) fn quaternion_xyzw<'a, W: Wire<'a>>(w: &mut W, field: &'static str) -> Result<[f64; 4]> {
     Ok([w.f64(field)?, w.f64(field)?, w.f64(field)?, w.f64(field)?])
 }
@@ -36,7 +36,7 @@ pub(crate) fn unit_quaternion(
     Ok(UnitQuaternion::from_quaternion(q))
 }
 
-/// A geometry_msgs/Pose or Transform (translation then rotation) as an isometry.
+/// A `geometry_msgs/Pose` or Transform (translation then rotation) as an isometry.
 pub(crate) fn pose<'a, W: Wire<'a>>(w: &mut W, field: &'static str) -> Result<Isometry3<f64>> {
     let t = vector3(w, field)?;
     let q = unit_quaternion(field, quaternion_xyzw(w, field)?)?;

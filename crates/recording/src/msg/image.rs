@@ -1,4 +1,4 @@
-//! sensor_msgs/Image into an [`Image`], with its geometry checked against its data.
+//! `sensor_msgs/Image` into an [`Image`], with its geometry checked against its data.
 
 use roadtruth_types::{Image, PixelEncoding};
 
@@ -6,7 +6,7 @@ use super::DecodeError;
 use super::wire::Wire;
 use crate::limits::MAX_IMAGE_DIMENSION;
 
-/// Decodes a sensor_msgs/Image.
+/// Decodes a `sensor_msgs/Image`.
 pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<Image, DecodeError> {
     let header = w.header()?;
     let height = w.u32("height")?;

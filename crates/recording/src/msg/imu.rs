@@ -1,4 +1,4 @@
-//! sensor_msgs/Imu into an [`Imu`].
+//! `sensor_msgs/Imu` into an [`Imu`].
 
 use roadtruth_types::Imu;
 
@@ -6,7 +6,7 @@ use super::DecodeError;
 use super::geometry::{quaternion_xyzw, unit_quaternion, vector3};
 use super::wire::Wire;
 
-/// Decodes a sensor_msgs/Imu; orientation is `None` when its covariance[0] is −1 (unknown).
+/// Decodes a `sensor_msgs/Imu`; orientation is `None` when its covariance[0] is −1 (unknown).
 pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<Imu, DecodeError> {
     let header = w.header()?;
     let q = quaternion_xyzw(w, "orientation")?;

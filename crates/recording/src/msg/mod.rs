@@ -64,7 +64,7 @@ pub enum DecodeError {
 /// Settings decoders need beyond the bytes.
 #[derive(Debug, Clone)]
 pub struct DecodeOptions {
-    /// Laser calibration for velodyne_msgs/VelodyneScan.
+    /// Laser calibration for `velodyne_msgs/VelodyneScan`.
     pub velodyne: Arc<Calibration>,
 }
 

@@ -1,11 +1,11 @@
-//! sensor_msgs/NavSatFix into a [`GnssFix`].
+//! `sensor_msgs/NavSatFix` into a [`GnssFix`].
 
 use roadtruth_types::{FixStatus, GnssFix};
 
 use super::DecodeError;
 use super::wire::Wire;
 
-/// Decodes a sensor_msgs/NavSatFix.
+/// Decodes a `sensor_msgs/NavSatFix`.
 pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<GnssFix, DecodeError> {
     let header = w.header()?;
     let status = FixStatus::from_ros(w.i8("status.status")?);

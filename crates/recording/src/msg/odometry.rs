@@ -1,4 +1,4 @@
-//! nav_msgs/Odometry into an [`Odometry`] (covariances are read past, not kept).
+//! `nav_msgs/Odometry` into an [`Odometry`] (covariances are read past, not kept).
 
 use roadtruth_types::Odometry;
 
@@ -6,7 +6,7 @@ use super::DecodeError;
 use super::geometry::{pose, vector3};
 use super::wire::Wire;
 
-/// Decodes a nav_msgs/Odometry.
+/// Decodes a `nav_msgs/Odometry`.
 pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<Odometry, DecodeError> {
     let header = w.header()?;
     let child_frame_id = w.string("child_frame_id")?.to_owned();

@@ -1,4 +1,4 @@
-//! sensor_msgs/PointCloud2 into a [`PointCloud`]: x/y/z/intensity plus optional ring and
+//! `sensor_msgs/PointCloud2` into a [`PointCloud`]: x/y/z/intensity plus optional ring and
 //! per-point time, whatever the field layout, with a one-copy fast path for the common
 //! x,y,z,intensity float32 layout.
 
@@ -10,7 +10,7 @@ use crate::limits::{MAX_POINTS_PER_CLOUD, MAX_STRING_BYTES};
 
 type Result<T> = std::result::Result<T, DecodeError>;
 
-/// sensor_msgs/PointField `datatype`.
+/// `sensor_msgs/PointField` `datatype`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Datatype {
     I8,
@@ -61,7 +61,7 @@ struct Field {
 
 impl Field {
     /// Reads the field of the point starting at `point` as f64 (exact for every type but u64,
-    /// which PointCloud2 has not).
+    /// which `PointCloud2` has not).
     fn read_f64(self, point: &[u8], big_endian: bool) -> f64 {
         let b = &point[self.offset..self.offset + self.datatype.size()];
         macro_rules! num {
@@ -113,7 +113,7 @@ enum TimeField {
     Nanoseconds(Field),
 }
 
-/// Decodes a sensor_msgs/PointCloud2.
+/// Decodes a `sensor_msgs/PointCloud2`.
 pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<PointCloud> {
     let header = w.header()?;
     let height = w.u32("height")?;

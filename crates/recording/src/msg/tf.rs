@@ -1,4 +1,4 @@
-//! tf2_msgs/TFMessage into a list of [`StampedTransform`]s.
+//! `tf2_msgs/TFMessage` into a list of [`StampedTransform`]s.
 
 use roadtruth_types::StampedTransform;
 
@@ -6,7 +6,7 @@ use super::DecodeError;
 use super::geometry::pose;
 use super::wire::Wire;
 
-/// Decodes a tf2_msgs/TFMessage; `is_static` marks every transform (true on `/tf_static`).
+/// Decodes a `tf2_msgs/TFMessage`; `is_static` marks every transform (true on `/tf_static`).
 pub(crate) fn read<'a, W: Wire<'a>>(
     w: &mut W,
     is_static: bool,

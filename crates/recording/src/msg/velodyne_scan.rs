@@ -1,4 +1,4 @@
-//! velodyne_msgs/VelodyneScan (raw packets) into a [`PointCloud`] through [`crate::velodyne`].
+//! `velodyne_msgs/VelodyneScan` (raw packets) into a [`PointCloud`] through [`crate::velodyne`].
 //!
 //! Both ROS1 and ROS2 `velodyne_msgs/VelodynePacket` are `time stamp` + `uint8[1206] data`: a
 //! fixed array, so there is no length prefix on either wire.
@@ -10,7 +10,7 @@ use super::wire::Wire;
 use crate::velodyne::Calibration;
 use crate::velodyne::vlp16::{self, PACKET_BYTES, Vlp16Options};
 
-/// Decodes a velodyne_msgs/VelodyneScan of VLP-16 packets.
+/// Decodes a `velodyne_msgs/VelodyneScan` of VLP-16 packets.
 pub(crate) fn read<'a, W: Wire<'a>>(
     w: &mut W,
     calibration: &Calibration,

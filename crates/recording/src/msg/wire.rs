@@ -292,7 +292,7 @@ impl<'a> Wire<'a> for Cdr<'a> {
         self.cur.buf.len() - self.cur.pos
     }
     fn align(&mut self, size: usize, field: &'static str) -> Result<()> {
-        let pad = (size - self.cur.pos % size) % size;
+        let pad = self.cur.pos.next_multiple_of(size) - self.cur.pos;
         if pad > 0 {
             // Padding at the very end of a payload is often left off by writers; only a
             // field that follows needs it, and that field's own read reports the truncation.

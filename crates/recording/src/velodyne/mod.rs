@@ -1,5 +1,5 @@
-//! Raw Velodyne VLP-16 packets (velodyne_msgs/VelodyneScan) into point clouds: the laser
-//! calibration ([`Calibration`], from nebula / velodyne_pointcloud YAML) and the packet
+//! Raw Velodyne VLP-16 packets (`velodyne_msgs/VelodyneScan`) into point clouds: the laser
+//! calibration ([`Calibration`], from nebula / `velodyne_pointcloud` YAML) and the packet
 //! decoder ([`vlp16`]).
 
 pub mod vlp16;
@@ -14,7 +14,7 @@ use crate::limits::MAX_TEXT_FILE_BYTES;
 /// Most lasers a calibration may list (the HDL-64E has 64; anything more is not a Velodyne).
 const MAX_LASERS: usize = 128;
 
-/// Correction of one laser, as velodyne_pointcloud / nebula calibration files give it.
+/// Correction of one laser, as `velodyne_pointcloud` / nebula calibration files give it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LaserCorrection {
     /// Horizontal angle added by the laser's mounting, subtracted from the azimuth (radians).
@@ -91,9 +91,10 @@ impl Calibration {
         self.rings.get(laser_id).copied()
     }
 
-    /// Reads a nebula / velodyne_pointcloud calibration YAML (`lasers:` with `laser_id`,
+    /// Reads a nebula / `velodyne_pointcloud` calibration YAML (`lasers:` with `laser_id`,
     /// `rot_correction`, `vert_correction`, `dist_correction`, offsets; `num_lasers`;
     /// `distance_resolution`).
+    #[allow(clippy::result_large_err)] // the crate's one error type, as every reader returns
     pub fn from_yaml_file(path: &Path) -> Result<Self> {
         let meta = std::fs::metadata(path).map_err(|e| RecordingError::io(path, e))?;
         if meta.len() > MAX_TEXT_FILE_BYTES {
@@ -125,13 +126,13 @@ impl Calibration {
         if n == 0 || n > MAX_LASERS {
             return Err((0, format!("{n} lasers listed, expected 1..={MAX_LASERS}")));
         }
-        if let Some(declared) = file.num_lasers {
-            if declared != n {
-                return Err((
-                    0,
-                    format!("num_lasers is {declared} but {n} lasers are listed"),
-                ));
-            }
+        if let Some(declared) = file.num_lasers
+            && declared != n
+        {
+            return Err((
+                0,
+                format!("num_lasers is {declared} but {n} lasers are listed"),
+            ));
         }
         let mut lasers: Vec<Option<LaserCorrection>> = vec![None; n];
         for l in &file.lasers {

@@ -169,7 +169,7 @@ pub fn decode_packet(
             last_rotation
         };
         let block = &packet[b * BLOCK_BYTES + 4..(b + 1) * BLOCK_BYTES];
-        let second = dual && b % 2 == 1;
+        let second = dual && !b.is_multiple_of(2);
         // Dual pairs fire together: the manual gives both blocks the first block's timing.
         let firing_block = b / pair;
         for channel in 0..2 * LASERS {
