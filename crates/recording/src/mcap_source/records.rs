@@ -1,0 +1,550 @@
+//! The MCAP record layer: walking `opcode | u64 length | body` records over a byte slice,
+//! parsing the few record bodies the reader needs, and decompressing chunks.
+//!
+//! Parsing is done here rather than through `mcap::parse_record` so that every field is read
+//! with a bounds check that reports where it failed, nothing is allocated from a declared
+//! length, and record kinds the reader ignores (attachments, metadata) are never parsed.
+
+use std::io::Read;
+use std::ops::Range;
+use std::path::Path;
+use std::sync::Arc;
+
+use mcap::records::op;
+
+use crate::error::{RecordingError, Result};
+use crate::limits::{MAX_CHUNK_BYTES, MAX_RECORD_DATA_BYTES};
+
+/// The 8 bytes that start and end every MCAP file.
+pub(super) const MAGIC: &[u8] = mcap::MAGIC;
+/// Opcode + length prefix of every record.
+pub(super) const RECORD_PREFIX: usize = 9;
+/// A footer record is 9 bytes of prefix + summary_start + summary_offset_start + crc.
+pub(super) const FOOTER_RECORD_LEN: usize = RECORD_PREFIX + 20;
+/// channel_id u16, sequence u32, log_time u64, publish_time u64.
+const MESSAGE_HEADER_LEN: usize = 22;
+
+/// One complete record found in a buffer.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RawRecord<'a> {
+    pub opcode: u8,
+    /// Where the record's opcode byte is, in the buffer walked.
+    pub offset: usize,
+    pub body: &'a [u8],
+    /// Where the next record starts.
+    pub end: usize,
+}
+
+/// The outcome of reading one record.
+#[derive(Debug)]
+pub(super) enum Step<'a> {
+    Record(RawRecord<'a>),
+    /// The buffer ends exactly here.
+    End,
+    /// The buffer ends inside the record starting here.
+    Cut {
+        needed: u64,
+        available: u64,
+    },
+}
+
+/// Reads the record starting at `pos`.
+pub(super) fn record_at(buf: &[u8], pos: usize) -> Step<'_> {
+    let Some(rest) = buf.get(pos..) else {
+        return Step::End;
+    };
+    if rest.is_empty() {
+        return Step::End;
+    }
+    let Some(prefix) = rest.get(..RECORD_PREFIX) else {
+        return Step::Cut {
+            needed: RECORD_PREFIX as u64,
+            available: rest.len() as u64,
+        };
+    };
+    let opcode = prefix[0];
+    let len = u64::from_le_bytes(prefix[1..9].try_into().unwrap_or([0; 8]));
+    let available = (rest.len() - RECORD_PREFIX) as u64;
+    if len > available {
+        return Step::Cut {
+            needed: len.saturating_add(RECORD_PREFIX as u64),
+            available: rest.len() as u64,
+        };
+    }
+    // len <= available < usize::MAX, so the conversion is exact.
+    let len = len as usize;
+    let body = &rest[RECORD_PREFIX..RECORD_PREFIX + len];
+    Step::Record(RawRecord {
+        opcode,
+        offset: pos,
+        body,
+        end: pos + RECORD_PREFIX + len,
+    })
+}
+
+/// A little-endian field reader over one record body; `None` when a field runs past the end.
+#[derive(Debug)]
+pub(super) struct Fields<'a> {
+    buf: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Fields<'a> {
+    pub(super) fn new(buf: &'a [u8]) -> Self {
+        Self { buf, pos: 0 }
+    }
+
+    pub(super) fn position(&self) -> usize {
+        self.pos
+    }
+
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        let end = self.pos.checked_add(n)?;
+        let bytes = self.buf.get(self.pos..end)?;
+        self.pos = end;
+        Some(bytes)
+    }
+
+    pub(super) fn u16(&mut self) -> Option<u16> {
+        Some(u16::from_le_bytes(self.take(2)?.try_into().ok()?))
+    }
+
+    pub(super) fn u32(&mut self) -> Option<u32> {
+        Some(u32::from_le_bytes(self.take(4)?.try_into().ok()?))
+    }
+
+    pub(super) fn u64(&mut self) -> Option<u64> {
+        Some(u64::from_le_bytes(self.take(8)?.try_into().ok()?))
+    }
+
+    /// A `u32`-length-prefixed byte string (the length is checked against what remains).
+    pub(super) fn bytes32(&mut self) -> Option<&'a [u8]> {
+        let n = self.u32()?;
+        self.take(usize::try_from(n).ok()?)
+    }
+
+    /// A `u32`-length-prefixed UTF-8 string.
+    pub(super) fn str(&mut self) -> Option<&'a str> {
+        std::str::from_utf8(self.bytes32()?).ok()
+    }
+}
+
+/// A Schema record.
+#[derive(Debug, Clone)]
+pub(super) struct SchemaRecord {
+    pub id: u16,
+    pub name: String,
+    /// The definition text, when it is UTF-8.
+    pub data: Option<String>,
+}
+
+pub(super) fn parse_schema(body: &[u8]) -> Option<SchemaRecord> {
+    let mut f = Fields::new(body);
+    let id = f.u16()?;
+    let name = f.str()?.to_owned();
+    let _encoding = f.str()?;
+    let data = std::str::from_utf8(f.bytes32()?).ok().map(str::to_owned);
+    Some(SchemaRecord { id, name, data })
+}
+
+/// A Channel record (its metadata map is not needed).
+#[derive(Debug, Clone)]
+pub(super) struct ChannelRecord {
+    pub id: u16,
+    pub schema_id: u16,
+    pub topic: String,
+    pub message_encoding: String,
+}
+
+pub(super) fn parse_channel(body: &[u8]) -> Option<ChannelRecord> {
+    let mut f = Fields::new(body);
+    Some(ChannelRecord {
+        id: f.u16()?,
+        schema_id: f.u16()?,
+        topic: f.str()?.to_owned(),
+        message_encoding: f.str()?.to_owned(),
+    })
+}
+
+/// The fixed part of a Message record.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct MessageHeader {
+    pub channel_id: u16,
+    pub log_time: u64,
+}
+
+/// The header of a Message record and where its data starts inside the body.
+pub(super) fn parse_message(body: &[u8]) -> Option<(MessageHeader, usize)> {
+    let mut f = Fields::new(body);
+    let channel_id = f.u16()?;
+    let _sequence = f.u32()?;
+    let log_time = f.u64()?;
+    let _publish_time = f.u64()?;
+    debug_assert_eq!(f.position(), MESSAGE_HEADER_LEN);
+    Some((
+        MessageHeader {
+            channel_id,
+            log_time,
+        },
+        MESSAGE_HEADER_LEN,
+    ))
+}
+
+/// A Chunk record's header and where its compressed records lie in the walked buffer.
+#[derive(Debug, Clone)]
+pub(super) struct ChunkRecord {
+    /// Offset of the chunk record (its opcode byte) in the file.
+    pub offset: usize,
+    pub uncompressed_size: u64,
+    pub uncompressed_crc: u32,
+    pub compression: String,
+    /// The compressed records, as a range of the file.
+    pub data: Range<usize>,
+}
+
+/// Parses a Chunk record found at file offset `record.offset`.
+pub(super) fn parse_chunk(record: &RawRecord<'_>) -> Option<ChunkRecord> {
+    let mut f = Fields::new(record.body);
+    let _message_start_time = f.u64()?;
+    let _message_end_time = f.u64()?;
+    let uncompressed_size = f.u64()?;
+    let uncompressed_crc = f.u32()?;
+    let compression = f.str()?.to_owned();
+    let compressed_size = usize::try_from(f.u64()?).ok()?;
+    let start = record.offset + RECORD_PREFIX + f.position();
+    let end = start.checked_add(compressed_size)?;
+    if end > record.end {
+        return None;
+    }
+    Some(ChunkRecord {
+        offset: record.offset,
+        uncompressed_size,
+        uncompressed_crc,
+        compression,
+        data: start..end,
+    })
+}
+
+/// A ChunkIndex record of the summary.
+#[derive(Debug, Clone)]
+pub(super) struct ChunkIndexRecord {
+    pub message_start_time: u64,
+    pub message_end_time: u64,
+    pub chunk_start_offset: u64,
+    pub chunk_length: u64,
+    /// MCAP channel ids with messages in the chunk (empty when the writer wrote no message
+    /// indexes, which means "unknown").
+    pub channels: Vec<u16>,
+}
+
+pub(super) fn parse_chunk_index(body: &[u8]) -> Option<ChunkIndexRecord> {
+    let mut f = Fields::new(body);
+    let message_start_time = f.u64()?;
+    let message_end_time = f.u64()?;
+    let chunk_start_offset = f.u64()?;
+    let chunk_length = f.u64()?;
+    let mut offsets = Fields::new(f.bytes32()?);
+    let mut channels = Vec::new();
+    while offsets.position() < offsets.buf.len() {
+        channels.push(offsets.u16()?);
+        let _message_index_offset = offsets.u64()?;
+    }
+    Some(ChunkIndexRecord {
+        message_start_time,
+        message_end_time,
+        chunk_start_offset,
+        chunk_length,
+        channels,
+    })
+}
+
+/// A Footer record.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct FooterRecord {
+    pub summary_start: u64,
+    pub summary_crc: u32,
+}
+
+pub(super) fn parse_footer(body: &[u8]) -> Option<FooterRecord> {
+    let mut f = Fields::new(body);
+    let summary_start = f.u64()?;
+    let _summary_offset_start = f.u64()?;
+    let summary_crc = f.u32()?;
+    Some(FooterRecord {
+        summary_start,
+        summary_crc,
+    })
+}
+
+/// A chunk's records after decompression: borrowed from the file when stored uncompressed.
+#[derive(Debug, Clone)]
+pub(super) enum ChunkData<'a> {
+    Borrowed(&'a [u8]),
+    Shared(Arc<[u8]>),
+}
+
+impl ChunkData<'_> {
+    pub(super) fn bytes(&self) -> &[u8] {
+        match self {
+            Self::Borrowed(b) => b,
+            Self::Shared(b) => b,
+        }
+    }
+}
+
+/// Decompresses one chunk of `file` and checks its CRC when the writer stored one.
+pub(super) fn decompress<'a>(
+    path: &Path,
+    file: &'a [u8],
+    chunk: &ChunkRecord,
+) -> Result<ChunkData<'a>> {
+    let offset = chunk.offset as u64;
+    let compressed = file
+        .get(chunk.data.clone())
+        .ok_or_else(|| RecordingError::Malformed {
+            path: path.to_owned(),
+            format: "MCAP",
+            offset,
+            what: "chunk data lies outside the file".into(),
+        })?;
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES {
+        return Err(RecordingError::TooLarge {
+            path: path.to_owned(),
+            what: "MCAP chunk uncompressed_size",
+            offset,
+            declared: chunk.uncompressed_size,
+            limit: MAX_CHUNK_BYTES,
+        });
+    }
+    let data = match chunk.compression.as_str() {
+        "" => {
+            if compressed.len() as u64 != chunk.uncompressed_size {
+                return Err(RecordingError::Malformed {
+                    path: path.to_owned(),
+                    format: "MCAP",
+                    offset,
+                    what: format!(
+                        "uncompressed chunk holds {} bytes but declares uncompressed_size {}",
+                        compressed.len(),
+                        chunk.uncompressed_size
+                    ),
+                });
+            }
+            ChunkData::Borrowed(compressed)
+        }
+        "zstd" => {
+            let decoder = zstd::stream::read::Decoder::with_buffer(compressed)
+                .map_err(|e| decompress_error(path, offset, "zstd", &e))?;
+            ChunkData::Shared(read_exactly(path, offset, "zstd", decoder, chunk)?)
+        }
+        "lz4" => {
+            let decoder = lz4_flex::frame::FrameDecoder::new(compressed);
+            ChunkData::Shared(read_exactly(path, offset, "lz4", decoder, chunk)?)
+        }
+        other => {
+            return Err(RecordingError::UnknownCompression {
+                path: path.to_owned(),
+                offset,
+                compression: other.to_owned(),
+            });
+        }
+    };
+    if chunk.uncompressed_crc != 0 {
+        let actual = crc32fast::hash(data.bytes());
+        if actual != chunk.uncompressed_crc {
+            return Err(RecordingError::CrcMismatch {
+                path: path.to_owned(),
+                offset,
+                expected: chunk.uncompressed_crc,
+                actual,
+            });
+        }
+    }
+    Ok(data)
+}
+
+/// Reads exactly the declared number of bytes from a decoder. The buffer grows with what the
+/// decoder really produces, so a lying `uncompressed_size` cannot make us allocate it upfront.
+fn read_exactly(
+    path: &Path,
+    offset: u64,
+    compression: &'static str,
+    decoder: impl Read,
+    chunk: &ChunkRecord,
+) -> Result<Arc<[u8]>> {
+    let declared = chunk.uncompressed_size;
+    // Typical sensor chunks compress 2–4×; start there and let the Vec grow beyond.
+    let hint = declared.min((chunk.data.len() as u64).saturating_mul(4));
+    let mut out = Vec::with_capacity(usize::try_from(hint).unwrap_or(0));
+    decoder
+        .take(declared.saturating_add(1))
+        .read_to_end(&mut out)
+        .map_err(|e| decompress_error(path, offset, compression, &e))?;
+    if out.len() as u64 != declared {
+        return Err(RecordingError::Decompress {
+            path: path.to_owned(),
+            offset,
+            compression,
+            why: format!(
+                "decompressed to {}{} bytes, the chunk declares {declared}",
+                out.len()
+                    .min(usize::try_from(declared).unwrap_or(usize::MAX)),
+                if out.len() as u64 > declared {
+                    " or more"
+                } else {
+                    ""
+                }
+            ),
+        });
+    }
+    Ok(Arc::from(out))
+}
+
+fn decompress_error(
+    path: &Path,
+    offset: u64,
+    compression: &'static str,
+    e: &std::io::Error,
+) -> RecordingError {
+    RecordingError::Decompress {
+        path: path.to_owned(),
+        offset,
+        compression,
+        why: e.to_string(),
+    }
+}
+
+/// One message found inside a chunk or a run of loose records.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct FoundMessage {
+    pub channel_id: u16,
+    pub log_time: u64,
+    /// The message data as a range of the walked buffer.
+    pub data: (usize, usize),
+    /// Where the Message record starts in the walked buffer.
+    pub record_offset: usize,
+}
+
+/// What the records of a chunk (or a byte range of top-level records) contain.
+#[derive(Debug, Default)]
+pub(super) struct Contents {
+    pub schemas: Vec<SchemaRecord>,
+    pub channels: Vec<ChannelRecord>,
+}
+
+/// Walks every record of `buf[range]`, calling `on_message` for each Message record and
+/// collecting Schema and Channel records when `contents` is given. `base` is added to offsets
+/// in errors (the chunk's file offset, or 0 for top-level records).
+pub(super) fn walk_records(
+    path: &Path,
+    buf: &[u8],
+    range: Range<usize>,
+    error_offset: impl Fn(usize) -> u64,
+    mut contents: Option<&mut Contents>,
+    mut on_message: impl FnMut(FoundMessage) -> Result<()>,
+) -> Result<()> {
+    let mut pos = range.start;
+    let Some(walked) = buf.get(..range.end) else {
+        return Err(malformed(
+            path,
+            error_offset(pos),
+            "record range outside the buffer",
+        ));
+    };
+    loop {
+        let record = match record_at(walked, pos) {
+            Step::End => return Ok(()),
+            Step::Cut { needed, available } => {
+                return Err(malformed(
+                    path,
+                    error_offset(pos),
+                    &format!(
+                        "record needs {needed} bytes but only {available} remain in the chunk"
+                    ),
+                ));
+            }
+            Step::Record(r) => r,
+        };
+        match record.opcode {
+            op::MESSAGE => {
+                let (header, data_start) = parse_message(record.body).ok_or_else(|| {
+                    malformed(
+                        path,
+                        error_offset(pos),
+                        "message record shorter than its header",
+                    )
+                })?;
+                let start = record.offset + RECORD_PREFIX + data_start;
+                if (record.end - start) as u64 > MAX_RECORD_DATA_BYTES {
+                    return Err(RecordingError::TooLarge {
+                        path: path.to_owned(),
+                        what: "MCAP message",
+                        offset: error_offset(pos),
+                        declared: (record.end - start) as u64,
+                        limit: MAX_RECORD_DATA_BYTES,
+                    });
+                }
+                on_message(FoundMessage {
+                    channel_id: header.channel_id,
+                    log_time: header.log_time,
+                    data: (start, record.end),
+                    record_offset: record.offset,
+                })?;
+            }
+            op::SCHEMA => {
+                if let Some(c) = contents.as_deref_mut() {
+                    let schema = parse_schema(record.body)
+                        .ok_or_else(|| malformed(path, error_offset(pos), "bad schema record"))?;
+                    c.schemas.push(schema);
+                }
+            }
+            op::CHANNEL => {
+                if let Some(c) = contents.as_deref_mut() {
+                    let channel = parse_channel(record.body)
+                        .ok_or_else(|| malformed(path, error_offset(pos), "bad channel record"))?;
+                    c.channels.push(channel);
+                }
+            }
+            _ => {}
+        }
+        pos = record.end;
+    }
+}
+
+pub(super) fn malformed(path: &Path, offset: u64, what: &str) -> RecordingError {
+    RecordingError::Malformed {
+        path: path.to_owned(),
+        format: "MCAP",
+        offset,
+        what: what.to_owned(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_record_longer_than_the_buffer_is_a_cut_not_a_panic() {
+        let mut buf = vec![op::MESSAGE];
+        buf.extend_from_slice(&u64::MAX.to_le_bytes());
+        buf.extend_from_slice(&[0; 4]);
+        assert!(matches!(
+            record_at(&buf, 0),
+            Step::Cut { available: 13, .. }
+        ));
+        assert!(matches!(
+            record_at(&buf[..5], 0),
+            Step::Cut { needed: 9, .. }
+        ));
+        assert!(matches!(record_at(&buf, 13), Step::End));
+    }
+
+    #[test]
+    fn a_string_length_past_the_body_fails_the_field() {
+        let mut body = vec![1, 0];
+        body.extend_from_slice(&u32::MAX.to_le_bytes());
+        assert!(parse_schema(&body).is_none());
+        assert!(parse_channel(&body).is_none());
+    }
+}
