@@ -134,24 +134,23 @@ impl McapSource {
                 None
             }
         };
-        let (schemas, channels, blocks) = match index {
-            Some(index) => (index.schemas, index.channels, index.blocks),
-            None => {
-                let scan = scan_linear(path, buf, header_end)?;
-                if let Some(end) = scan.valid_end {
-                    warnings.push(Warning::new(
-                        "mcap_truncated",
-                        format!(
-                            "{}: no footer at the end of the file (cut short?); {} complete \
-                             messages recovered up to byte offset {end} of {}",
-                            path.display(),
-                            scan.message_count,
-                            buf.len()
-                        ),
-                    ));
-                }
-                (scan.schemas, scan.channels, scan.blocks)
+        let (schemas, channels, blocks) = if let Some(index) = index {
+            (index.schemas, index.channels, index.blocks)
+        } else {
+            let scan = scan_linear(path, buf, header_end)?;
+            if let Some(end) = scan.valid_end {
+                warnings.push(Warning::new(
+                    "mcap_truncated",
+                    format!(
+                        "{}: no footer at the end of the file (cut short?); {} complete \
+                         messages recovered up to byte offset {end} of {}",
+                        path.display(),
+                        scan.message_count,
+                        buf.len()
+                    ),
+                ));
             }
+            (scan.schemas, scan.channels, scan.blocks)
         };
         let (channels, dense) = dense_channels(path, &schemas, &channels, warnings);
         Ok(Self {
@@ -423,11 +422,7 @@ fn scan_linear(path: &Path, buf: &[u8], header_end: usize) -> Result<LinearScan>
     let mut loose: Option<LooseRun> = None;
     let mut pos = header_end;
     let mut ended = false;
-    loop {
-        let record = match record_at(buf, pos) {
-            Step::Record(r) => r,
-            Step::End | Step::Cut { .. } => break,
-        };
+    while let Step::Record(record) = record_at(buf, pos) {
         match record.opcode {
             op::MESSAGE => {
                 let (header, _) = records::parse_message(record.body).ok_or_else(|| {
@@ -437,10 +432,10 @@ fn scan_linear(path: &Path, buf: &[u8], header_end: usize) -> Result<LinearScan>
                 let run = loose.get_or_insert_with(|| LooseRun::new(pos));
                 run.add(record.end, t, header.channel_id);
                 message_count += 1;
-                if run.count >= LOOSE_RUN_MESSAGES {
-                    if let Some(run) = loose.take() {
-                        blocks.push(run.into_block());
-                    }
+                if run.count >= LOOSE_RUN_MESSAGES
+                    && let Some(run) = loose.take()
+                {
+                    blocks.push(run.into_block());
                 }
             }
             op::CHUNK => {
@@ -469,7 +464,7 @@ fn scan_linear(path: &Path, buf: &[u8], header_end: usize) -> Result<LinearScan>
     if let Some(run) = loose.take() {
         blocks.push(run.into_block());
     }
-    let footer_ok = matches!(read_footer_pos(buf), Some(_));
+    let footer_ok = read_footer_pos(buf).is_some();
     let valid_end = (!(ended && footer_ok)).then_some(pos);
 
     // Chunks carry their own schema and channel records, so each is decompressed once here, in

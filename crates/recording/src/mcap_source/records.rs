@@ -19,9 +19,9 @@ use crate::limits::{MAX_CHUNK_BYTES, MAX_RECORD_DATA_BYTES};
 pub(super) const MAGIC: &[u8] = mcap::MAGIC;
 /// Opcode + length prefix of every record.
 pub(super) const RECORD_PREFIX: usize = 9;
-/// A footer record is 9 bytes of prefix + summary_start + summary_offset_start + crc.
+/// A footer record: the 9-byte prefix, `summary_start`, `summary_offset_start` and a CRC.
 pub(super) const FOOTER_RECORD_LEN: usize = RECORD_PREFIX + 20;
-/// channel_id u16, sequence u32, log_time u64, publish_time u64.
+/// `channel_id` u16, `sequence` u32, `log_time` u64, `publish_time` u64.
 const MESSAGE_HEADER_LEN: usize = 22;
 
 /// One complete record found in a buffer.
@@ -225,7 +225,7 @@ pub(super) fn parse_chunk(record: &RawRecord<'_>) -> Option<ChunkRecord> {
     })
 }
 
-/// A ChunkIndex record of the summary.
+/// A Chunk Index record of the summary.
 #[derive(Debug, Clone)]
 pub(super) struct ChunkIndexRecord {
     pub message_start_time: u64,

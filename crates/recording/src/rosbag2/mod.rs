@@ -275,12 +275,19 @@ mod tests {
     use super::*;
 
     fn msg(t: i64, channel: u32) -> Result<SourceMessage<'static>> {
-        Ok(SourceMessage {
+        let m = SourceMessage {
             channel,
             log_time: Stamp(t),
             offset: 0,
             body: Body::Raw(Bytes::Owned(Vec::new())),
-        })
+        };
+        if t < 0 {
+            return Err(RecordingError::Mcap {
+                path: "x".into(),
+                what: "negative".into(),
+            });
+        }
+        Ok(m)
     }
 
     #[test]
@@ -292,5 +299,13 @@ mod tests {
             .collect::<Result<_>>()
             .expect("no errors");
         assert_eq!(out, vec![(1, 0), (1, 1), (2, 1), (5, 0), (9, 0), (9, 1)]);
+    }
+
+    #[test]
+    fn an_error_from_one_file_is_passed_on_and_ends_the_merge() {
+        let a: Stream<'static> = Box::new(vec![msg(1, 0), msg(-1, 0), msg(9, 0)].into_iter());
+        let b: Stream<'static> = Box::new(vec![msg(2, 1), msg(3, 1)].into_iter());
+        let out: Vec<bool> = TimeMerge::new(vec![a, b]).map(|m| m.is_ok()).collect();
+        assert_eq!(out, vec![true, false]);
     }
 }

@@ -10,7 +10,7 @@
 //! next send.
 
 use std::collections::{BTreeSet, HashMap};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::mpsc::{Receiver, sync_channel};
 
 use roadtruth_types::Stamp;
@@ -149,7 +149,7 @@ impl Source for Db3Source {
             return Box::new(std::iter::empty());
         }
         let known: BTreeSet<i64> = self.topic_ids.keys().copied().collect();
-        match spawn_reader(self.info.path.clone(), wanted, known, warnings.clone()) {
+        match spawn_reader(&self.info.path, wanted, known, warnings.clone()) {
             // Owned payloads live as long as any borrow the caller could ask for.
             Ok(rx) => Box::new(
                 rx.into_iter()
@@ -173,13 +173,13 @@ fn open_read_only(path: &Path) -> Result<Connection> {
 
 /// Starts the worker that streams the selected rows in `(timestamp, id)` order.
 fn spawn_reader(
-    path: PathBuf,
+    path: &Path,
     wanted: HashMap<i64, u32>,
     known: BTreeSet<i64>,
     warnings: WarningSink,
 ) -> Result<Receiver<Result<SourceMessage<'static>>>> {
     let (tx, rx) = sync_channel(ROWS_IN_FLIGHT);
-    let thread_path = path.clone();
+    let thread_path = path.to_owned();
     std::thread::Builder::new()
         .name("db3-reader".into())
         .spawn(move || {
@@ -255,6 +255,6 @@ fn spawn_reader(
                 let _ = tx.send(Err(e));
             }
         })
-        .map_err(|e| RecordingError::io(&path, e))?;
+        .map_err(|e| RecordingError::io(path, e))?;
     Ok(rx)
 }
