@@ -381,13 +381,14 @@ fn an_unknown_compression_name_is_reported_with_the_chunk_offset() {
         i += p + needle.len();
     }
     let path = save(dir.path(), "brot.mcap", &bytes);
-    let err = McapSource::open(&path, &WarningSink::default())
-        .map(|s| {
+    let err = McapSource::open(&path, &WarningSink::default()).map_or_else(
+        |e| e,
+        |s| {
             s.messages(&[true, true], &WarningSink::default())
                 .find_map(Result::err)
                 .expect("an error")
-        })
-        .unwrap_or_else(|e| e);
+        },
+    );
     match err {
         RecordingError::UnknownCompression {
             offset,

@@ -1,7 +1,7 @@
 //! A plain MCAP file, read over a memory map.
 //!
 //! Two layouts are read the same way, as blocks merged into log-time order by
-//! [`ChunkMerge`](crate::merge::ChunkMerge):
+//! the crate's `ChunkMerge`:
 //! - **indexed**: the summary section (found through the footer) lists schemas, channels and
 //!   one chunk index per chunk; nothing else is read at open.
 //! - **linear**: no usable summary, or the file is cut short. `open` walks the records once

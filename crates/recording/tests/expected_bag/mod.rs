@@ -9,10 +9,14 @@ use roadtruth_recording::{Source, WarningSink};
 use sha2::{Digest, Sha256};
 
 fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
+    use std::fmt::Write;
+    bytes.iter().fold(String::new(), |mut s, b| {
+        let _ = write!(s, "{b:02x}");
+        s
+    })
 }
 
-/// The PNG carried as the last field (u32 length + bytes) of a CDR CompressedImage.
+/// The PNG carried as the last field (u32 length + bytes) of a CDR `CompressedImage`.
 fn png_of(payload: &[u8]) -> &[u8] {
     let start = payload
         .windows(8)
