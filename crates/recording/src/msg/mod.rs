@@ -170,14 +170,3 @@ pub fn header(message_type: &str, encoding: Encoding, bytes: &[u8]) -> Option<He
         Encoding::Native => None,
     }
 }
-
-/// Reads only the std_msgs/Header of a payload, if the type has one.
-#[must_use]
-pub fn header(
-    message_type: &str,
-    encoding: Encoding,
-    bytes: &[u8],
-) -> Option<roadtruth_types::Header> {
-    let _ = (message_type, encoding, bytes);
-    None
-}
