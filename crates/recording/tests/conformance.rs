@@ -64,9 +64,18 @@ fn check_recording(exp: &Value, path: &Path) {
         .messages(&all)
         .collect::<Result<_, _>>()
         .unwrap_or_else(|e| panic!("decode {}: {e:#?}", path.display()));
-    let want = exp["messages"].as_array().expect("messages");
+    // The stream is in log-time order. Among equal log times the reader keeps file order while
+    // expected.json sorts by topic name, so compare in (log time, topic) order.
+    assert!(got.windows(2).all(|w| w[0].log_time <= w[1].log_time), "time order");
+    let mut got = got;
+    got.sort_by(|a, b| (a.log_time, &*a.topic).cmp(&(b.log_time, &*b.topic)));
+    let mut want = exp["messages"].as_array().expect("messages").clone();
+    want.sort_by(|a, b| {
+        (a["log_time_ns"].as_i64(), a["topic"].as_str())
+            .cmp(&(b["log_time_ns"].as_i64(), b["topic"].as_str()))
+    });
     assert_eq!(got.len(), want.len(), "message count");
-    for (i, (m, w)) in got.iter().zip(want).enumerate() {
+    for (i, (m, w)) in got.iter().zip(&want).enumerate() {
         let ctx = format!("{} message {i} ({})", path.display(), m.topic);
         assert_eq!(&*m.topic, w["topic"].as_str().expect("topic"), "{ctx}");
         assert_eq!(Some(m.log_time.ns()), w["log_time_ns"].as_i64(), "{ctx}");

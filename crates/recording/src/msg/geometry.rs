@@ -33,6 +33,11 @@ pub(crate) fn unit_quaternion(
             ),
         });
     }
+    // Keep what the recorder wrote, bit for bit, when it is already a unit quaternion up to
+    // rounding; renormalising would change the last digits of every stored rotation.
+    if (norm - 1.0).abs() < 1e-9 {
+        return Ok(UnitQuaternion::new_unchecked(q));
+    }
     Ok(UnitQuaternion::from_quaternion(q))
 }
 
