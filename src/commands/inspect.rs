@@ -45,7 +45,7 @@ fn human(s: &Summary) -> String {
         s.message_count
     );
     if let (Some(a), Some(b)) = (s.start_ns, s.end_ns) {
-        let _ = writeln!(out, "  time      {} .. {} ns", a, b);
+        let _ = writeln!(out, "  time      {a} .. {b} ns");
     }
     let _ = writeln!(out, "\n  topics");
     let width = s.topics.iter().map(|t| t.name.len()).max().unwrap_or(0);

@@ -112,10 +112,7 @@ where
             return None;
         }
         // Load every chunk that could hold a message earlier than the current head.
-        loop {
-            let Some(span) = self.spans.get(self.next_span) else {
-                break;
-            };
+        while let Some(span) = self.spans.get(self.next_span) {
             let needed = match self.heads.peek() {
                 None => true,
                 Some(Reverse((t, _, _))) => span.start <= *t,

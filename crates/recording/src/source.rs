@@ -158,10 +158,10 @@ impl WarningSink {
     /// Adds a warning (kept once; the caller decides how to show it, so it is only debug-logged).
     pub fn push(&self, warning: Warning) {
         tracing::debug!(code = %warning.code, "{}", warning.message);
-        if let Ok(mut list) = self.0.lock() {
-            if !list.contains(&warning) {
-                list.push(warning);
-            }
+        if let Ok(mut list) = self.0.lock()
+            && !list.contains(&warning)
+        {
+            list.push(warning);
         }
     }
 

@@ -366,10 +366,10 @@ fn camera_namespace(topic: &str) -> &str {
     for suffix in ["/compressed", "/theora", "/camera_info"] {
         t = t.strip_suffix(suffix).unwrap_or(t);
     }
-    if let Some((ns, last)) = t.rsplit_once('/') {
-        if last.starts_with("image") {
-            return ns;
-        }
+    if let Some((ns, last)) = t.rsplit_once('/')
+        && last.starts_with("image")
+    {
+        return ns;
     }
     t
 }
@@ -383,27 +383,29 @@ fn health_warnings(
 ) -> Vec<Warning> {
     let mut out = Vec::new();
     for t in topics {
-        if let (Some(median), Some(max)) = (t.median_period_s, t.max_gap_s) {
-            if t.count >= 3 && median > 0.0 && max > params.gap_factor * median {
-                out.push(Warning::new(
-                    "topic_gap",
-                    format!(
-                        "{}: a gap of {max:.3} s, over {}× the median period of {median:.3} s",
-                        t.name, params.gap_factor
-                    ),
-                ));
-            }
+        if let (Some(median), Some(max)) = (t.median_period_s, t.max_gap_s)
+            && t.count >= 3
+            && median > 0.0
+            && max > params.gap_factor * median
+        {
+            out.push(Warning::new(
+                "topic_gap",
+                format!(
+                    "{}: a gap of {max:.3} s, over {}× the median period of {median:.3} s",
+                    t.name, params.gap_factor
+                ),
+            ));
         }
-        if let Some(skew) = t.max_header_skew_ms {
-            if skew > params.max_skew_ms {
-                out.push(Warning::new(
-                    "header_stamp_skew",
-                    format!(
-                        "{}: header stamps differ from log times by up to {skew:.1} ms (over {} ms)",
-                        t.name, params.max_skew_ms
-                    ),
-                ));
-            }
+        if let Some(skew) = t.max_header_skew_ms
+            && skew > params.max_skew_ms
+        {
+            out.push(Warning::new(
+                "header_stamp_skew",
+                format!(
+                    "{}: header stamps differ from log times by up to {skew:.1} ms (over {} ms)",
+                    t.name, params.max_skew_ms
+                ),
+            ));
         }
         if let Some(c) = &t.cloud {
             if !c.has_ring {

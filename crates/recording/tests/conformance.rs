@@ -13,7 +13,11 @@ use sha2::{Digest, Sha256};
 
 fn sha256_hex(bytes: &[u8]) -> String {
     let digest = Sha256::digest(bytes);
-    digest.iter().map(|b| format!("{b:02x}")).collect()
+    digest.iter().fold(String::new(), |mut s, b| {
+        use std::fmt::Write as _;
+        let _ = write!(s, "{b:02x}");
+        s
+    })
 }
 
 fn f64s(v: &Value) -> Vec<f64> {
@@ -66,7 +70,10 @@ fn check_recording(exp: &Value, path: &Path) {
         .unwrap_or_else(|e| panic!("decode {}: {e:#?}", path.display()));
     // The stream is in log-time order. Among equal log times the reader keeps file order while
     // expected.json sorts by topic name, so compare in (log time, topic) order.
-    assert!(got.windows(2).all(|w| w[0].log_time <= w[1].log_time), "time order");
+    assert!(
+        got.windows(2).all(|w| w[0].log_time <= w[1].log_time),
+        "time order"
+    );
     let mut got = got;
     got.sort_by(|a, b| (a.log_time, &*a.topic).cmp(&(b.log_time, &*b.topic)));
     let mut want = exp["messages"].as_array().expect("messages").clone();
@@ -80,7 +87,7 @@ fn check_recording(exp: &Value, path: &Path) {
         assert_eq!(&*m.topic, w["topic"].as_str().expect("topic"), "{ctx}");
         assert_eq!(Some(m.log_time.ns()), w["log_time_ns"].as_i64(), "{ctx}");
         assert_eq!(
-            m.payload.header_stamp().map(|s| s.ns()),
+            m.payload.header_stamp().map(roadtruth_types::Stamp::ns),
             w["stamp_ns"].as_i64(),
             "{ctx}"
         );
