@@ -104,6 +104,66 @@ pub fn rings_from_elevation(points: &[PointXyzi], elevations_rad: &[f64]) -> Vec
         .collect()
 }
 
+/// Width of the elevation histogram bins that [`rings_from_elevation_clusters`] groups beams in.
+const ELEVATION_BIN_RAD: f64 = 0.05 * std::f64::consts::PI / 180.0;
+/// Points nearer than this say little about their beam's elevation (the sensor's own offsets
+/// dominate), so they do not shape the clusters.
+const MIN_CLUSTER_RANGE_M: f64 = 2.0;
+/// Most beams a sensor can have for the clustering to be believed.
+const MAX_CLUSTERED_RINGS: usize = 256;
+
+/// Ring ids for a sensor whose beam angles are unknown and whose points are not stored laser by
+/// laser: elevations are histogrammed, each run of occupied bins separated from the next by an
+/// empty bin is one beam, and every point takes the beam whose mean elevation is nearest (ring 0
+/// lowest). `None` when fewer than two beams or implausibly many appear.
+#[must_use]
+pub fn rings_from_elevation_clusters(points: &[PointXyzi]) -> Option<Vec<u16>> {
+    let elevation = |p: &PointXyzi| {
+        let (x, y, z) = (f64::from(p.x), f64::from(p.y), f64::from(p.z));
+        let r = x.hypot(y);
+        let e = z.atan2(r);
+        (e.is_finite() && r.is_finite()).then_some((e, r.hypot(z)))
+    };
+    let bins = (std::f64::consts::PI / ELEVATION_BIN_RAD).ceil() as usize + 1;
+    let bin_of =
+        |e: f64| (((e + std::f64::consts::FRAC_PI_2) / ELEVATION_BIN_RAD) as usize).min(bins - 1);
+    let mut count = vec![0u32; bins];
+    let mut sum = vec![0f64; bins];
+    for (e, range) in points.iter().filter_map(elevation) {
+        if range >= MIN_CLUSTER_RANGE_M {
+            let b = bin_of(e);
+            count[b] += 1;
+            sum[b] += e;
+        }
+    }
+    // A bin needs a few points to count as occupied, so stray returns do not bridge two beams.
+    let occupied_min = (points.len() / 20_000).max(2) as u32;
+    let mut centres = Vec::new();
+    let mut run: Option<(u32, f64)> = None;
+    for b in 0..bins {
+        if count[b] >= occupied_min {
+            let (n, s) = run.unwrap_or((0, 0.0));
+            run = Some((n + count[b], s + sum[b]));
+        } else if let Some((n, s)) = run.take() {
+            centres.push(s / f64::from(n));
+        }
+    }
+    if let Some((n, s)) = run {
+        centres.push(s / f64::from(n));
+    }
+    if centres.len() < 2 || centres.len() > MAX_CLUSTERED_RINGS {
+        return None;
+    }
+    Some(rings_from_elevation(points, &centres))
+}
+
+/// Ring ids for a cloud that arrived without them: from azimuth wrap-arounds in point order
+/// when the points are stored laser by laser (KITTI), else from elevation clusters.
+#[must_use]
+pub fn derive_rings(points: &[PointXyzi]) -> Option<Vec<u16>> {
+    rings_from_azimuth_wraps(points).or_else(|| rings_from_elevation_clusters(points))
+}
+
 /// Index of the value in ascending `sorted` (non-empty) nearest to `x`.
 fn nearest_index(sorted: &[f64], x: f64) -> usize {
     let above = sorted.partition_point(|&v| v < x);
@@ -274,5 +334,30 @@ mod tests {
         assert_eq!(nearest_index(&s, 0.1), 1);
         assert_eq!(nearest_index(&s, 0.2), 2);
         assert_eq!(nearest_index(&s, 9.0), 2);
+    }
+
+    #[test]
+    fn elevation_clusters_recover_sixteen_beams_two_degrees_apart_in_any_point_order() {
+        let beams: Vec<f64> = (0..16)
+            .map(|i| (-15.0 + 2.0 * f64::from(i)).to_radians())
+            .collect();
+        let mut points = Vec::new();
+        let mut truth = Vec::new();
+        // Column-major order (every beam at one azimuth, then the next azimuth): no wraps per ring.
+        for k in 0..900 {
+            let az = f64::from(k) * 0.4_f64.to_radians();
+            for (ring, &el) in beams.iter().enumerate() {
+                let range = 5.0 + f64::from(k % 7);
+                points.push(PointXyzi {
+                    x: (range * el.cos() * az.cos()) as f32,
+                    y: (range * el.cos() * az.sin()) as f32,
+                    z: (range * el.sin()) as f32,
+                    intensity: 0.0,
+                });
+                truth.push(ring as u16);
+            }
+        }
+        let rings = rings_from_elevation_clusters(&points).expect("sixteen clusters");
+        assert_eq!(rings, truth);
     }
 }

@@ -60,11 +60,23 @@ pub struct Message {
 }
 
 /// How to open a recording.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct OpenOptions {
     /// Laser calibration for raw Velodyne packets (nebula/velodyne_pointcloud YAML). Without it
     /// the VLP-16's published factory angles are used.
     pub velodyne_calibration: Option<PathBuf>,
+    /// Give clouds that arrive without a `ring` field ring ids from their geometry
+    /// ([`crate::rings::derive_rings`]). On by default; off for raw throughput measurements.
+    pub derive_missing_rings: bool,
+}
+
+impl Default for OpenOptions {
+    fn default() -> Self {
+        Self {
+            velodyne_calibration: None,
+            derive_missing_rings: true,
+        }
+    }
 }
 
 /// An open recording of any supported format.
@@ -75,6 +87,7 @@ pub struct Recording {
     decode: DecodeOptions,
     topics: Vec<Arc<str>>,
     types: Vec<Arc<str>>,
+    derive_missing_rings: bool,
 }
 
 impl Recording {
@@ -109,6 +122,7 @@ impl Recording {
             },
             topics,
             types,
+            derive_missing_rings: options.derive_missing_rings,
         })
     }
 
@@ -183,7 +197,7 @@ impl Recording {
                 what: format!("message refers to unknown channel {ch}"),
             });
         };
-        let payload = match m.body {
+        let mut payload = match m.body {
             Body::Decoded(p) => *p,
             Body::Raw(bytes) => msg::decode(
                 &channel.message_type,
@@ -200,6 +214,11 @@ impl Recording {
                 source,
             })?,
         };
+        if let Payload::PointCloud(cloud) = &mut payload {
+            if cloud.ring.is_none() && self.derive_missing_rings {
+                cloud.ring = crate::rings::derive_rings(&cloud.points);
+            }
+        }
         Ok(Message {
             topic: Arc::clone(topic),
             message_type: Arc::clone(message_type),
