@@ -1,36 +1,37 @@
-//! ROS1 bag v2.0.
+//! ROS1 bag v2.0: a sans-IO record parser ([`record`](self)), an mmap reader ([`Ros1Bag`]) and a
+//! writer for fixtures and benchmarks ([`BagWriter`]).
+//!
+//! The reader uses the bag's index (connection and chunk info records at `index_pos`) and falls
+//! back to a linear scan of every record when the index is missing or unusable, as it is in a
+//! bag whose recorder was killed.
 
-use std::path::Path;
+mod reader;
+mod record;
+mod writer;
 
-use crate::error::{RecordingError, Result};
-use crate::source::{Source, SourceInfo, SourceMessage, WarningSink};
+pub use reader::Ros1Bag;
+pub use writer::{BagWriter, BagWriterOptions};
 
-/// An open ROS1 bag.
-#[derive(Debug)]
-pub struct Ros1Bag {
-    info: SourceInfo,
+/// How the records of a chunk are compressed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Compression {
+    /// Stored as is (`compression=none`).
+    #[default]
+    None,
+    /// bzip2 (`compression=bz2`).
+    Bz2,
+    /// The LZ4 frame format that roslz4 writes (`compression=lz4`).
+    Lz4,
 }
 
-impl Ros1Bag {
-    /// Opens and indexes a bag.
-    pub fn open(path: &Path, warnings: &WarningSink) -> Result<Self> {
-        let _ = warnings;
-        Err(RecordingError::UnknownFormat {
-            path: path.to_owned(),
-            why: "ROS1 reader not yet built".into(),
-        })
-    }
-}
-
-impl Source for Ros1Bag {
-    fn info(&self) -> &SourceInfo {
-        &self.info
-    }
-    fn messages<'s>(
-        &'s self,
-        _selected: &[bool],
-        _warnings: &WarningSink,
-    ) -> Box<dyn Iterator<Item = Result<SourceMessage<'s>>> + Send + 's> {
-        Box::new(std::iter::empty())
+impl Compression {
+    /// The value of the chunk record's `compression` field.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Bz2 => "bz2",
+            Self::Lz4 => "lz4",
+        }
     }
 }
