@@ -610,7 +610,7 @@ impl Survey<'_> {
                 continue;
             }
             if let Some(chunk) = pending.take() {
-                self.finish_chunk(chunk)?;
+                self.finish_chunk(chunk, true)?;
             }
             // The index (chunk info records), a second bag header, unknown ops: nothing the
             // scan needs.
@@ -659,7 +659,8 @@ impl Survey<'_> {
             pos = raw.end;
         };
         if let Some(chunk) = pending.take() {
-            self.finish_chunk(chunk)?;
+            // The file may end between two of its index data records.
+            self.finish_chunk(chunk, false)?;
         }
         if let Some(r) = run.take() {
             self.finish_run(r);
@@ -689,10 +690,12 @@ impl Survey<'_> {
     }
 
     /// Turns a scanned chunk into a block. Its index data records give its time range when they
-    /// name only connections already seen; otherwise (no index data, or a connection first
-    /// defined inside this chunk) the chunk is decompressed once to find them.
-    fn finish_chunk(&mut self, chunk: PendingChunk) -> Result<()> {
-        let from_hints = chunk.hints_usable
+    /// are `complete` (another record follows them) and name only connections already seen;
+    /// otherwise (none or some cut off, or a connection first defined inside this chunk) the
+    /// chunk is decompressed once to find them.
+    fn finish_chunk(&mut self, chunk: PendingChunk, complete: bool) -> Result<()> {
+        let from_hints = complete
+            && chunk.hints_usable
             && !chunk.hints.is_empty()
             && chunk.hints.iter().all(|(c, ..)| self.known.contains(c));
         let (start, end, counts) = if from_hints {

@@ -211,7 +211,7 @@ impl<W: Write + Seek> BagWriter<W> {
                 // roslz4's reader wants independent blocks and a content checksum, and refuses
                 // a content size.
                 let info = lz4_flex::frame::FrameInfo::new()
-                    .block_size(lz4_flex::frame::BlockSize::Max1MB)
+                    .block_size(lz4_flex::frame::BlockSize::Max64KB)
                     .content_checksum(true);
                 let mut enc = lz4_flex::frame::FrameEncoder::with_frame_info(info, Vec::new());
                 enc.write_all(&self.chunk)?;
