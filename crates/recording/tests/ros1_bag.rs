@@ -313,6 +313,32 @@ fn selecting_one_topic_skips_the_others_and_keeps_time_order() {
 }
 
 #[test]
+fn chunks_without_a_selected_connection_are_never_decompressed() {
+    // One message per chunk; break the bz2 stream of the chunk holding message 2 (topic /c).
+    let plan = plan(6);
+    let mut bytes = write_bag(options(Compression::Bz2, 0), &plan);
+    let chunk_starts: Vec<usize> = bytes
+        .windows(12)
+        .enumerate()
+        .filter(|(_, w)| *w == b"compression=")
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(chunk_starts.len(), 6);
+    let bz_magic = chunk_starts[2]
+        + bytes[chunk_starts[2]..]
+            .windows(4)
+            .position(|w| w == b"BZh9")
+            .expect("a bz2 stream");
+    bytes[bz_magic + 20] ^= 0x55;
+    let opened = open_bytes(&bytes);
+    let bag = opened.bag.expect("the index is intact");
+    let only_a = read_selected(&bag, &[true, false, false]).expect("/a never touches /c's chunk");
+    assert_eq!(only_a.len(), 2);
+    let err = read_all(&bag).expect_err("reading /c hits the broken chunk");
+    assert!(matches!(err, RecordingError::Decompress { .. }), "{err}");
+}
+
+#[test]
 fn connections_sharing_topic_and_type_become_one_channel() {
     let mut w =
         BagWriter::new(Cursor::new(Vec::new()), options(Compression::None, 100)).expect("writer");

@@ -1,4 +1,4 @@
-//! ROS1 bag v2.0: a sans-IO record parser ([`record`](self)), an mmap reader ([`Ros1Bag`]) and a
+//! ROS1 bag v2.0: a sans-IO record parser (`record.rs`), an mmap reader ([`Ros1Bag`]) and a
 //! writer for fixtures and benchmarks ([`BagWriter`]).
 //!
 //! The reader uses the bag's index (connection and chunk info records at `index_pos`) and falls
