@@ -14,6 +14,7 @@ use crate::exit::Failure;
 pub fn run(args: &InspectArgs) -> Result<(), Failure> {
     let options = OpenOptions {
         velodyne_calibration: args.velodyne_calibration.clone(),
+        ..OpenOptions::default()
     };
     let recording = Recording::open_with(&args.path, &options)?;
     let summary = Summary::of(&recording, SummaryParams::default())?;
@@ -63,12 +64,12 @@ fn human(s: &Summary) -> String {
         if let Some(c) = &t.cloud {
             let _ = write!(
                 extra,
-                "  {} pts, ring {}, time {}",
+                "  {} pts, {}, time {}",
                 c.points,
                 if c.has_ring {
-                    c.rings.to_string()
+                    format!("{} rings", c.rings)
                 } else {
-                    "no".into()
+                    format!("none ({} derived)", c.rings)
                 },
                 if c.has_time { "yes" } else { "no" }
             );

@@ -182,8 +182,21 @@ impl Recording {
         self.raw_messages(selected).map(move |m| self.decode(m?))
     }
 
-    /// Decodes one source message into its typed value.
+    /// Decodes one source message into its typed value (deriving missing rings if asked to
+    /// at open).
     pub fn decode(&self, m: SourceMessage<'_>) -> Result<Message> {
+        let mut message = self.decode_as_recorded(m)?;
+        if let Payload::PointCloud(cloud) = &mut message.payload
+            && cloud.ring.is_none()
+            && self.derive_missing_rings
+        {
+            cloud.ring = crate::rings::derive_rings(&cloud.points);
+        }
+        Ok(message)
+    }
+
+    /// Decodes one source message exactly as the recording holds it, deriving nothing.
+    pub fn decode_as_recorded(&self, m: SourceMessage<'_>) -> Result<Message> {
         let ch = m.channel as usize;
         let (Some(topic), Some(message_type), Some(channel)) = (
             self.topics.get(ch),
@@ -197,7 +210,7 @@ impl Recording {
                 what: format!("message refers to unknown channel {ch}"),
             });
         };
-        let mut payload = match m.body {
+        let payload = match m.body {
             Body::Decoded(p) => *p,
             Body::Raw(bytes) => msg::decode(
                 &channel.message_type,
@@ -214,11 +227,6 @@ impl Recording {
                 source,
             })?,
         };
-        if let Payload::PointCloud(cloud) = &mut payload {
-            if cloud.ring.is_none() && self.derive_missing_rings {
-                cloud.ring = crate::rings::derive_rings(&cloud.points);
-            }
-        }
         Ok(Message {
             topic: Arc::clone(topic),
             message_type: Arc::clone(message_type),

@@ -82,7 +82,9 @@ pub struct TopicSummary {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct CloudFacts {
     pub points: usize,
+    /// Whether the recording's clouds carry a ring field.
     pub has_ring: bool,
+    /// Rings in the first cloud: carried, or derived from its geometry when absent.
     pub rings: usize,
     pub has_time: bool,
 }
@@ -197,12 +199,16 @@ impl Summary {
             }
             let topic = ch.topic.clone();
             let message_type = ch.message_type.clone();
-            match recording.decode(m) {
+            match recording.decode_as_recorded(m) {
                 Ok(msg) => match msg.payload {
-                    Payload::PointCloud(c) => {
+                    Payload::PointCloud(mut c) => {
+                        let has_ring = c.ring.is_some();
+                        if !has_ring {
+                            c.ring = crate::rings::derive_rings(&c.points);
+                        }
                         a.cloud = Some(CloudFacts {
                             points: c.len(),
-                            has_ring: c.ring.is_some(),
+                            has_ring,
                             rings: c.ring_count(),
                             has_time: c.time_offset_s.is_some(),
                         });
