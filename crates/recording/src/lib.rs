@@ -15,11 +15,13 @@
 
 pub mod encode;
 pub mod error;
+pub mod image_decode;
 pub mod kitti;
 pub mod limits;
 pub mod mcap_source;
 mod merge;
 pub mod msg;
+pub mod rings;
 pub mod ros1;
 pub mod rosbag2;
 pub mod source;

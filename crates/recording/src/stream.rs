@@ -60,11 +60,23 @@ pub struct Message {
 }
 
 /// How to open a recording.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct OpenOptions {
     /// Laser calibration for raw Velodyne packets (nebula/velodyne_pointcloud YAML). Without it
     /// the VLP-16's published factory angles are used.
     pub velodyne_calibration: Option<PathBuf>,
+    /// Give clouds that arrive without a `ring` field ring ids from their geometry
+    /// ([`crate::rings::derive_rings`]). On by default; off for raw throughput measurements.
+    pub derive_missing_rings: bool,
+}
+
+impl Default for OpenOptions {
+    fn default() -> Self {
+        Self {
+            velodyne_calibration: None,
+            derive_missing_rings: true,
+        }
+    }
 }
 
 /// An open recording of any supported format.
@@ -75,6 +87,7 @@ pub struct Recording {
     decode: DecodeOptions,
     topics: Vec<Arc<str>>,
     types: Vec<Arc<str>>,
+    derive_missing_rings: bool,
 }
 
 impl Recording {
@@ -109,6 +122,7 @@ impl Recording {
             },
             topics,
             types,
+            derive_missing_rings: options.derive_missing_rings,
         })
     }
 
@@ -168,8 +182,21 @@ impl Recording {
         self.raw_messages(selected).map(move |m| self.decode(m?))
     }
 
-    /// Decodes one source message into its typed value.
+    /// Decodes one source message into its typed value (deriving missing rings if asked to
+    /// at open).
     pub fn decode(&self, m: SourceMessage<'_>) -> Result<Message> {
+        let mut message = self.decode_as_recorded(m)?;
+        if let Payload::PointCloud(cloud) = &mut message.payload
+            && cloud.ring.is_none()
+            && self.derive_missing_rings
+        {
+            cloud.ring = crate::rings::derive_rings(&cloud.points);
+        }
+        Ok(message)
+    }
+
+    /// Decodes one source message exactly as the recording holds it, deriving nothing.
+    pub fn decode_as_recorded(&self, m: SourceMessage<'_>) -> Result<Message> {
         let ch = m.channel as usize;
         let (Some(topic), Some(message_type), Some(channel)) = (
             self.topics.get(ch),
