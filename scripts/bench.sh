@@ -61,8 +61,8 @@ run() {
     local rss
     rss=$(awk -F': ' '/Maximum resident set size/ {print $2}' "$TIMEV")
     [[ "$rep" == warmup ]] && return
-    "$PY" -c 'import json,sys; d=json.loads(sys.argv[1]); d.update(file=sys.argv[2], rep=int(sys.argv[3]), rss_kb=int(sys.argv[4])); print(json.dumps(d))' \
-        "$(tail -n1 <<<"$out")" "$file" "$rep" "$rss" >>"$RESULTS"
+    "$PY" -c 'import json,sys; d=json.loads(sys.argv[1]); d.update(runner=sys.argv[5], file=sys.argv[2], rep=int(sys.argv[3]), rss_kb=int(sys.argv[4])); print(json.dumps(d))' \
+        "$(tail -n1 <<<"$out")" "$file" "$rep" "$rss" "$kind" >>"$RESULTS"
     echo "  $kind rep $rep: $(tail -n1 <<<"$out" | cut -c1-160)… rss ${rss} kB" >&2
 }
 
@@ -73,7 +73,7 @@ zstd_run() {
     zstd -q -d -c "$zst" >/dev/null
     t1=$(date +%s%N)
     [[ "$rep" == warmup ]] && return
-    "$PY" -c 'import json,os,sys; s=(int(sys.argv[3])-int(sys.argv[2]))/1e9; print(json.dumps(dict(reader="zstd -d", file=sys.argv[1], rep=int(sys.argv[4]), seconds=s, zst_bytes=os.path.getsize(sys.argv[5]))))' \
+    "$PY" -c 'import json,os,sys; s=(int(sys.argv[3])-int(sys.argv[2]))/1e9; print(json.dumps(dict(runner="zstd -d", file=sys.argv[1], rep=int(sys.argv[4]), seconds=s, zst_bytes=os.path.getsize(sys.argv[5]))))' \
         "$file" "$t0" "$t1" "$rep" "$zst" >>"$RESULTS"
 }
 
@@ -84,6 +84,8 @@ for file in "${FILES[@]}"; do
     zst="$DATA/$file.chunks.zst"
     for rep in warmup $(seq 1 "$REPS"); do
         run roadtruth "$file" "$rep" "$BIN/bench_read" "$path" --typed
+        [[ "$file" == bulk* ]] &&
+            run roadtruth+rings "$file" "$rep" "$BIN/bench_read" "$path" --typed --derive-rings
         run rosbags "$file" "$rep" "$PY" scripts/bench_rosbags.py "$path"
         [[ -f "$zst" ]] && zstd_run "$file" "$rep" "$zst"
     done
@@ -104,43 +106,65 @@ def target(file):
         return 'msgs_per_s', 20.0
     return 'mb_per_s', 1.5 if 'zstd' in file else 2.0
 
-def med(file, reader, key):
-    vals = [r[key] for r in rows if r['file'] == file and r['reader'] == reader]
+def pick(file, runner, key):
+    return [r[key] for r in rows if r['file'] == file and r['runner'] == runner and key in r]
+
+def med(file, runner, key):
+    vals = pick(file, runner, key)
     return statistics.median(vals) if vals else None
+
+def mb(kb):
+    return f'{kb / 1024:,.0f}'
 
 lines = [
     '| recording | size MB | messages | roadtruth | rosbags | ratio (target) | '
-    'roadtruth peak RSS MB | rosbags peak RSS MB | zstd -d | roadtruth / zstd -d |',
-    '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|',
+    'roadtruth + rings | ratio | roadtruth peak RSS MB (time -v / anon) | '
+    'rosbags peak RSS MB | zstd -d | roadtruth / zstd -d |',
+    '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|',
 ]
 ok = True
 for f in files:
     key, goal = target(f)
     unit = 'MB/s' if key == 'mb_per_s' else 'msgs/s'
     rt, py = med(f, 'roadtruth', key), med(f, 'rosbags', key)
+    rings = med(f, 'roadtruth+rings', key)
     size = med(f, 'roadtruth', 'bytes')
-    msgs = {r['messages'] for r in rows if r['file'] == f and 'messages' in r}
-    rss_rt = max(r['rss_kb'] for r in rows if r['file'] == f and r['reader'] == 'roadtruth') / 1024
-    rss_py = max(r['rss_kb'] for r in rows if r['file'] == f and r['reader'] == 'rosbags') / 1024
+    msgs = {m for runner in ('roadtruth', 'roadtruth+rings', 'rosbags')
+            for m in pick(f, runner, 'messages')}
+    points = {p for runner in ('roadtruth', 'roadtruth+rings', 'rosbags')
+              for p in pick(f, runner, 'points')}
+    rss_rt = max(pick(f, 'roadtruth', 'rss_kb') + pick(f, 'roadtruth+rings', 'rss_kb'))
+    anon_rt = max(pick(f, 'roadtruth', 'rss_anon_peak_kb')
+                  + pick(f, 'roadtruth+rings', 'rss_anon_peak_kb'))
+    rss_py = max(pick(f, 'rosbags', 'rss_kb'))
     ratio = rt / py
-    ok &= ratio >= goal and rss_rt < 200
+    ok &= ratio >= goal and anon_rt < 200 * 1024
     zsec = med(f, 'zstd -d', 'seconds')
     if zsec:
         zmb = size / 1e6 / zsec
-        rt_mb = med(f, 'roadtruth', 'mb_per_s')
-        zcol, zratio = f'{zmb:,.0f} MB/s ({zsec:.2f} s)', f'{rt_mb / zmb:.2f}×'
+        zcol = f'{zmb:,.0f} MB/s ({zsec:.2f} s)'
+        zratio = f'{med(f, "roadtruth", "mb_per_s") / zmb:.2f}×'
     else:
         zcol = zratio = '–'
-    fmt = (lambda v: f'{v:,.0f}')
+    rcol = f'{rings:,.0f} {unit}' if rings else '–'
+    rratio = f'{rings / py:.1f}×' if rings else '–'
+    count = '/'.join(f'{m:,}' for m in sorted(msgs))
+    if len(points) > 1 or (points and max(points) > 0):
+        count += ' (' + '/'.join(f'{p / 1e6:.2f}M' for p in sorted(points)) + ' points)'
     lines.append(
-        f'| {f} | {size / 1e6:,.0f} | {"/".join(str(m) for m in sorted(msgs))} | '
-        f'{fmt(rt)} {unit} | {fmt(py)} {unit} | **{ratio:.1f}×** ({goal:g}×) | '
-        f'{rss_rt:,.0f} | {rss_py:,.0f} | {zcol} | {zratio} |'
+        f'| {f} | {size / 1e6:,.0f} | {count} | {rt:,.0f} {unit} | {py:,.0f} {unit} | '
+        f'**{ratio:.1f}×** ({goal:g}×) | {rcol} | {rratio} | {mb(rss_rt)} / {mb(anon_rt)} | '
+        f'{mb(rss_py)} | {zcol} | {zratio} |'
     )
 lines.append('')
-lines.append('Medians of the repetitions; peak RSS is the maximum over them. MB = 10^6 bytes on '
-             'disk. zstd -d decompresses the same compressed chunk payloads (one thread); its '
-             'MB/s is computed on the recording size so the ratio compares like with like.')
+lines.append(
+    'Medians of the repetitions; peak RSS is the maximum over them. MB = 10^6 bytes on disk '
+    '(RSS: MiB). roadtruth = `bench_read --typed` (payloads decoded as recorded, like rosbags); '
+    '+ rings = `--derive-rings`, what `Recording::open` does by default for clouds without a '
+    'ring field. time -v RSS counts the pages of the memory-mapped file the reader touched; '
+    'anon = peak anonymous RSS (sampled every 2 ms), the memory the reader itself holds. '
+    'zstd -d decompresses the same compressed chunk payloads (one thread); its MB/s is computed '
+    'on the recording size so the ratio compares like with like.')
 table = '\n'.join(lines)
 print(table)
 open(sys.argv[2], 'w').write(table + '\n')
