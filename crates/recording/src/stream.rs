@@ -87,6 +87,9 @@ pub struct Recording {
     decode: DecodeOptions,
     topics: Vec<Arc<str>>,
     types: Vec<Arc<str>>,
+    /// Per channel: why its messages are refused (a carried definition that does not match the
+    /// layout our decoder reads), so they are never misdecoded.
+    refused: Vec<Option<String>>,
     derive_missing_rings: bool,
 }
 
@@ -114,6 +117,25 @@ impl Recording {
             .iter()
             .map(|c| Arc::from(c.message_type.as_str()))
             .collect();
+        let refused = channels
+            .iter()
+            .map(|c| {
+                let definition = c.definition.as_deref().filter(|d| !d.trim().is_empty())?;
+                if !msg::is_supported(&c.message_type) {
+                    return None;
+                }
+                let why = msg::definition::check_known(&c.message_type, definition).err()?;
+                warnings.push(Warning::new(
+                    "definition_mismatch",
+                    format!(
+                        "{} ({}): the recording's message definition differs from the one \
+                         roadtruth decodes ({why}); its messages are refused, not guessed",
+                        c.topic, c.message_type
+                    ),
+                ));
+                Some(why)
+            })
+            .collect();
         Ok(Self {
             source,
             warnings,
@@ -122,6 +144,7 @@ impl Recording {
             },
             topics,
             types,
+            refused,
             derive_missing_rings: options.derive_missing_rings,
         })
     }
@@ -151,6 +174,17 @@ impl Recording {
             .iter()
             .map(|c| topics.is_empty() || topics.contains(&c.topic.as_str()))
             .collect()
+    }
+
+    /// Whether roadtruth decodes the channel's messages: a supported type whose carried
+    /// definition (if any) matches the decoder's.
+    #[must_use]
+    pub fn is_decodable(&self, channel: u32) -> bool {
+        let ch = channel as usize;
+        self.channels()
+            .get(ch)
+            .is_some_and(|c| msg::is_supported(&c.message_type))
+            && self.refused.get(ch).is_some_and(Option::is_none)
     }
 
     /// Warnings found so far (at open and while reading).
@@ -210,6 +244,18 @@ impl Recording {
                 what: format!("message refers to unknown channel {ch}"),
             });
         };
+        if let Some(Some(why)) = self.refused.get(ch) {
+            return Err(RecordingError::Message {
+                path: self.info().path.clone(),
+                topic: channel.topic.clone(),
+                message_type: channel.message_type.clone(),
+                log_time_ns: m.log_time.ns(),
+                source: msg::DecodeError::Invalid {
+                    field: "message definition",
+                    what: why.clone(),
+                },
+            });
+        }
         let payload = match m.body {
             Body::Decoded(p) => *p,
             Body::Raw(bytes) => msg::decode(

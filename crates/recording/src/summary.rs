@@ -249,7 +249,7 @@ impl Summary {
         let mut topics: Vec<TopicSummary> = channels
             .iter()
             .zip(acc)
-            .map(|(ch, a)| topic_summary(ch, a))
+            .map(|(ch, a)| topic_summary(ch, a, recording.is_decodable(ch.id)))
             .collect();
         topics.sort_by(|a, b| a.name.cmp(&b.name));
 
@@ -300,7 +300,7 @@ fn image_size(image: &roadtruth_types::CompressedImage) -> Option<(u32, u32)> {
         .ok()
 }
 
-fn topic_summary(ch: &crate::source::Channel, a: TopicAcc) -> TopicSummary {
+fn topic_summary(ch: &crate::source::Channel, a: TopicAcc, decodable: bool) -> TopicSummary {
     let mut times = a.times;
     // Log times come sorted from the stream; sort anyway so a reader bug cannot skew periods.
     times.sort_unstable();
@@ -328,7 +328,7 @@ fn topic_summary(ch: &crate::source::Channel, a: TopicAcc) -> TopicSummary {
         median_period_s,
         max_gap_s,
         max_header_skew_ms: a.max_skew_ns.map(|s| s as f64 * 1e-6),
-        decodable: TypeRole::of(&ch.message_type).is_some(),
+        decodable,
         cloud: a.cloud,
         image: a.image,
     }
@@ -402,14 +402,21 @@ fn health_warnings(
                 ),
             ));
         }
+        // A sweep is stamped at its start or its end, so a lidar's skew may reach one period.
+        let allowed_skew_ms = if TypeRole::of(&t.message_type) == Some(TypeRole::Lidar) {
+            params.max_skew_ms + t.median_period_s.unwrap_or(0.0) * 1e3
+        } else {
+            params.max_skew_ms
+        };
         if let Some(skew) = t.max_header_skew_ms
-            && skew > params.max_skew_ms
+            && skew > allowed_skew_ms
         {
             out.push(Warning::new(
                 "header_stamp_skew",
                 format!(
-                    "{}: header stamps differ from log times by up to {skew:.1} ms (over {} ms)",
-                    t.name, params.max_skew_ms
+                    "{}: header stamps differ from log times by up to {skew:.1} ms \
+                     (over {allowed_skew_ms:.0} ms)",
+                    t.name
                 ),
             ));
         }
@@ -437,7 +444,8 @@ fn health_warnings(
             out.push(Warning::new(
                 "unknown_type",
                 format!(
-                    "{}: type {} has no decoder in roadtruth; its messages are skipped",
+                    "{}: type {} is not decoded by roadtruth (no decoder, or a definition that differs from \
+                     the decoder's); its messages are skipped",
                     t.name, t.message_type
                 ),
             ));
