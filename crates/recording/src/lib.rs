@@ -18,6 +18,7 @@ pub mod error;
 pub mod image_decode;
 pub mod kitti;
 pub mod limits;
+mod mapped;
 pub mod mcap_source;
 mod merge;
 pub mod msg;

@@ -26,13 +26,16 @@ pub(crate) struct ChunkSpan {
     pub key: usize,
 }
 
-/// Merges the messages of many chunks into one log-time-ordered stream.
-pub(crate) struct ChunkMerge<'a, L> {
+/// Merges the messages of many chunks into one log-time-ordered stream. `release` is told when
+/// every message of a chunk has been handed out (readers give the chunk's mapped pages back).
+pub(crate) struct ChunkMerge<'a, L, R = fn(&ChunkSpan)> {
     spans: Vec<ChunkSpan>,
     next_span: usize,
     loader: L,
+    release: R,
     prefetched: VecDeque<Result<Vec<SourceMessage<'a>>>>,
-    chunks: Vec<VecDeque<SourceMessage<'a>>>,
+    /// Loaded chunks: their span and the messages not yet handed out.
+    chunks: Vec<(ChunkSpan, VecDeque<SourceMessage<'a>>)>,
     free_slots: Vec<usize>,
     /// (log time, order in which the chunk was loaded, slot)
     heads: BinaryHeap<Reverse<(Stamp, u64, usize)>>,
@@ -52,6 +55,7 @@ where
             spans,
             next_span: 0,
             loader,
+            release: |_: &ChunkSpan| {},
             prefetched: VecDeque::new(),
             chunks: Vec::new(),
             free_slots: Vec::new(),
@@ -60,8 +64,30 @@ where
             failed: false,
         }
     }
+}
 
-    fn next_chunk(&mut self) -> Option<Result<Vec<SourceMessage<'a>>>> {
+impl<'a, L, R> ChunkMerge<'a, L, R>
+where
+    L: Fn(&ChunkSpan) -> Result<Vec<SourceMessage<'a>>> + Sync,
+    R: Fn(&ChunkSpan),
+{
+    /// Calls `release` for each chunk once all its messages have been handed out.
+    pub(crate) fn releasing<R2: Fn(&ChunkSpan)>(self, release: R2) -> ChunkMerge<'a, L, R2> {
+        ChunkMerge {
+            spans: self.spans,
+            next_span: self.next_span,
+            loader: self.loader,
+            release,
+            prefetched: self.prefetched,
+            chunks: self.chunks,
+            free_slots: self.free_slots,
+            heads: self.heads,
+            loaded: self.loaded,
+            failed: self.failed,
+        }
+    }
+
+    fn next_chunk(&mut self) -> Option<(ChunkSpan, Result<Vec<SourceMessage<'a>>>)> {
         if self.prefetched.is_empty() && self.next_span < self.spans.len() {
             let batch = rayon::current_num_threads().clamp(1, MAX_CHUNKS_IN_FLIGHT);
             let end = (self.next_span + batch).min(self.spans.len());
@@ -75,12 +101,14 @@ where
             self.prefetched.extend(loaded);
         }
         let chunk = self.prefetched.pop_front()?;
+        let span = self.spans[self.next_span];
         self.next_span += 1;
-        Some(chunk)
+        Some((span, chunk))
     }
 
-    fn admit(&mut self, mut messages: Vec<SourceMessage<'a>>) {
+    fn admit(&mut self, span: ChunkSpan, mut messages: Vec<SourceMessage<'a>>) {
         if messages.is_empty() {
+            (self.release)(&span);
             return;
         }
         // Stable: equal log times keep their order inside the chunk.
@@ -88,10 +116,10 @@ where
         let queue: VecDeque<_> = messages.into();
         let head = queue.front().map(|m| m.log_time);
         let slot = if let Some(slot) = self.free_slots.pop() {
-            self.chunks[slot] = queue;
+            self.chunks[slot] = (span, queue);
             slot
         } else {
-            self.chunks.push(queue);
+            self.chunks.push((span, queue));
             self.chunks.len() - 1
         };
         if let Some(t) = head {
@@ -101,9 +129,10 @@ where
     }
 }
 
-impl<'a, L> Iterator for ChunkMerge<'a, L>
+impl<'a, L, R> Iterator for ChunkMerge<'a, L, R>
 where
     L: Fn(&ChunkSpan) -> Result<Vec<SourceMessage<'a>>> + Sync,
+    R: Fn(&ChunkSpan),
 {
     type Item = Result<SourceMessage<'a>>;
 
@@ -121,20 +150,21 @@ where
                 break;
             }
             match self.next_chunk()? {
-                Ok(messages) => self.admit(messages),
-                Err(e) => {
+                (span, Ok(messages)) => self.admit(span, messages),
+                (_, Err(e)) => {
                     self.failed = true;
                     return Some(Err(e));
                 }
             }
         }
         let Reverse((_, order, slot)) = self.heads.pop()?;
-        let queue = &mut self.chunks[slot];
+        let (span, queue) = &mut self.chunks[slot];
         let message = queue.pop_front()?;
         if let Some(next) = queue.front() {
             self.heads.push(Reverse((next.log_time, order, slot)));
         } else {
-            self.chunks[slot] = VecDeque::new();
+            (self.release)(span);
+            self.chunks[slot].1 = VecDeque::new();
             self.free_slots.push(slot);
         }
         Some(Ok(message))

@@ -16,11 +16,11 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use mcap::records::op;
-use memmap2::Mmap;
 use rayon::prelude::*;
 use roadtruth_types::Stamp;
 
 use crate::error::{RecordingError, Result};
+use crate::mapped::MappedFile;
 use crate::merge::{ChunkMerge, ChunkSpan};
 use crate::source::{
     Body, Bytes, Channel, Encoding, Format, Source, SourceInfo, SourceMessage, Warning, WarningSink,
@@ -38,7 +38,7 @@ const LOOSE_RUN_MESSAGES: usize = 4096;
 pub struct McapSource {
     info: SourceInfo,
     path: PathBuf,
-    map: Mmap,
+    map: MappedFile,
     /// What can be loaded, each with the MCAP channel ids it holds.
     blocks: Vec<Block>,
     /// MCAP channel id → dense channel id (channels with an unknown encoding are absent).
@@ -75,12 +75,7 @@ impl McapSource {
         if size == 0 {
             return Err(truncated(path, "MCAP magic", 0, MAGIC.len() as u64, 0));
         }
-        // SAFETY: the map is read-only and lives as long as `McapSource`. If another process
-        // truncates the file while it is mapped, reads past the new end fault (SIGBUS); that
-        // is the documented hazard of every mmap reader and recordings are not written to
-        // while being analysed.
-        #[allow(unsafe_code)]
-        let map = unsafe { Mmap::map(&file) }.map_err(|e| RecordingError::io(path, e))?;
+        let map = MappedFile::open(path)?;
         let buf = &map[..];
         if !buf.starts_with(MAGIC) {
             if MAGIC.starts_with(buf) {
@@ -153,6 +148,9 @@ impl McapSource {
             (scan.schemas, scan.channels, scan.blocks)
         };
         let (channels, dense) = dense_channels(path, &schemas, &channels, warnings);
+        // Whatever the scan touched leaves the resident set; reading maps pages back in chunk
+        // by chunk.
+        map.release(0..map.len());
         Ok(Self {
             info: SourceInfo {
                 format: Format::Mcap,
@@ -165,6 +163,17 @@ impl McapSource {
             blocks,
             dense,
         })
+    }
+
+    /// The bytes of the file a block occupies.
+    fn block_range(&self, block: &Block) -> Option<std::ops::Range<usize>> {
+        match block.kind {
+            BlockKind::Loose { start, end } => Some(start..end),
+            BlockKind::Chunk { offset } => {
+                let chunk = chunk_at(&self.path, &self.map, offset).ok()?;
+                Some(chunk.offset..chunk.data.end)
+            }
+        }
     }
 
     /// The selected messages of one block.
@@ -286,10 +295,15 @@ impl Source for McapSource {
                 key,
             })
             .collect();
-        Box::new(ChunkMerge::new(spans, move |span: &ChunkSpan| {
+        let merge = ChunkMerge::new(spans, move |span: &ChunkSpan| {
             match self.blocks.get(span.key) {
                 Some(block) => self.load(block, &selected),
                 None => Ok(Vec::new()),
+            }
+        });
+        Box::new(merge.releasing(|span: &ChunkSpan| {
+            if let Some(range) = self.blocks.get(span.key).and_then(|b| self.block_range(b)) {
+                self.map.release(range);
             }
         }))
     }

@@ -13,10 +13,10 @@ use std::ops::Range;
 use std::path::Path;
 use std::sync::Arc;
 
-use memmap2::Mmap;
 use roadtruth_types::Stamp;
 
 use crate::error::{RecordingError, Result};
+use crate::mapped::MappedFile;
 use crate::merge::{ChunkMerge, ChunkSpan};
 use crate::ros1::Compression;
 use crate::ros1::record::{
@@ -35,7 +35,7 @@ const LOOSE_MESSAGES_PER_BLOCK: u64 = 1024;
 #[derive(Debug)]
 pub struct Ros1Bag {
     info: SourceInfo,
-    map: Mmap,
+    map: MappedFile,
     /// Bag connection id → channel id. Connections sharing topic and type share a channel.
     channel_of: HashMap<u32, u32>,
     blocks: Vec<Block>,
@@ -68,17 +68,15 @@ impl Ros1Bag {
     /// Opens a bag: reads its index, or scans every record when the index is missing or
     /// unusable (pushing a warning that says why and where).
     pub fn open(path: &Path, warnings: &WarningSink) -> Result<Self> {
-        let file = std::fs::File::open(path).map_err(|e| RecordingError::io(path, e))?;
-        // SAFETY: the map is read-only. Its bytes change only if another process rewrites or
-        // truncates the file while it is open (truncation can raise SIGBUS); like rosbag and
-        // mcap readers we accept that a recording is not modified while it is read.
-        #[allow(unsafe_code)]
-        let map = unsafe { Mmap::map(&file) }.map_err(|e| RecordingError::io(path, e))?;
+        let map = MappedFile::open(path)?;
         let Survey {
             connections,
             blocks,
             ..
         } = survey(&map, path, warnings)?;
+        // Whatever the survey touched (the index at the end, or every record) leaves the
+        // resident set; reading maps pages back in chunk by chunk.
+        map.release(0..map.len());
         let (channels, channel_of) = channels(&connections);
         let info = SourceInfo {
             format: Format::Ros1Bag,
@@ -182,10 +180,18 @@ impl Source for Ros1Bag {
                 key,
             })
             .collect();
-        Box::new(ChunkMerge::new(spans, move |span: &ChunkSpan| {
+        let merge = ChunkMerge::new(spans, move |span: &ChunkSpan| {
             match self.blocks.get(span.key) {
                 Some(block) => self.load(block, &selected),
                 None => Ok(Vec::new()),
+            }
+        });
+        Box::new(merge.releasing(|span: &ChunkSpan| {
+            if let Some(block) = self.blocks.get(span.key) {
+                self.map.release(match &block.kind {
+                    BlockKind::Chunk { data, .. } => data.clone(),
+                    BlockKind::Loose { range } => range.clone(),
+                });
             }
         }))
     }
