@@ -15,6 +15,7 @@
 
 pub mod encode;
 pub mod error;
+pub mod fixtures;
 pub mod image_decode;
 pub mod kitti;
 pub mod limits;
