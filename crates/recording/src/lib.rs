@@ -15,9 +15,11 @@
 
 pub mod encode;
 pub mod error;
+pub mod fixtures;
 pub mod image_decode;
 pub mod kitti;
 pub mod limits;
+mod mapped;
 pub mod mcap_source;
 mod merge;
 pub mod msg;

@@ -1,0 +1,128 @@
+//! The typed stream end to end on recordings written here: every message type survives
+//! encode → container → decode in both wire formats, carried definitions are honoured, and
+//! unknown types are reported by name.
+
+use std::path::Path;
+
+use roadtruth_recording::fixtures::{sample_bag, sample_mcap, sample_payloads};
+use roadtruth_recording::ros1::Compression;
+use roadtruth_recording::summary::{Summary, SummaryParams};
+use roadtruth_recording::{Payload, Recording};
+
+fn write_bag(path: &Path, compression: Compression, extra: &[(&str, &str, &str)]) {
+    std::fs::write(path, sample_bag(compression, extra)).expect("save");
+}
+
+fn write_mcap(path: &Path) {
+    std::fs::write(path, sample_mcap(mcap::WriteOptions::new())).expect("save");
+}
+
+fn read_typed(path: &Path) -> Vec<(String, Payload)> {
+    let rec = Recording::open(path).expect("open");
+    let all = vec![true; rec.channels().len()];
+    rec.messages(&all)
+        .map(|m| {
+            let m = m.expect("decodes");
+            (m.topic.to_string(), m.payload)
+        })
+        .collect()
+}
+
+#[test]
+fn every_message_type_round_trips_through_a_ros1_bag_in_each_compression() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let want: Vec<(String, Payload)> = sample_payloads()
+        .into_iter()
+        .map(|(t, _, _, p)| (t.to_owned(), p))
+        .collect();
+    for compression in [Compression::None, Compression::Bz2, Compression::Lz4] {
+        let path = dir.path().join(format!("all-{}.bag", compression.name()));
+        write_bag(&path, compression, &[]);
+        assert_eq!(read_typed(&path), want, "{compression:?}");
+    }
+}
+
+#[test]
+fn every_message_type_round_trips_through_a_cdr_mcap() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("all.mcap");
+    write_mcap(&path);
+    let want: Vec<(String, Payload)> = sample_payloads()
+        .into_iter()
+        .map(|(t, _, _, p)| (t.to_owned(), p))
+        .collect();
+    assert_eq!(read_typed(&path), want);
+}
+
+#[test]
+fn a_carried_definition_that_differs_from_the_decoder_refuses_the_topic_instead_of_guessing() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("odd.bag");
+    // A PointCloud2 whose definition has no row_step: its bytes would misdecode as ours.
+    let odd = "std_msgs/Header header\nuint32 height\nuint32 width\nsensor_msgs/PointField[] fields\n\
+               bool is_bigendian\nuint32 point_step\nuint8[] data\nbool is_dense\n\
+               ================================================================================\n\
+               MSG: sensor_msgs/PointField\nstring name\nuint32 offset\nuint8 datatype\nuint32 count\n\
+               ================================================================================\n\
+               MSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n";
+    write_bag(
+        &path,
+        Compression::None,
+        &[("/odd_cloud", "sensor_msgs/PointCloud2", odd)],
+    );
+    let rec = Recording::open(&path).expect("open");
+    let codes: Vec<String> = rec.warnings().into_iter().map(|w| w.code).collect();
+    assert!(
+        codes.contains(&"definition_mismatch".to_owned()),
+        "{codes:?}"
+    );
+    let odd_id = rec
+        .channels()
+        .iter()
+        .find(|c| c.topic == "/odd_cloud")
+        .expect("channel")
+        .id;
+    assert!(!rec.is_decodable(odd_id));
+    let only_odd = rec.select(&["/odd_cloud"]);
+    let err = rec
+        .messages(&only_odd)
+        .next()
+        .expect("one message")
+        .expect_err("refused");
+    assert!(format!("{err:#}").contains("/odd_cloud"), "{err:#}");
+    // The other topics still decode.
+    let lidar = rec.select(&["/lidar"]);
+    assert_eq!(rec.messages(&lidar).flatten().count(), 1);
+}
+
+#[test]
+fn an_unknown_type_is_reported_by_name_and_skipped() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("unknown.bag");
+    write_bag(
+        &path,
+        Compression::Lz4,
+        &[("/thing", "my_msgs/Thing", "int32 a\n")],
+    );
+    let rec = Recording::open(&path).expect("open");
+    let summary = Summary::of(&rec, SummaryParams::default()).expect("summary");
+    let thing = summary
+        .topics
+        .iter()
+        .find(|t| t.name == "/thing")
+        .expect("listed");
+    assert_eq!((thing.count, thing.decodable), (1, false));
+    let w = summary
+        .warnings
+        .iter()
+        .find(|w| w.code == "unknown_type")
+        .expect("warned");
+    assert!(w.message.contains("my_msgs/Thing"), "{}", w.message);
+    // Roles and health of the rest are intact.
+    assert_eq!(summary.roles.lidar.as_deref(), Some("/lidar"));
+    assert_eq!(
+        summary.roles.camera.as_ref().map(|c| c.camera_info.clone()),
+        Some(Some("/cam/camera_info".into()))
+    );
+    assert_eq!(summary.gnss_fixes, 1);
+}
