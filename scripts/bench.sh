@@ -4,6 +4,7 @@
 # zstd files' own compressed chunk payloads. Prints a table; results land in $DATA/results.*.
 #
 # Environment: VENV (default .venv), BENCH_DATA (default target/bench-data), BENCH_REPS (3),
+# BENCH_FILES (which recordings, default all five),
 # BENCH_FRAMES (440 lidar+camera frames ≈ 1.1 GB per bulk file), BENCH_HEAVY_SECONDS (3600 s of
 # Imu/NavSatFix/TF ≈ 576k messages), ROADTRUTH_SHARED_DATA (default ../shared/data; its KITTI
 # excerpt supplies real scans and PNGs, otherwise they are synthetic), CARGO_TARGET_DIR.
@@ -77,7 +78,7 @@ zstd_run() {
         "$file" "$t0" "$t1" "$rep" "$zst" >>"$RESULTS"
 }
 
-FILES=(bulk_mcap_zstd bulk_mcap_plain bulk_ros1.bag heavy_mcap_zstd heavy_ros1.bag)
+read -r -a FILES <<<"${BENCH_FILES:-bulk_mcap_zstd bulk_mcap_plain bulk_ros1.bag heavy_mcap_zstd heavy_ros1.bag}"
 for file in "${FILES[@]}"; do
     path="$DATA/$file"
     echo "bench: $file" >&2
@@ -138,7 +139,7 @@ for f in files:
                   + pick(f, 'roadtruth+rings', 'rss_anon_peak_kb'))
     rss_py = max(pick(f, 'rosbags', 'rss_kb'))
     ratio = rt / py
-    ok &= ratio >= goal and anon_rt < 200 * 1024
+    ok &= ratio >= goal and rss_rt < 200 * 1024
     zsec = med(f, 'zstd -d', 'seconds')
     if zsec:
         zmb = size / 1e6 / zsec
