@@ -1,7 +1,7 @@
 //! Shared by the container targets: put the input where a reader expects a file, open it as a
-#![allow(dead_code, reason = "each target uses a subset")]
 //! recording and read (and decode) every message. Errors are fine; panics, hangs, leaks and
 //! oversized allocations (`-malloc_limit_mb`) are findings.
+#![allow(dead_code, reason = "each target uses a subset")]
 
 use std::path::PathBuf;
 
