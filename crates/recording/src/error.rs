@@ -76,12 +76,17 @@ pub enum RecordingError {
         why: String,
     },
     /// One message's payload did not decode as its type.
-    #[error("{path}: message on {topic} ({message_type}) at log time {log_time_ns} ns")]
+    #[error(
+        "{path}: message on {topic} ({message_type}) at log time {log_time_ns} ns, stored at byte offset {offset}"
+    )]
     Message {
         path: PathBuf,
         topic: String,
         message_type: String,
         log_time_ns: i64,
+        /// Where the message (or, when compressed, its chunk) starts in the file; for sqlite3
+        /// storage, the row id.
+        offset: u64,
         #[source]
         source: crate::msg::DecodeError,
     },

@@ -250,6 +250,7 @@ impl Recording {
                 topic: channel.topic.clone(),
                 message_type: channel.message_type.clone(),
                 log_time_ns: m.log_time.ns(),
+                offset: m.offset,
                 source: msg::DecodeError::Invalid {
                     field: "message definition",
                     what: why.clone(),
@@ -270,6 +271,7 @@ impl Recording {
                 topic: channel.topic.clone(),
                 message_type: channel.message_type.clone(),
                 log_time_ns: m.log_time.ns(),
+                offset: m.offset,
                 source,
             })?,
         };

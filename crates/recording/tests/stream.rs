@@ -126,3 +126,45 @@ fn an_unknown_type_is_reported_by_name_and_skipped() {
     );
     assert_eq!(summary.gnss_fixes, 1);
 }
+
+#[test]
+fn a_message_that_fails_to_decode_names_the_file_topic_offset_and_field() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("cut-cloud.bag");
+    let cloud = sample_payloads().into_iter().next().expect("a cloud").3;
+    let mut bytes =
+        roadtruth_recording::fixtures::encode_payload(roadtruth_recording::Encoding::Ros1, &cloud);
+    bytes.truncate(bytes.len() - 100);
+    let mut bag = roadtruth_recording::ros1::BagWriter::new(
+        std::io::Cursor::new(Vec::new()),
+        roadtruth_recording::ros1::BagWriterOptions::default(),
+    )
+    .expect("writer");
+    let conn = bag.add_connection("/lidar", "sensor_msgs/PointCloud2", "*", "");
+    bag.write(conn, roadtruth_types::Stamp(1_000_000_000), &bytes)
+        .expect("write");
+    std::fs::write(&path, bag.finish().expect("finish").into_inner()).expect("save");
+
+    let rec = Recording::open(&path).expect("open");
+    let all = rec.select(&[]);
+    let err = rec
+        .messages(&all)
+        .next()
+        .expect("one item")
+        .expect_err("cut payload");
+    let mut text = err.to_string();
+    let mut cause = std::error::Error::source(&err);
+    while let Some(c) = cause {
+        text = format!("{text}: {c}");
+        cause = c.source();
+    }
+    for needle in [
+        "cut-cloud.bag",
+        "/lidar",
+        "byte offset 4",
+        "truncated",
+        "data",
+    ] {
+        assert!(text.contains(needle), "{needle:?} missing from: {text}");
+    }
+}
