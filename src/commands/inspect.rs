@@ -17,7 +17,13 @@ pub fn run(args: &InspectArgs) -> Result<(), Failure> {
         ..OpenOptions::default()
     };
     let recording = Recording::open_with(&args.path, &options)?;
-    let summary = Summary::of(&recording, SummaryParams::default())?;
+    let spinner = progress_spinner();
+    let summary = Summary::of_with_progress(&recording, SummaryParams::default(), &mut |n| {
+        spinner.set_message(format!("{n} messages read"));
+        spinner.tick();
+    });
+    spinner.finish_and_clear();
+    let summary = summary?;
     let text = if args.json {
         let mut s = serde_json::to_string_pretty(&summary)
             .context("serialising the summary")
@@ -32,6 +38,21 @@ pub fn run(args: &InspectArgs) -> Result<(), Failure> {
         .write_all(text.as_bytes())
         .context("writing to stdout")
         .map_err(Failure::Environment)
+}
+
+/// A spinner on stderr when it is a terminal; hidden otherwise (scripts, CI, pipes).
+fn progress_spinner() -> indicatif::ProgressBar {
+    use std::io::IsTerminal as _;
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new_spinner();
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{spinner} reading: {msg} ({elapsed})")
+    {
+        bar.set_style(style);
+    }
+    bar
 }
 
 fn human(s: &Summary) -> String {

@@ -164,14 +164,29 @@ impl Summary {
     /// Reads every message of `recording` once (headers only, plus the first cloud and image of
     /// each topic and every GNSS fix) and builds the summary.
     pub fn of(recording: &Recording, params: SummaryParams) -> Result<Self> {
+        Self::of_with_progress(recording, params, &mut |_| {})
+    }
+
+    /// [`Summary::of`], calling `progress` with the number of messages read so far (every
+    /// 1024 messages and at the end), for a progress display on long recordings.
+    pub fn of_with_progress(
+        recording: &Recording,
+        params: SummaryParams,
+        progress: &mut dyn FnMut(u64),
+    ) -> Result<Self> {
         let channels = recording.channels();
         let mut acc: Vec<TopicAcc> = channels.iter().map(|_| TopicAcc::default()).collect();
         let mut gnss_fixes = 0u64;
         let mut gnss_messages = 0u64;
         let mut undecodable: BTreeMap<String, String> = BTreeMap::new();
         let all = vec![true; channels.len()];
+        let mut read = 0u64;
         for item in recording.raw_messages(&all) {
             let m = item?;
+            read += 1;
+            if read.is_multiple_of(1024) {
+                progress(read);
+            }
             let Some(ch) = channels.get(m.channel as usize) else {
                 continue;
             };
@@ -246,6 +261,7 @@ impl Summary {
             }
         }
 
+        progress(read);
         let mut topics: Vec<TopicSummary> = channels
             .iter()
             .zip(acc)
