@@ -12,9 +12,10 @@ run:
 
 demo: run
 
+# nextest runs every unit, integration and end-to-end test (there are no doctests; a doctest
+# run's "0 passed" line would be the last word CI reads).
 test:
 	$(CARGO) nextest run --workspace --locked --no-fail-fast
-	$(CARGO) test --workspace --locked --doc
 
 lint:
 	$(CARGO) fmt --all -- --check
