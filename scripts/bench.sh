@@ -45,6 +45,11 @@ if [[ "$(cat "$DATA/.generated" 2>/dev/null)" != "$stamp" ]]; then
 fi
 
 # --- runs --------------------------------------------------------------------------------------
+# Two cores: anything else running skews the parallel reader more than the serial one.
+read -r load1 _ </proc/loadavg
+if awk -v l="$load1" 'BEGIN { exit !(l > 0.5) }'; then
+    echo "bench: warning: load average is $load1 before the run; timings will be skewed" >&2
+fi
 RESULTS="$DATA/results.jsonl"
 : >"$RESULTS"
 TIMEV="$DATA/.time-v"
