@@ -151,9 +151,8 @@ impl Source for Db3Source {
         let known: BTreeSet<i64> = self.topic_ids.keys().copied().collect();
         match spawn_reader(&self.info.path, wanted, known, warnings.clone()) {
             // Owned payloads live as long as any borrow the caller could ask for.
-            Ok(rx) => Box::new(
-                rx.into_iter()
-                    .map(|m: Result<SourceMessage<'static>>| -> Result<SourceMessage<'s>> { m }),
+            Ok(rows) => Box::new(
+                rows.map(|m: Result<SourceMessage<'static>>| -> Result<SourceMessage<'s>> { m }),
             ),
             Err(e) => Box::new(std::iter::once(Err(e))),
         }
@@ -171,16 +170,40 @@ fn open_read_only(path: &Path) -> Result<Connection> {
     })
 }
 
+/// The rows the worker streams. Dropping it stops the worker and waits for it, so no thread
+/// (and no open sqlite3 connection) outlives the iterator.
+struct Rows {
+    rx: Option<Receiver<Result<SourceMessage<'static>>>>,
+    worker: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Iterator for Rows {
+    type Item = Result<SourceMessage<'static>>;
+    fn next(&mut self) -> Option<Self::Item> {
+        self.rx.as_ref()?.recv().ok()
+    }
+}
+
+impl Drop for Rows {
+    fn drop(&mut self) {
+        // Closing the channel first makes the worker's next send fail, so it returns.
+        drop(self.rx.take());
+        if let Some(worker) = self.worker.take() {
+            let _ = worker.join();
+        }
+    }
+}
+
 /// Starts the worker that streams the selected rows in `(timestamp, id)` order.
 fn spawn_reader(
     path: &Path,
     wanted: HashMap<i64, u32>,
     known: BTreeSet<i64>,
     warnings: WarningSink,
-) -> Result<Receiver<Result<SourceMessage<'static>>>> {
+) -> Result<Rows> {
     let (tx, rx) = sync_channel(ROWS_IN_FLIGHT);
     let thread_path = path.to_owned();
-    std::thread::Builder::new()
+    let worker = std::thread::Builder::new()
         .name("db3-reader".into())
         .spawn(move || {
             let path = thread_path;
@@ -256,5 +279,8 @@ fn spawn_reader(
             }
         })
         .map_err(|e| RecordingError::io(path, e))?;
-    Ok(rx)
+    Ok(Rows {
+        rx: Some(rx),
+        worker: Some(worker),
+    })
 }
