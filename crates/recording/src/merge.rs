@@ -41,6 +41,9 @@ pub(crate) struct ChunkMerge<'a, L, R = fn(&ChunkSpan)> {
     heads: BinaryHeap<Reverse<(Stamp, u64, usize)>>,
     loaded: u64,
     failed: bool,
+    /// A chunk whose last message went out with the previous `next()`: released at the start
+    /// of the following call, once the caller is (usually) done with that message.
+    drained: Option<ChunkSpan>,
 }
 
 impl<'a, L> ChunkMerge<'a, L>
@@ -62,6 +65,7 @@ where
             heads: BinaryHeap::new(),
             loaded: 0,
             failed: false,
+            drained: None,
         }
     }
 }
@@ -84,6 +88,7 @@ where
             heads: self.heads,
             loaded: self.loaded,
             failed: self.failed,
+            drained: self.drained,
         }
     }
 
@@ -137,6 +142,9 @@ where
     type Item = Result<SourceMessage<'a>>;
 
     fn next(&mut self) -> Option<Self::Item> {
+        if let Some(span) = self.drained.take() {
+            (self.release)(&span);
+        }
         if self.failed {
             return None;
         }
@@ -163,7 +171,8 @@ where
         if let Some(next) = queue.front() {
             self.heads.push(Reverse((next.log_time, order, slot)));
         } else {
-            (self.release)(span);
+            // Not released yet: the message going out now still points into it.
+            self.drained = Some(*span);
             self.chunks[slot].1 = VecDeque::new();
             self.free_slots.push(slot);
         }
