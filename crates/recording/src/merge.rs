@@ -2,13 +2,16 @@
 //!
 //! Chunks are loaded lazily in order of their start time: a chunk is loaded only once the
 //! earliest pending message is not earlier than its start, so at any moment the chunks in
-//! memory are those whose time ranges overlap the read position, plus a small batch being
-//! decompressed ahead on the rayon pool (one chunk per thread).
+//! memory are those whose time ranges overlap the read position, plus a few being decompressed
+//! ahead on the rayon pool while the caller decodes (a compressed chunk's [`Plan`] is work that
+//! owns its inputs, so it runs in the background; an uncompressed chunk is ready at once).
 
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, VecDeque};
 
-use rayon::prelude::*;
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, sync_channel};
+
 use roadtruth_types::Stamp;
 
 use crate::error::Result;
@@ -26,14 +29,32 @@ pub(crate) struct ChunkSpan {
     pub key: usize,
 }
 
+/// How one chunk becomes messages.
+pub(crate) enum Plan<'a> {
+    /// Messages ready now (uncompressed chunks, borrowed from the map).
+    Ready(Result<Vec<SourceMessage<'a>>>),
+    /// Decompression that owns everything it reads (a shared map, a copy of the chunk record);
+    /// it runs on the rayon pool and its output goes to the merge's `parse`.
+    Decompress(Box<dyn FnOnce() -> Result<Arc<[u8]>> + Send>),
+}
+
+enum Pending<'a> {
+    Ready(Result<Vec<SourceMessage<'a>>>),
+    Running(Receiver<Result<Arc<[u8]>>>),
+}
+
+/// Parses a decompressed chunk into the selected messages.
+type Parse<'a> = Box<dyn Fn(&ChunkSpan, Arc<[u8]>) -> Result<Vec<SourceMessage<'a>>> + Send + 'a>;
+
 /// Merges the messages of many chunks into one log-time-ordered stream. `release` is told when
 /// every message of a chunk has been handed out (readers give the chunk's mapped pages back).
 pub(crate) struct ChunkMerge<'a, L, R = fn(&ChunkSpan)> {
     spans: Vec<ChunkSpan>,
     next_span: usize,
     loader: L,
+    parse: Option<Parse<'a>>,
     release: R,
-    prefetched: VecDeque<Result<Vec<SourceMessage<'a>>>>,
+    prefetched: VecDeque<(ChunkSpan, Pending<'a>)>,
     /// Loaded chunks: their span and the messages not yet handed out.
     chunks: Vec<(ChunkSpan, VecDeque<SourceMessage<'a>>)>,
     free_slots: Vec<usize>,
@@ -48,9 +69,10 @@ pub(crate) struct ChunkMerge<'a, L, R = fn(&ChunkSpan)> {
 
 impl<'a, L> ChunkMerge<'a, L>
 where
-    L: Fn(&ChunkSpan) -> Result<Vec<SourceMessage<'a>>> + Sync,
+    L: Fn(&ChunkSpan) -> Plan<'a>,
 {
-    /// `spans` in any order; `loader` returns one chunk's messages of the selected channels.
+    /// `spans` in any order; `loader` plans one chunk: its messages of the selected channels
+    /// now, or a decompression whose output [`Self::parsing`]'s function turns into them.
     pub(crate) fn new(mut spans: Vec<ChunkSpan>, loader: L) -> Self {
         // Stable: chunks that start together stay in file order.
         spans.sort_by_key(|s| s.start);
@@ -58,6 +80,7 @@ where
             spans,
             next_span: 0,
             loader,
+            parse: None,
             release: |_: &ChunkSpan| {},
             prefetched: VecDeque::new(),
             chunks: Vec::new(),
@@ -72,15 +95,25 @@ where
 
 impl<'a, L, R> ChunkMerge<'a, L, R>
 where
-    L: Fn(&ChunkSpan) -> Result<Vec<SourceMessage<'a>>> + Sync,
+    L: Fn(&ChunkSpan) -> Plan<'a>,
     R: Fn(&ChunkSpan),
 {
+    /// Turns the output of a [`Plan::Decompress`] into the chunk's selected messages.
+    pub(crate) fn parsing(
+        mut self,
+        parse: impl Fn(&ChunkSpan, Arc<[u8]>) -> Result<Vec<SourceMessage<'a>>> + Send + 'a,
+    ) -> Self {
+        self.parse = Some(Box::new(parse));
+        self
+    }
+
     /// Calls `release` for each chunk once all its messages have been handed out.
     pub(crate) fn releasing<R2: Fn(&ChunkSpan)>(self, release: R2) -> ChunkMerge<'a, L, R2> {
         ChunkMerge {
             spans: self.spans,
             next_span: self.next_span,
             loader: self.loader,
+            parse: self.parse,
             release,
             prefetched: self.prefetched,
             chunks: self.chunks,
@@ -93,22 +126,36 @@ where
     }
 
     fn next_chunk(&mut self) -> Option<(ChunkSpan, Result<Vec<SourceMessage<'a>>>)> {
-        if self.prefetched.is_empty() && self.next_span < self.spans.len() {
-            let batch = rayon::current_num_threads().clamp(1, MAX_CHUNKS_IN_FLIGHT);
-            let end = (self.next_span + batch).min(self.spans.len());
-            let spans = &self.spans[self.next_span..end];
-            let loader = &self.loader;
-            let loaded: Vec<_> = if spans.len() == 1 {
-                vec![loader(&spans[0])]
-            } else {
-                spans.par_iter().map(loader).collect()
+        // Keep a few chunks in flight so decompression overlaps the caller's decoding.
+        let depth = (rayon::current_num_threads() + 1).clamp(1, MAX_CHUNKS_IN_FLIGHT);
+        while self.prefetched.len() < depth {
+            let Some(&span) = self.spans.get(self.next_span + self.prefetched.len()) else {
+                break;
             };
-            self.prefetched.extend(loaded);
+            let pending = match (self.loader)(&span) {
+                Plan::Ready(messages) => Pending::Ready(messages),
+                Plan::Decompress(work) => {
+                    let (tx, rx) = sync_channel(1);
+                    rayon::spawn(move || {
+                        // The receiver is gone only if the merge was dropped: nothing to tell.
+                        let _ = tx.send(work());
+                    });
+                    Pending::Running(rx)
+                }
+            };
+            self.prefetched.push_back((span, pending));
         }
-        let chunk = self.prefetched.pop_front()?;
-        let span = self.spans[self.next_span];
+        let (span, pending) = self.prefetched.pop_front()?;
         self.next_span += 1;
-        Some((span, chunk))
+        let messages = match pending {
+            Pending::Ready(messages) => messages,
+            Pending::Running(rx) => match (rx.recv(), &self.parse) {
+                (Ok(Ok(buf)), Some(parse)) => parse(&span, buf),
+                (Ok(Err(e)), _) => Err(e),
+                (Ok(Ok(_)), None) | (Err(_), _) => Ok(Vec::new()),
+            },
+        };
+        Some((span, messages))
     }
 
     fn admit(&mut self, span: ChunkSpan, mut messages: Vec<SourceMessage<'a>>) {
@@ -136,7 +183,7 @@ where
 
 impl<'a, L, R> Iterator for ChunkMerge<'a, L, R>
 where
-    L: Fn(&ChunkSpan) -> Result<Vec<SourceMessage<'a>>> + Sync,
+    L: Fn(&ChunkSpan) -> Plan<'a>,
     R: Fn(&ChunkSpan),
 {
     type Item = Result<SourceMessage<'a>>;
@@ -211,7 +258,7 @@ mod tests {
             })
             .collect();
         let merged: Vec<(i64, u8)> = ChunkMerge::new(spans, |s: &ChunkSpan| {
-            Ok(chunks[s.key].iter().map(|&(t, g)| msg(t, g)).collect())
+            Plan::Ready(Ok(chunks[s.key].iter().map(|&(t, g)| msg(t, g)).collect()))
         })
         .map(|m| {
             let m = m.expect("no loader error");
@@ -249,14 +296,14 @@ mod tests {
             },
         ];
         let items: Vec<_> = ChunkMerge::new(spans, |s: &ChunkSpan| {
-            if s.key == 1 {
+            Plan::Ready(if s.key == 1 {
                 Err(crate::error::RecordingError::Mcap {
                     path: "x".into(),
                     what: "boom".into(),
                 })
             } else {
                 Ok(vec![msg(0, 0)])
-            }
+            })
         })
         .collect();
         assert_eq!(items.len(), 2);

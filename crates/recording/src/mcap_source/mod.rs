@@ -14,6 +14,7 @@ mod records;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::fs::File;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use mcap::records::op;
 use rayon::prelude::*;
@@ -21,7 +22,7 @@ use roadtruth_types::Stamp;
 
 use crate::error::{RecordingError, Result};
 use crate::mapped::MappedFile;
-use crate::merge::{ChunkMerge, ChunkSpan};
+use crate::merge::{ChunkMerge, ChunkSpan, Plan};
 use crate::source::{
     Body, Bytes, Channel, Encoding, Format, Source, SourceInfo, SourceMessage, Warning, WarningSink,
 };
@@ -38,7 +39,7 @@ const LOOSE_RUN_MESSAGES: usize = 4096;
 pub struct McapSource {
     info: SourceInfo,
     path: PathBuf,
-    map: MappedFile,
+    map: Arc<MappedFile>,
     /// What can be loaded, each with the MCAP channel ids it holds.
     blocks: Vec<Block>,
     /// MCAP channel id → dense channel id (channels with an unknown encoding are absent).
@@ -75,7 +76,7 @@ impl McapSource {
         if size == 0 {
             return Err(truncated(path, "MCAP magic", 0, MAGIC.len() as u64, 0));
         }
-        let map = MappedFile::open(path)?;
+        let map = Arc::new(MappedFile::open(path)?);
         let buf = &map[..];
         if !buf.starts_with(MAGIC) {
             if MAGIC.starts_with(buf) {
@@ -165,6 +166,65 @@ impl McapSource {
         })
     }
 
+    /// How to load one block: compressed chunks decompress in the background, owning a handle
+    /// on the map; everything else is read now.
+    fn plan(&self, block: &Block, selected: &[bool]) -> Plan<'_> {
+        if let BlockKind::Chunk { offset } = block.kind {
+            match chunk_at(&self.path, &self.map, offset) {
+                Ok(chunk) if !chunk.compression.is_empty() => {
+                    let map = Arc::clone(&self.map);
+                    let path = self.path.clone();
+                    return Plan::Decompress(Box::new(move || {
+                        match records::decompress(&path, &map, &chunk)? {
+                            ChunkData::Shared(buf) => Ok(buf),
+                            ChunkData::Borrowed(b) => Ok(Arc::from(b)),
+                        }
+                    }));
+                }
+                Ok(_) => {}
+                Err(e) => return Plan::Ready(Err(e)),
+            }
+        }
+        Plan::Ready(self.load(block, selected))
+    }
+
+    /// The selected messages of a decompressed chunk, as ranges of its shared buffer.
+    fn parse_decompressed(
+        &self,
+        chunk_offset: u64,
+        shared: &Arc<[u8]>,
+        selected: &[bool],
+    ) -> Result<Vec<SourceMessage<'static>>> {
+        let mut out = Vec::new();
+        records::walk_records(
+            &self.path,
+            shared,
+            0..shared.len(),
+            |_| chunk_offset,
+            None,
+            |m| {
+                let channel = self
+                    .dense
+                    .get(&m.channel_id)
+                    .filter(|&&id| selected.get(id as usize).copied().unwrap_or(false));
+                if let Some(&channel) = channel {
+                    out.push(SourceMessage {
+                        channel,
+                        log_time: stamp(&self.path, chunk_offset, m.log_time)?,
+                        offset: chunk_offset,
+                        body: Body::Raw(Bytes::Shared {
+                            buf: Arc::clone(shared),
+                            start: m.data.0,
+                            end: m.data.1,
+                        }),
+                    });
+                }
+                Ok(())
+            },
+        )?;
+        Ok(out)
+    }
+
     /// The bytes of the file a block occupies.
     fn block_range(&self, block: &Block) -> Option<std::ops::Range<usize>> {
         match block.kind {
@@ -210,7 +270,6 @@ impl McapSource {
             BlockKind::Chunk { offset } => {
                 let chunk = chunk_at(&self.path, buf, offset)?;
                 let data = records::decompress(&self.path, buf, &chunk)?;
-                let chunk_offset = chunk.offset as u64;
                 match &data {
                     ChunkData::Borrowed(_) => {
                         // Zero-copy: the records are the file's own bytes.
@@ -235,28 +294,7 @@ impl McapSource {
                         )?;
                     }
                     ChunkData::Shared(shared) => {
-                        records::walk_records(
-                            &self.path,
-                            shared,
-                            0..shared.len(),
-                            |_| chunk_offset,
-                            None,
-                            |m| {
-                                if let Some(channel) = wanted(m.channel_id) {
-                                    out.push(SourceMessage {
-                                        channel,
-                                        log_time: stamp(&self.path, chunk_offset, m.log_time)?,
-                                        offset: chunk_offset,
-                                        body: Body::Raw(Bytes::Shared {
-                                            buf: shared.clone(),
-                                            start: m.data.0,
-                                            end: m.data.1,
-                                        }),
-                                    });
-                                }
-                                Ok(())
-                            },
-                        )?;
+                        out = self.parse_decompressed(chunk.offset as u64, shared, selected)?;
                     }
                 }
             }
@@ -295,11 +333,19 @@ impl Source for McapSource {
                 key,
             })
             .collect();
+        let parse_selected = selected.clone();
         let merge = ChunkMerge::new(spans, move |span: &ChunkSpan| {
             match self.blocks.get(span.key) {
-                Some(block) => self.load(block, &selected),
-                None => Ok(Vec::new()),
+                Some(block) => self.plan(block, &selected),
+                None => Plan::Ready(Ok(Vec::new())),
             }
+        })
+        .parsing(move |span: &ChunkSpan, buf| {
+            let offset = match self.blocks.get(span.key).map(|b| &b.kind) {
+                Some(BlockKind::Chunk { offset }) => *offset as u64,
+                _ => 0,
+            };
+            self.parse_decompressed(offset, &buf, &parse_selected)
         });
         Box::new(merge.releasing(|span: &ChunkSpan| {
             if let Some(range) = self.blocks.get(span.key).and_then(|b| self.block_range(b)) {

@@ -17,7 +17,7 @@ use roadtruth_types::Stamp;
 
 use crate::error::{RecordingError, Result};
 use crate::mapped::MappedFile;
-use crate::merge::{ChunkMerge, ChunkSpan};
+use crate::merge::{ChunkMerge, ChunkSpan, Plan};
 use crate::ros1::Compression;
 use crate::ros1::record::{
     self, ConnectionHeader, FORMAT, Fault, Framed, MAGIC, Origin, RawRecord, Record, op,
@@ -35,7 +35,7 @@ const LOOSE_MESSAGES_PER_BLOCK: u64 = 1024;
 #[derive(Debug)]
 pub struct Ros1Bag {
     info: SourceInfo,
-    map: MappedFile,
+    map: Arc<MappedFile>,
     /// Bag connection id → channel id. Connections sharing topic and type share a channel.
     channel_of: HashMap<u32, u32>,
     blocks: Vec<Block>,
@@ -68,7 +68,7 @@ impl Ros1Bag {
     /// Opens a bag: reads its index, or scans every record when the index is missing or
     /// unusable (pushing a warning that says why and where).
     pub fn open(path: &Path, warnings: &WarningSink) -> Result<Self> {
-        let map = MappedFile::open(path)?;
+        let map = Arc::new(MappedFile::open(path)?);
         let Survey {
             connections,
             blocks,
@@ -101,6 +101,46 @@ impl Ros1Bag {
             .then_some(channel)
     }
 
+    /// How to load one block: compressed chunks decompress in the background, owning a handle
+    /// on the map; everything else is read now.
+    fn plan(&self, block: &Block, selected: &[bool]) -> Plan<'_> {
+        if let BlockKind::Chunk {
+            offset,
+            compression,
+            size,
+            data,
+        } = &block.kind
+            && *compression != Compression::None
+        {
+            let (map, path) = (Arc::clone(&self.map), self.info.path.clone());
+            let (offset, compression, size, data) = (*offset, *compression, *size, data.clone());
+            return Plan::Decompress(Box::new(move || {
+                let stored = map.get(data).ok_or_else(|| out_of_file(&path, offset))?;
+                decompress(&path, offset, compression, size, stored)
+            }));
+        }
+        Plan::Ready(self.load(block, selected))
+    }
+
+    /// The selected messages of a decompressed chunk, as ranges of its shared buffer.
+    fn parse_decompressed(
+        &self,
+        offset: u64,
+        buf: &Arc<[u8]>,
+        selected: &[bool],
+    ) -> Result<Vec<SourceMessage<'static>>> {
+        let wanted = |conn| self.selected_channel(conn, selected);
+        let origin = Origin::Chunk { offset };
+        messages_in(buf, origin, &self.info.path, wanted, |r, _| {
+            let bytes = Bytes::Shared {
+                buf: Arc::clone(buf),
+                start: r.start,
+                end: r.end,
+            };
+            (bytes, offset)
+        })
+    }
+
     /// The selected messages of one block, in file order.
     fn load(&self, block: &Block, selected: &[bool]) -> Result<Vec<SourceMessage<'_>>> {
         let path = self.info.path.as_path();
@@ -126,15 +166,7 @@ impl Ros1Bag {
                     );
                 }
                 let buf = decompress(path, *offset, *compression, *size, stored)?;
-                let origin = Origin::Chunk { offset: *offset };
-                messages_in(&buf, origin, path, wanted, |r, _| {
-                    let bytes = Bytes::Shared {
-                        buf: Arc::clone(&buf),
-                        start: r.start,
-                        end: r.end,
-                    };
-                    (bytes, *offset)
-                })
+                self.parse_decompressed(*offset, &buf, selected)
             }
             BlockKind::Loose { range } => {
                 let Some(stored) = self.map.get(range.clone()) else {
@@ -180,11 +212,19 @@ impl Source for Ros1Bag {
                 key,
             })
             .collect();
+        let parse_selected = selected.clone();
         let merge = ChunkMerge::new(spans, move |span: &ChunkSpan| {
             match self.blocks.get(span.key) {
-                Some(block) => self.load(block, &selected),
-                None => Ok(Vec::new()),
+                Some(block) => self.plan(block, &selected),
+                None => Plan::Ready(Ok(Vec::new())),
             }
+        })
+        .parsing(move |span: &ChunkSpan, buf| {
+            let offset = match self.blocks.get(span.key).map(|b| &b.kind) {
+                Some(BlockKind::Chunk { offset, .. }) => *offset,
+                _ => 0,
+            };
+            self.parse_decompressed(offset, &buf, &parse_selected)
         });
         Box::new(merge.releasing(|span: &ChunkSpan| {
             if let Some(block) = self.blocks.get(span.key) {
