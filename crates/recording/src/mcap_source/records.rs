@@ -332,6 +332,9 @@ pub(super) fn decompress<'a>(
             }
             ChunkData::Borrowed(compressed)
         }
+        "zstd" if plausible_ratio(chunk.uncompressed_size, compressed.len()) => {
+            ChunkData::Shared(zstd_in_place(path, offset, compressed, chunk.uncompressed_size)?)
+        }
         "zstd" => {
             let decoder = zstd::stream::read::Decoder::with_buffer(compressed)
                 .map_err(|e| decompress_error(path, offset, "zstd", &e))?;
@@ -361,6 +364,41 @@ pub(super) fn decompress<'a>(
         }
     }
     Ok(data)
+}
+
+/// Sensor data rarely compresses beyond this ratio; a chunk that claims more is decompressed
+/// by the growing path, so a lying `uncompressed_size` cannot make us allocate it upfront.
+const MAX_TRUSTED_RATIO: u64 = 32;
+
+fn plausible_ratio(declared: u64, compressed: usize) -> bool {
+    declared <= (compressed as u64).saturating_mul(MAX_TRUSTED_RATIO).max(1 << 16)
+}
+
+/// zstd straight into the chunk's final shared buffer: one allocation of the declared size and
+/// no copy (the hot path of zstd MCAP reading). Output that does not fill the buffer exactly is
+/// an error, as with [`read_exactly`].
+fn zstd_in_place(path: &Path, offset: u64, compressed: &[u8], declared: u64) -> Result<Arc<[u8]>> {
+    let size = usize::try_from(declared).map_err(|_| RecordingError::TooLarge {
+        path: path.to_owned(),
+        what: "MCAP chunk uncompressed_size",
+        offset,
+        declared,
+        limit: MAX_CHUNK_BYTES,
+    })?;
+    let mut buf: Arc<[u8]> = std::iter::repeat_n(0u8, size).collect();
+    let dest = Arc::get_mut(&mut buf).expect("a freshly built Arc has no other owner");
+    let n = zstd::bulk::Decompressor::new()
+        .and_then(|mut d| d.decompress_to_buffer(compressed, dest))
+        .map_err(|e| decompress_error(path, offset, "zstd", &e))?;
+    if n != size {
+        return Err(RecordingError::Decompress {
+            path: path.to_owned(),
+            offset,
+            compression: "zstd",
+            why: format!("decompressed to {n} bytes, the chunk declares {declared}"),
+        });
+    }
+    Ok(buf)
 }
 
 /// Reads exactly the declared number of bytes from a decoder. The buffer grows with what the
