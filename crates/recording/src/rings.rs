@@ -30,15 +30,23 @@ const DIRECTION_VOTE_STEP_RAD: f64 = 0.1;
 /// a single sweep) or more rings than a `u16` holds.
 #[must_use]
 pub fn rings_from_azimuth_wraps(points: &[PointXyzi]) -> Option<Vec<u16>> {
-    let direction = sweep_direction(points)?;
+    // Each point's azimuth once (NaN where it has none); the sweep is followed on these.
+    let azimuths: Vec<f64> = points.iter().map(azimuth_ccw).collect();
+    let direction = sweep_direction(&azimuths)?;
     let mut stored_ring = Vec::with_capacity(points.len());
     let mut ring: usize = 0;
     let mut swept = 0.0_f64;
     let mut previous: Option<f64> = None;
-    for p in points {
-        let Some(azimuth) = azimuth(p, direction) else {
+    for &ccw in &azimuths {
+        if ccw.is_nan() {
             stored_ring.push(ring);
             continue;
+        }
+        // Measured in the sweep direction, in [0, 2π).
+        let azimuth = if direction > 0.0 || ccw == 0.0 {
+            ccw
+        } else {
+            TAU - ccw
         };
         if let Some(prev) = previous {
             let jump = azimuth - prev;
@@ -182,12 +190,11 @@ fn nearest_index(sorted: &[f64], x: f64) -> usize {
 
 /// +1 when azimuth mostly increases from point to point (counter-clockwise seen from above),
 /// −1 when it decreases; `None` for fewer than two usable points.
-fn sweep_direction(points: &[PointXyzi]) -> Option<f64> {
+fn sweep_direction(azimuths: &[f64]) -> Option<f64> {
     let mut votes: i64 = 0;
     let mut counted = false;
     let mut previous: Option<f64> = None;
-    for p in points {
-        let Some(a) = azimuth(p, 1.0) else { continue };
+    for &a in azimuths.iter().filter(|a| !a.is_nan()) {
         if let Some(prev) = previous {
             let step = wrap_to_pi(a - prev);
             if step.abs() < DIRECTION_VOTE_STEP_RAD && step != 0.0 {
@@ -200,19 +207,49 @@ fn sweep_direction(points: &[PointXyzi]) -> Option<f64> {
     counted.then_some(if votes >= 0 { 1.0 } else { -1.0 })
 }
 
-/// Azimuth in `[0, 2π)` in the sweep direction; `None` for points without one.
-fn azimuth(p: &PointXyzi, direction: f64) -> Option<f64> {
-    let (x, y) = (f64::from(p.x), f64::from(p.y));
+/// Counter-clockwise azimuth from +x in `[0, 2π)`, NaN for a point without one (at the axis or
+/// not finite).
+fn azimuth_ccw(p: &PointXyzi) -> f64 {
+    let (x, y) = (p.x, p.y);
     if !(x.is_finite() && y.is_finite()) || (x == 0.0 && y == 0.0) {
-        return None;
+        return f64::NAN;
     }
-    Some((direction * y.atan2(x)).rem_euclid(TAU))
+    let a = f64::from(fast_atan2(y, x));
+    if a < 0.0 { a + TAU } else { a }
 }
 
-/// An angle difference brought into `(-π, π]`.
+/// `atan2` to about 1e-5 rad, several times cheaper than the libm call: ring recovery compares
+/// azimuth steps of ~1e-3 rad against thresholds of 0.1 rad and half a turn, and runs on every
+/// point of every cloud that arrives without rings. `x` and `y` are finite, not both zero.
+fn fast_atan2(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI as PI_F32};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (small, large) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    let t = small / large;
+    let s = t * t;
+    // Minimax polynomial for atan on [0, 1].
+    let mut r = t
+        * (0.999_977_26
+            + s * (-0.332_623_47
+                + s * (0.193_543_46 + s * (-0.116_432_87 + s * (0.052_653_32 - s * 0.011_721_2)))));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI_F32 - r;
+    }
+    if y < 0.0 { -r } else { r }
+}
+
+/// The difference of two angles in `[0, 2π)` brought into `(-π, π]`.
 fn wrap_to_pi(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(TAU) - PI;
-    if w <= -PI { w + TAU } else { w }
+    if a > PI {
+        a - TAU
+    } else if a <= -PI {
+        a + TAU
+    } else {
+        a
+    }
 }
 
 #[cfg(test)]
@@ -359,5 +396,22 @@ mod tests {
         }
         let rings = rings_from_elevation_clusters(&points).expect("sixteen clusters");
         assert_eq!(rings, truth);
+    }
+
+    #[test]
+    fn fast_atan2_stays_within_2e5_rad_of_libm_all_the_way_round() {
+        let mut worst = 0.0f64;
+        for k in 0..36_000 {
+            let a = f64::from(k) * std::f64::consts::TAU / 36_000.0 - std::f64::consts::PI;
+            for r in [0.01f64, 1.0, 120.0] {
+                let (x, y) = ((r * a.cos()) as f32, (r * a.sin()) as f32);
+                if x == 0.0 && y == 0.0 {
+                    continue;
+                }
+                let err = (f64::from(fast_atan2(y, x)) - f64::from(y).atan2(f64::from(x))).abs();
+                worst = worst.max(err);
+            }
+        }
+        assert!(worst < 2e-5, "worst error {worst} rad");
     }
 }

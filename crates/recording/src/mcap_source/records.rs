@@ -332,9 +332,9 @@ pub(super) fn decompress<'a>(
             }
             ChunkData::Borrowed(compressed)
         }
-        "zstd" if plausible_ratio(chunk.uncompressed_size, compressed.len()) => {
-            ChunkData::Shared(zstd_in_place(path, offset, compressed, chunk.uncompressed_size)?)
-        }
+        "zstd" if plausible_ratio(chunk.uncompressed_size, compressed.len()) => ChunkData::Shared(
+            zstd_in_place(path, offset, compressed, chunk.uncompressed_size)?,
+        ),
         "zstd" => {
             let decoder = zstd::stream::read::Decoder::with_buffer(compressed)
                 .map_err(|e| decompress_error(path, offset, "zstd", &e))?;
@@ -371,7 +371,10 @@ pub(super) fn decompress<'a>(
 const MAX_TRUSTED_RATIO: u64 = 32;
 
 fn plausible_ratio(declared: u64, compressed: usize) -> bool {
-    declared <= (compressed as u64).saturating_mul(MAX_TRUSTED_RATIO).max(1 << 16)
+    declared
+        <= (compressed as u64)
+            .saturating_mul(MAX_TRUSTED_RATIO)
+            .max(1 << 16)
 }
 
 /// zstd straight into the chunk's final shared buffer: one allocation of the declared size and
