@@ -31,11 +31,27 @@ impl MappedFile {
         Ok(Self { map })
     }
 
-    /// Drops the whole pages inside `range` from the resident set. Contents stay valid: a later
-    /// read of them re-faults the same file bytes.
+    /// Drops the pages of `range` from the resident set. Contents stay valid: a later read of
+    /// them re-faults the same file bytes.
+    ///
+    /// The range is widened backwards by [`MAX_FOLIO_BYTES`]: a fault maps the whole page-cache
+    /// folio it lands in (up to 2 MiB on current kernels), so reading the start of this range
+    /// may have re-mapped the tail of the range released before it.
     pub(crate) fn release(&self, range: Range<usize>) {
+        self.release_pages(range.start.saturating_sub(MAX_FOLIO_BYTES)..range.end);
+    }
+
+    /// Drops the folio-sized neighbourhood of one touched offset (a record header checked
+    /// while indexing).
+    pub(crate) fn release_around(&self, offset: usize) {
+        self.release_pages(
+            offset.saturating_sub(MAX_FOLIO_BYTES)..offset.saturating_add(MAX_FOLIO_BYTES),
+        );
+    }
+
+    fn release_pages(&self, range: Range<usize>) {
         let page = page_size();
-        let start = range.start.next_multiple_of(page);
+        let start = range.start / page * page;
         let end = range.end.min(self.map.len()) / page * page;
         if end <= start {
             return;
@@ -61,6 +77,10 @@ impl Deref for MappedFile {
         &self.map
     }
 }
+
+/// The largest page-cache folio a fault can map at once (a PMD on x86-64 and arm64 with 4 KiB
+/// pages).
+const MAX_FOLIO_BYTES: usize = 2 << 20;
 
 fn page_size() -> usize {
     // Every platform roadtruth targets uses 4 KiB pages or a multiple; aligning inward to 64 KiB

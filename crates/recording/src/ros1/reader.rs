@@ -356,6 +356,8 @@ fn channels(connections: &[(u32, ConnectionHeader)]) -> (Vec<Channel>, HashMap<u
 /// What open learns about a bag's structure.
 struct Survey<'a> {
     bytes: &'a [u8],
+    /// The map behind `bytes`, so pages touched while checking the index can be handed back.
+    map: Option<&'a MappedFile>,
     path: &'a Path,
     connections: Vec<(u32, ConnectionHeader)>,
     known: HashSet<u32>,
@@ -397,7 +399,8 @@ fn bump(counts: &mut Vec<(u32, u64)>, conn: u32, by: u64) {
 }
 
 /// Reads the magic and bag header, then the index or a linear scan.
-fn survey<'a>(bytes: &'a [u8], path: &'a Path, warnings: &WarningSink) -> Result<Survey<'a>> {
+fn survey<'a>(map: &'a MappedFile, path: &'a Path, warnings: &WarningSink) -> Result<Survey<'a>> {
+    let bytes: &'a [u8] = map;
     let file = Origin::File { base: 0 };
     if !bytes.starts_with(MAGIC) {
         if MAGIC.starts_with(bytes) {
@@ -444,6 +447,7 @@ fn survey<'a>(bytes: &'a [u8], path: &'a Path, warnings: &WarningSink) -> Result
     let len = bytes.len() as u64;
     let mut survey = Survey {
         bytes,
+        map: Some(map),
         path,
         connections: Vec::new(),
         known: HashSet::new(),
@@ -584,6 +588,11 @@ impl Survey<'_> {
             let raw = record::frame(data, at)
                 .and_then(Framed::complete)
                 .map_err(|f| bad(false, describe_at(&f, 0)))?;
+            // Reading the chunk's header mapped the page-cache folio around it; give it back
+            // now, or checking a 10 GB index would map gigabytes at once.
+            if let Some(map) = self.map {
+                map.release_around(at);
+            }
             let Ok(Record::Chunk {
                 compression, size, ..
             }) = Record::parse(&raw)
