@@ -90,7 +90,7 @@ fn human(s: &Summary) -> String {
                 if c.has_ring {
                     format!("{} rings", c.rings)
                 } else {
-                    format!("none ({} derived)", c.rings)
+                    format!("no ring field ({} rings derived)", c.rings)
                 },
                 if c.has_time { "yes" } else { "no" }
             );
