@@ -13,7 +13,9 @@ pub mod classes;
 pub mod error;
 pub mod geo;
 pub mod raycast;
+pub mod rig;
 pub mod rng;
 pub mod scene;
+pub mod trajectory;
 
 pub use error::{Result, SimError};

@@ -1,0 +1,352 @@
+//! The ego vehicle's motion and its motion sensors: the exact path around the loop with a
+//! speed profile, poses at any time, wheel + gyro odometry that drifts, the IMU, and GNSS with
+//! noise and an outage under the car park's roof.
+//!
+//! `base_link` stands on the road under the vehicle's centre, x forward, y left, z up. The
+//! road is flat, so the true pose has only a heading.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+use crate::raycast::Solid;
+use crate::rng::{Noise, Stream};
+use crate::scene::{RoundedRect, Scene, car};
+
+/// How the vehicle drives.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DrivingParams {
+    /// Offset of the lane from the road's centre line (m, negative = inside the loop: the
+    /// left lane when driving anticlockwise, as in Australia).
+    pub lane_offset_m: f64,
+    /// Top speed (m/s).
+    pub max_speed_m_s: f64,
+    pub accel_m_s2: f64,
+    pub brake_m_s2: f64,
+    /// Lateral acceleration allowed in the corners (m/s²).
+    pub lateral_m_s2: f64,
+    /// Arc length of the stop line along the lane (m) and how long the vehicle waits (s).
+    pub stop_at_m: f64,
+    pub stop_s: f64,
+}
+
+impl Default for DrivingParams {
+    fn default() -> Self {
+        Self {
+            lane_offset_m: -1.9,
+            max_speed_m_s: 12.0,
+            accel_m_s2: 1.5,
+            brake_m_s2: 2.0,
+            lateral_m_s2: 2.0,
+            stop_at_m: 120.0,
+            stop_s: 3.0,
+        }
+    }
+}
+
+/// The speed profile is integrated on this grid; between samples the acceleration is
+/// constant, so the position at any time is exact for the profile.
+pub const PROFILE_DT_S: f64 = 0.01;
+
+/// The vehicle's state at one time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct State {
+    /// Arc length along the lane (m, growing past one lap).
+    pub s_m: f64,
+    pub speed_m_s: f64,
+    pub accel_m_s2: f64,
+    pub x: f64,
+    pub y: f64,
+    pub yaw: f64,
+    /// Curvature of the path (1/m, positive turning left).
+    pub curvature: f64,
+}
+
+/// The exact path of the vehicle over a drive.
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    lane: RoundedRect,
+    /// (arc length, speed, acceleration) at each profile step.
+    profile: Vec<(f64, f64, f64)>,
+}
+
+impl Trajectory {
+    /// Plans `seconds` of driving on the lane of `centerline`.
+    #[must_use]
+    pub fn plan(centerline: RoundedRect, p: &DrivingParams, seconds: f64) -> Self {
+        let lane = centerline.offset(p.lane_offset_m);
+        let steps = (seconds / PROFILE_DT_S).ceil() as usize + 2;
+        let mut profile = Vec::with_capacity(steps);
+        let (mut s, mut v) = (0.0_f64, 0.0_f64);
+        let mut waited: Option<f64> = None;
+        let dt = PROFILE_DT_S;
+        for _ in 0..steps {
+            // The fastest speed from which every constraint ahead can still be met by braking.
+            let mut allowed = p.max_speed_m_s;
+            for i in 0..=60 {
+                let ahead = f64::from(i);
+                let (_, _, _, k) = lane.point_at(s + ahead);
+                if k > 0.0 {
+                    let limit = (p.lateral_m_s2 / k).sqrt();
+                    allowed = allowed.min((limit * limit + 2.0 * p.brake_m_s2 * ahead).sqrt());
+                }
+            }
+            let stopped_long_enough = waited.is_some_and(|w| w >= p.stop_s);
+            if !stopped_long_enough {
+                let to_stop = p.stop_at_m - s;
+                if to_stop < 0.02 && v < 0.05 {
+                    allowed = 0.0;
+                    *waited.get_or_insert(0.0) += dt;
+                } else if to_stop > 0.0 {
+                    allowed = allowed.min((2.0 * p.brake_m_s2 * to_stop).sqrt());
+                }
+            }
+            let mut a = ((allowed - v) / dt).clamp(-1.5 * p.brake_m_s2, p.accel_m_s2);
+            if v + a * dt < 0.0 {
+                a = -v / dt;
+            }
+            profile.push((s, v, a));
+            s += v * dt + 0.5 * a * dt * dt;
+            v = (v + a * dt).max(0.0);
+        }
+        Self { lane, profile }
+    }
+
+    /// The lane the vehicle follows.
+    #[must_use]
+    pub fn lane(&self) -> RoundedRect {
+        self.lane
+    }
+
+    /// The state at `t` seconds after the start (clamped to the planned span).
+    #[must_use]
+    pub fn state(&self, t: f64) -> State {
+        let last = self.profile.len().saturating_sub(1);
+        let i = ((t / PROFILE_DT_S).floor().max(0.0) as usize).min(last);
+        let tau = (t - i as f64 * PROFILE_DT_S).max(0.0);
+        let (s0, v0, a) = self.profile.get(i).copied().unwrap_or((0.0, 0.0, 0.0));
+        let s = s0 + v0 * tau + 0.5 * a * tau * tau;
+        let (x, y, yaw, curvature) = self.lane.point_at(s);
+        State {
+            s_m: s,
+            speed_m_s: v0 + a * tau,
+            accel_m_s2: a,
+            x,
+            y,
+            yaw,
+            curvature,
+        }
+    }
+
+    /// world ← base_link at `t`.
+    #[must_use]
+    pub fn pose(&self, t: f64) -> Isometry3<f64> {
+        let st = self.state(t);
+        Isometry3::from_parts(
+            Translation3::new(st.x, st.y, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, st.yaw),
+        )
+    }
+
+    /// The car driving ahead in the same lane, 15–25 m in front (it stops when the ego does).
+    #[must_use]
+    pub fn lead_car(&self, t: f64) -> Solid {
+        let st = self.state(t);
+        let gap = 20.0 + 5.0 * (std::f64::consts::TAU * st.s_m / 120.0).sin();
+        let (x, y, yaw, _) = self.lane.point_at(st.s_m + gap);
+        car(x, y, 0.0, yaw, [0.75, 0.75, 0.78])
+    }
+}
+
+/// Wheel-speed + gyro dead reckoning with a scale error, a gyro bias and white noise, so the
+/// odometry drifts from the truth as a real one does (about 1 % of distance, 2°/min).
+#[derive(Debug, Clone)]
+pub struct Odometer {
+    noise: Noise,
+    tick: u64,
+    pub x: f64,
+    pub y: f64,
+    pub yaw: f64,
+    /// Last measured speed (m/s) and yaw rate (rad/s).
+    pub speed_m_s: f64,
+    pub yaw_rate_rad_s: f64,
+}
+
+/// Odometer errors.
+const WHEEL_SCALE: f64 = 1.008;
+const WHEEL_NOISE_M_S: f64 = 0.02;
+const GYRO_BIAS_RAD_S: f64 = 0.000_6;
+const GYRO_NOISE_RAD_S: f64 = 0.002;
+
+impl Odometer {
+    /// Starts at the odom frame's origin (the vehicle's first pose).
+    #[must_use]
+    pub fn new(noise: Noise) -> Self {
+        Self {
+            noise,
+            tick: 0,
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+            speed_m_s: 0.0,
+            yaw_rate_rad_s: 0.0,
+        }
+    }
+
+    /// Integrates one step of `dt` seconds from the true state at its start.
+    pub fn step(&mut self, truth: &State, dt: f64) {
+        let i = self.tick;
+        self.tick += 1;
+        let v = truth.speed_m_s * WHEEL_SCALE
+            + if truth.speed_m_s > 0.0 {
+                WHEEL_NOISE_M_S * self.noise.gaussian(Stream::Odometry, 2 * i)
+            } else {
+                0.0
+            };
+        let w = truth.speed_m_s * truth.curvature
+            + GYRO_BIAS_RAD_S
+            + GYRO_NOISE_RAD_S * self.noise.gaussian(Stream::Odometry, 2 * i + 1);
+        let mid = self.yaw + 0.5 * w * dt;
+        self.x += v * dt * mid.cos();
+        self.y += v * dt * mid.sin();
+        self.yaw += w * dt;
+        self.speed_m_s = v;
+        self.yaw_rate_rad_s = w;
+    }
+
+    /// odom ← base_link.
+    #[must_use]
+    pub fn pose(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(self.x, self.y, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw),
+        )
+    }
+}
+
+/// One IMU sample: angular velocity and specific force in the IMU (= base_link) axes.
+#[must_use]
+pub fn imu_sample(truth: &State, noise: &Noise, index: u64) -> (Vector3<f64>, Vector3<f64>) {
+    let n = |k: u64| noise.gaussian(Stream::Imu, 6 * index + k);
+    let yaw_rate = truth.speed_m_s * truth.curvature;
+    let gyro = Vector3::new(
+        0.002 * n(0),
+        0.002 * n(1),
+        yaw_rate + GYRO_BIAS_RAD_S + GYRO_NOISE_RAD_S * n(2),
+    );
+    let accel = Vector3::new(
+        truth.accel_m_s2 + 0.05 * n(3) + 0.02,
+        truth.speed_m_s * yaw_rate + 0.05 * n(4) - 0.01,
+        9.806_65 + 0.05 * n(5),
+    );
+    (gyro, accel)
+}
+
+/// GNSS receiver model at 1 Hz.
+#[derive(Debug, Clone)]
+pub struct Gnss {
+    noise: Noise,
+    bias: Vector3<f64>,
+    /// Drive time (s) of the last sample taken under the roof, if any.
+    last_covered_s: Option<f64>,
+}
+
+/// What the receiver reports for one epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GnssReading {
+    /// A fix: position in the local ENU frame and its horizontal σ (m).
+    Fix { enu: Vector3<f64>, sigma_m: f64 },
+    /// No satellites in view (under the roof, or re-acquiring after it).
+    NoFix,
+}
+
+/// Seconds the receiver needs to re-acquire after the sky returns.
+const REACQUIRE_S: f64 = 2.0;
+
+impl Gnss {
+    /// A receiver with no bias yet.
+    #[must_use]
+    pub fn new(noise: Noise) -> Self {
+        Self {
+            noise,
+            bias: Vector3::zeros(),
+            last_covered_s: None,
+        }
+    }
+
+    /// The reading of epoch `index` at drive time `t_s` for an antenna at `antenna` (world).
+    pub fn read(
+        &mut self,
+        scene: &Scene,
+        antenna: &Vector3<f64>,
+        t_s: f64,
+        index: u64,
+    ) -> GnssReading {
+        let n = |k: u64| self.noise.gaussian(Stream::Gnss, 6 * index + k);
+        // A slowly wandering bias (first-order Gauss–Markov, ~0.6 m) plus white noise.
+        self.bias = self.bias * 0.9 + Vector3::new(n(0), n(1), 2.0 * n(2)) * 0.25;
+        if scene.in_car_park(antenna) {
+            self.last_covered_s = Some(t_s);
+            return GnssReading::NoFix;
+        }
+        let since = self.last_covered_s.map(|c| t_s - c);
+        if since.is_some_and(|s| s < REACQUIRE_S) {
+            return GnssReading::NoFix;
+        }
+        let sigma_m = if since.is_some_and(|s| s < REACQUIRE_S + 3.0) {
+            2.5
+        } else {
+            0.5
+        };
+        let white = Vector3::new(n(3), n(4), 2.0 * n(5)) * sigma_m;
+        GnssReading::Fix {
+            enu: antenna + self.bias + white,
+            sigma_m,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Layout;
+
+    #[test]
+    fn the_speed_profile_starts_at_rest_stops_once_and_respects_its_limits() {
+        let p = DrivingParams::default();
+        let traj = Trajectory::plan(Layout::default().centerline, &p, 120.0);
+        let mut max_v: f64 = 0.0;
+        let mut stopped_s = 0.0;
+        let mut prev = traj.state(0.0);
+        assert_eq!(prev.speed_m_s, 0.0);
+        for i in 1..12_000 {
+            let st = traj.state(f64::from(i) * 0.01);
+            max_v = max_v.max(st.speed_m_s);
+            assert!(st.s_m >= prev.s_m - 1e-12, "never backwards");
+            assert!(st.speed_m_s * st.speed_m_s * st.curvature <= p.lateral_m_s2 + 0.2);
+            if st.speed_m_s < 1e-9 && st.s_m > 1.0 {
+                stopped_s += 0.01;
+                assert!((st.s_m - p.stop_at_m).abs() < 0.05, "stops at the line: {st:?}");
+            }
+            prev = st;
+        }
+        assert!(max_v > 11.9 && max_v <= 12.0 + 1e-9, "{max_v}");
+        assert!((stopped_s - p.stop_s).abs() < 0.05, "{stopped_s}");
+        // Distance is the integral of speed.
+        let (a, b) = (traj.state(30.0), traj.state(30.5));
+        assert!((b.s_m - a.s_m - 0.25 * (a.speed_m_s + b.speed_m_s)).abs() < 0.05);
+    }
+
+    #[test]
+    fn odometry_drifts_by_about_a_percent_of_the_distance() {
+        let layout = Layout::default();
+        let traj = Trajectory::plan(layout.centerline, &DrivingParams::default(), 60.0);
+        let mut odo = Odometer::new(Noise::new(1));
+        for i in 0..6000 {
+            odo.step(&traj.state(f64::from(i) * 0.01), 0.01);
+        }
+        let start = traj.pose(0.0);
+        let truth = start.inverse() * traj.pose(60.0);
+        let err = (odo.pose().translation.vector - truth.translation.vector).norm();
+        let dist = traj.state(60.0).s_m;
+        assert!(err > 0.001 * dist && err < 0.05 * dist, "error {err} over {dist} m");
+    }
+}
