@@ -9,9 +9,14 @@
 //!
 //! Start reading at [`drive::Params`], [`scene::Scene`] and [`drive::write_drive`].
 
+pub mod camera;
 pub mod classes;
+pub mod definitions;
+pub mod drive;
 pub mod error;
 pub mod geo;
+pub mod lidar;
+pub mod output;
 pub mod raycast;
 pub mod rig;
 pub mod rng;
