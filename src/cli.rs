@@ -21,6 +21,8 @@ pub struct Cli {
 pub enum Command {
     /// Summarise a recording: format, topics, roles and health warnings.
     Inspect(InspectArgs),
+    /// Generate a synthetic drive with exact ground truth (MCAP or ROS1 bag).
+    Simulate(SimulateArgs),
 }
 
 /// `roadtruth inspect`.
@@ -37,4 +39,65 @@ pub struct InspectArgs {
     /// otherwise.
     #[arg(long, env = "ROADTRUTH_VELODYNE_CALIBRATION")]
     pub velodyne_calibration: Option<PathBuf>,
+}
+
+/// Container of `roadtruth simulate`'s output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SimFormat {
+    /// MCAP, ROS2 CDR, zstd chunks.
+    Mcap,
+    /// ROS1 bag v2.0, lz4 chunks.
+    Bag,
+}
+
+/// `roadtruth simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// The file to write (replaced if it exists).
+    #[arg(long)]
+    pub out: PathBuf,
+
+    /// Container; by default from the extension (`.bag` → bag, otherwise MCAP).
+    #[arg(long, value_enum)]
+    pub format: Option<SimFormat>,
+
+    /// Length of the drive in seconds.
+    #[arg(long, default_value_t = 60.0)]
+    pub seconds: f64,
+
+    /// Seed of every noise source: the same seed gives the same bytes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+
+    /// Start time, ISO-8601 with a zone (sets the sun's position).
+    #[arg(long, default_value = roadtruth_simulator::drive::DEFAULT_START)]
+    pub start: String,
+
+    /// Latitude of the loop's centre (°, WGS84).
+    #[arg(long, default_value_t = -33.888, allow_negative_numbers = true)]
+    pub lat: f64,
+
+    /// Longitude of the loop's centre (°, WGS84).
+    #[arg(long, default_value_t = 151.187, allow_negative_numbers = true)]
+    pub lon: f64,
+
+    /// Camera width in pixels.
+    #[arg(long, default_value_t = 960)]
+    pub width: u32,
+
+    /// Camera height in pixels.
+    #[arg(long, default_value_t = 604)]
+    pub height: u32,
+
+    /// Camera frame rate (Hz; must divide 100).
+    #[arg(long, default_value_t = 10.0)]
+    pub camera_hz: f64,
+
+    /// Leave out the car driving ahead (a static scene).
+    #[arg(long)]
+    pub no_moving_car: bool,
+
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    pub json: bool,
 }

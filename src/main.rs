@@ -22,6 +22,7 @@ fn main() -> std::process::ExitCode {
     init_logging(cli.log_json);
     let result = match cli.command {
         Command::Inspect(args) => commands::inspect::run(&args),
+        Command::Simulate(args) => commands::simulate::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -175,6 +175,7 @@ pub fn render(
     let next = clamp_e(
         e * (params.target_luma / (metered * e).max(1e-9)).powf(params.adaptation),
     );
+    let gamma = gamma_table();
     let mut rgb = vec![0u8; w * h * 3];
     rgb.par_chunks_mut(w * 3).enumerate().for_each(|(v, row)| {
         for u in 0..w {
@@ -185,7 +186,7 @@ pub fn render(
                 let sigma = params.read_noise + 0.01 * x.max(0.0).sqrt();
                 let i = (frame_index * (w * h) as u64 + p as u64) * 3 + c as u64;
                 let x = (x + sigma * noise.gaussian(Stream::CameraPixel, i)).clamp(0.0, 1.0);
-                row[u * 3 + c] = (255.0 * x.powf(1.0 / 2.2)).round() as u8;
+                row[u * 3 + c] = gamma[(x * GAMMA_MAX).round() as usize];
             }
         }
     });
@@ -236,6 +237,18 @@ pub fn render(
         overexposure_blind,
         stats,
     }
+}
+
+/// Gamma encoding (1/2.2) by table: 2¹⁶ steps keep the dark end exact to one code value.
+const GAMMA_MAX: f64 = 65_535.0;
+
+fn gamma_table() -> &'static [u8] {
+    static TABLE: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        (0..=GAMMA_MAX as usize)
+            .map(|i| (255.0 * (i as f64 / GAMMA_MAX).powf(1.0 / 2.2)).round() as u8)
+            .collect()
+    })
 }
 
 fn luma(c: [f32; 3]) -> f64 {

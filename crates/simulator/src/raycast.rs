@@ -232,6 +232,8 @@ pub struct Grid {
     nx: usize,
     ny: usize,
     cells: Vec<Vec<u32>>,
+    /// Per cell, the highest z of its solids: a ray passing above it skips the cell.
+    cell_top_m: Vec<f64>,
     top_m: f64,
 }
 
@@ -267,6 +269,14 @@ impl Grid {
                 }
             }
         }
+        let cell_top_m = cells
+            .iter()
+            .map(|c| {
+                c.iter()
+                    .map(|&i| solids[i as usize].shape.top())
+                    .fold(f64::NEG_INFINITY, f64::max)
+            })
+            .collect();
         Self {
             solids,
             min: lo,
@@ -274,6 +284,7 @@ impl Grid {
             nx,
             ny,
             cells,
+            cell_top_m,
             top_m,
         }
     }
@@ -366,11 +377,19 @@ impl Grid {
         let (sx, nxt_x, dtx) = step(d.x, cx, self.min[0] - o.x);
         let (sy, nxt_y, dty) = step(d.y, cy, self.min[1] - o.y);
         let (mut tmx, mut tmy) = (nxt_x, nxt_y);
+        let mut t_enter = t0;
         loop {
             let t_exit = tmx.min(tmy).min(t1);
-            if visit(&self.cells[cy * self.nx + cx], t_exit) || t_exit >= t1 {
+            let c = cy * self.nx + cx;
+            let low = o.z + d.z * if d.z > 0.0 { t_enter } else { t_exit };
+            if low <= self.cell_top_m[c] && !self.cells[c].is_empty() && visit(&self.cells[c], t_exit)
+            {
                 return;
             }
+            if t_exit >= t1 {
+                return;
+            }
+            t_enter = t_exit;
             if tmx < tmy {
                 let n = cx as i64 + sx;
                 if n < 0 || n >= self.nx as i64 {

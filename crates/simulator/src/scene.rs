@@ -105,7 +105,7 @@ impl RoundedRect {
     }
 
     /// Every `t` where the 2D line `o + t·d` crosses the outline (unsorted).
-    fn crossings(&self, o: [f64; 2], d: [f64; 2], out: &mut Vec<f64>) {
+    fn crossings(&self, o: [f64; 2], d: [f64; 2], out: &mut Cuts) {
         let (a, b, r) = (
             self.half_x - self.radius,
             self.half_y - self.radius,
@@ -147,6 +147,22 @@ impl RoundedRect {
                     out.push(t);
                 }
             }
+        }
+    }
+}
+
+/// Crossings of a line with the road's two edges (a line meets each outline at most 8 times).
+#[derive(Default)]
+struct Cuts {
+    t: [f64; 24],
+    n: usize,
+}
+
+impl Cuts {
+    fn push(&mut self, t: f64) {
+        if self.n < self.t.len() {
+            self.t[self.n] = t;
+            self.n += 1;
         }
     }
 }
@@ -324,14 +340,15 @@ impl Scene {
             return None;
         }
         let w = self.layout.road_half_width_m;
-        let mut cuts = Vec::with_capacity(8);
+        let mut cuts = Cuts::default();
         for edge in [self.layout.centerline.offset(w), self.layout.centerline.offset(-w)] {
             edge.crossings([o.x, o.y], [d.x, d.y], &mut cuts);
         }
-        cuts.retain(|&t| t > t_lo && t < t_hi);
-        cuts.sort_by(f64::total_cmp);
+        let cuts = &mut cuts.t[..cuts.n];
+        cuts.sort_unstable_by(f64::total_cmp);
         let mut start = t_lo;
-        for end in cuts.iter().copied().chain(std::iter::once(t_hi)) {
+        let inside = cuts.iter().copied().filter(|&t| t > t_lo && t < t_hi);
+        for end in inside.chain(std::iter::once(t_hi)) {
             if end > start {
                 let mid = ray.at(0.5 * (start + end));
                 let road = self.lateral_offset(mid.x, mid.y).abs() < w;
