@@ -14,8 +14,23 @@ fn simulate_writes_a_drive_that_inspect_reads_and_prints_a_json_summary() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out_path = dir.path().join("drive.bag");
     let out = roadtruth()
-        .args(["simulate", "--seconds", "1", "--width", "64", "--height", "40", "--json"])
-        .args(["--start", "2026-06-15T09:00:00+10:00", "--seed", "3", "--out"])
+        .args([
+            "simulate",
+            "--seconds",
+            "1",
+            "--width",
+            "64",
+            "--height",
+            "40",
+            "--json",
+        ])
+        .args([
+            "--start",
+            "2026-06-15T09:00:00+10:00",
+            "--seed",
+            "3",
+            "--out",
+        ])
         .arg(&out_path)
         .output()
         .expect("runs");
@@ -43,7 +58,11 @@ fn simulate_writes_a_drive_that_inspect_reads_and_prints_a_json_summary() {
         .arg("--json")
         .output()
         .expect("runs");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s: Value = serde_json::from_slice(&out.stdout).expect("one JSON document");
     assert_eq!(s["format"], "ros1_bag");
     assert_eq!(s["topics"].as_array().expect("topics").len(), 13);
@@ -54,7 +73,14 @@ fn simulate_writes_a_drive_that_inspect_reads_and_prints_a_json_summary() {
 fn a_start_time_without_a_zone_is_bad_usage() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = roadtruth()
-        .args(["simulate", "--seconds", "1", "--start", "2026-06-15T09:00:00", "--out"])
+        .args([
+            "simulate",
+            "--seconds",
+            "1",
+            "--start",
+            "2026-06-15T09:00:00",
+            "--out",
+        ])
         .arg(dir.path().join("x.mcap"))
         .output()
         .expect("runs");

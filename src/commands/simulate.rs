@@ -17,10 +17,9 @@ use crate::exit::Failure;
 pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
     let start_unix_ns = parse_iso8601(&args.start).map_err(|e| Failure::BadInput(e.into()))?;
     let format = match args.format {
-        Some(SimFormat::Mcap) => Format::Mcap,
         Some(SimFormat::Bag) => Format::Bag,
         None if args.out.extension().is_some_and(|e| e == "bag") => Format::Bag,
-        None => Format::Mcap,
+        Some(SimFormat::Mcap) | None => Format::Mcap,
     };
     let params = Params {
         seconds: args.seconds,

@@ -37,31 +37,58 @@ fn db3(path: &Path) -> rusqlite::Result<()> {
         )?;
         conn.execute(
             "INSERT INTO messages(topic_id, timestamp, data) VALUES (?1, ?2, ?3)",
-            rusqlite::params![id, 1_700_000_000_000_000_000_i64 + id, encode_payload(Encoding::Cdr, &payload)],
+            rusqlite::params![
+                id,
+                1_700_000_000_000_000_000_i64 + id,
+                encode_payload(Encoding::Cdr, &payload)
+            ],
         )?;
     }
     Ok(())
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let root = PathBuf::from(std::env::args().nth(1).unwrap_or_else(|| "fuzz/corpus".into()));
+    let root = PathBuf::from(
+        std::env::args()
+            .nth(1)
+            .unwrap_or_else(|| "fuzz/corpus".into()),
+    );
 
     let ros1 = root.join("ros1_bag");
     for c in [Compression::None, Compression::Bz2, Compression::Lz4] {
         let bag = sample_bag(c, &[("/thing", "my_msgs/Thing", "int32 a\n")]);
-        put(&ros1, &format!("sample-{}", c.name()), without(b"#ROSBAG V2.0\n", &bag))?;
+        put(
+            &ros1,
+            &format!("sample-{}", c.name()),
+            without(b"#ROSBAG V2.0\n", &bag),
+        )?;
     }
 
     let mcap_dir = root.join("mcap");
     let magic = b"\x89MCAP0\r\n";
     for (name, options) in [
-        ("zstd", mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd))),
-        ("lz4", mcap::WriteOptions::new().compression(Some(mcap::Compression::Lz4))),
+        (
+            "zstd",
+            mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)),
+        ),
+        (
+            "lz4",
+            mcap::WriteOptions::new().compression(Some(mcap::Compression::Lz4)),
+        ),
         ("none", mcap::WriteOptions::new().compression(None)),
         ("unchunked", mcap::WriteOptions::new().use_chunks(false)),
-        ("no-summary", mcap::WriteOptions::new().emit_summary_records(false).emit_summary_offsets(false)),
+        (
+            "no-summary",
+            mcap::WriteOptions::new()
+                .emit_summary_records(false)
+                .emit_summary_offsets(false),
+        ),
     ] {
-        put(&mcap_dir, &format!("sample-{name}"), without(magic, &sample_mcap(options)))?;
+        put(
+            &mcap_dir,
+            &format!("sample-{name}"),
+            without(magic, &sample_mcap(options)),
+        )?;
     }
 
     let db3_dir = root.join("db3");
@@ -121,7 +148,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for (bit, encoding) in [(0u8, Encoding::Cdr), (1, Encoding::Ros1)] {
             let mut seed = vec![index << 1 | bit];
             seed.extend(encode_payload(encoding, &payload));
-            put(&messages, &format!("{}-{bit}", ros2_type.replace('/', "_")), &seed)?;
+            put(
+                &messages,
+                &format!("{}-{bit}", ros2_type.replace('/', "_")),
+                &seed,
+            )?;
         }
     }
     Ok(())

@@ -122,7 +122,10 @@ fn sky_radiance(dir: &Vector3<f64>, sun_dir: &Vector3<f64>, sky_e: f64) -> [f64;
 /// Renders one frame seen from `world_from_camera` (optical frame) with `exposure`, or, for
 /// the first frame, with the exposure the auto-exposure would settle on (`None`).
 #[must_use]
-#[allow(clippy::too_many_arguments, reason = "the scene, the light and the camera")]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the scene, the light and the camera"
+)]
 pub fn render(
     scene: &Scene,
     camera: &Pinhole,
@@ -172,9 +175,7 @@ pub fn render(
         / ((h - meter_from) * w).max(1) as f64;
     let clamp_e = |e: f64| e.clamp(params.min_exposure, params.max_exposure);
     let e = exposure.unwrap_or_else(|| clamp_e(params.target_luma / metered.max(1e-9)));
-    let next = clamp_e(
-        e * (params.target_luma / (metered * e).max(1e-9)).powf(params.adaptation),
-    );
+    let next = clamp_e(e * (params.target_luma / (metered * e).max(1e-9)).powf(params.adaptation));
     let gamma = gamma_table();
     let mut rgb = vec![0u8; w * h * 3];
     rgb.par_chunks_mut(w * 3).enumerate().for_each(|(v, row)| {
@@ -195,7 +196,13 @@ pub fn render(
     let miss = Class::Sidewalk.id();
     let shadow_blind: Vec<u8> = samples
         .iter()
-        .map(|s| if s.class == road && s.strong_shadow { miss } else { s.class })
+        .map(|s| {
+            if s.class == road && s.strong_shadow {
+                miss
+            } else {
+                s.class
+            }
+        })
         .collect();
     let saturated = |p: usize| rgb[p * 3..p * 3 + 3].iter().all(|&c| c >= 250);
     let overexposure_blind: Vec<u8> = (0..w * h)
@@ -208,6 +215,7 @@ pub fn render(
         })
         .collect();
     let n = (w * h).max(1) as f64;
+    #[allow(clippy::naive_bytecount, reason = "once per frame; not worth a crate")]
     let road_px = truth.iter().filter(|&&c| c == road).count();
     let shadowed = samples
         .iter()

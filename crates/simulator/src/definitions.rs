@@ -77,7 +77,11 @@ impl MsgKind {
             ),
             Self::Imu => (
                 "std_msgs/Header header\ngeometry_msgs/Quaternion orientation\nfloat64[9] orientation_covariance\ngeometry_msgs/Vector3 angular_velocity\nfloat64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\nfloat64[9] linear_acceleration_covariance\n",
-                &["std_msgs/Header", "geometry_msgs/Quaternion", "geometry_msgs/Vector3"],
+                &[
+                    "std_msgs/Header",
+                    "geometry_msgs/Quaternion",
+                    "geometry_msgs/Vector3",
+                ],
             ),
             Self::Odometry => (
                 "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
@@ -123,17 +127,31 @@ fn nested(name: &str, ros2: bool) -> &'static str {
         "std_msgs/Header" if ros2 => "builtin_interfaces/Time stamp\nstring frame_id\n",
         "std_msgs/Header" => "uint32 seq\ntime stamp\nstring frame_id\n",
         "builtin_interfaces/Time" => "int32 sec\nuint32 nanosec\n",
-        "sensor_msgs/PointField" => "uint8 INT8=1\nuint8 UINT8=2\nuint8 INT16=3\nuint8 UINT16=4\nuint8 INT32=5\nuint8 UINT32=6\nuint8 FLOAT32=7\nuint8 FLOAT64=8\nstring name\nuint32 offset\nuint8 datatype\nuint32 count\n",
-        "sensor_msgs/RegionOfInterest" => "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n",
-        "sensor_msgs/NavSatStatus" => "int8 STATUS_NO_FIX=-1\nint8 STATUS_FIX=0\nint8 STATUS_SBAS_FIX=1\nint8 STATUS_GBAS_FIX=2\nint8 status\nuint16 SERVICE_GPS=1\nuint16 SERVICE_GLONASS=2\nuint16 SERVICE_COMPASS=4\nuint16 SERVICE_GALILEO=8\nuint16 service\n",
+        "sensor_msgs/PointField" => {
+            "uint8 INT8=1\nuint8 UINT8=2\nuint8 INT16=3\nuint8 UINT16=4\nuint8 INT32=5\nuint8 UINT32=6\nuint8 FLOAT32=7\nuint8 FLOAT64=8\nstring name\nuint32 offset\nuint8 datatype\nuint32 count\n"
+        }
+        "sensor_msgs/RegionOfInterest" => {
+            "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n"
+        }
+        "sensor_msgs/NavSatStatus" => {
+            "int8 STATUS_NO_FIX=-1\nint8 STATUS_FIX=0\nint8 STATUS_SBAS_FIX=1\nint8 STATUS_GBAS_FIX=2\nint8 status\nuint16 SERVICE_GPS=1\nuint16 SERVICE_GLONASS=2\nuint16 SERVICE_COMPASS=4\nuint16 SERVICE_GALILEO=8\nuint16 service\n"
+        }
         "geometry_msgs/Quaternion" => "float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n",
         "geometry_msgs/Vector3" | "geometry_msgs/Point" => "float64 x\nfloat64 y\nfloat64 z\n",
         "geometry_msgs/PoseWithCovariance" => "geometry_msgs/Pose pose\nfloat64[36] covariance\n",
-        "geometry_msgs/Pose" => "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
-        "geometry_msgs/TwistWithCovariance" => "geometry_msgs/Twist twist\nfloat64[36] covariance\n",
+        "geometry_msgs/Pose" => {
+            "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"
+        }
+        "geometry_msgs/TwistWithCovariance" => {
+            "geometry_msgs/Twist twist\nfloat64[36] covariance\n"
+        }
         "geometry_msgs/Twist" => "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n",
-        "geometry_msgs/TransformStamped" => "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n",
-        "geometry_msgs/Transform" => "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n",
+        "geometry_msgs/TransformStamped" => {
+            "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n"
+        }
+        "geometry_msgs/Transform" => {
+            "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n"
+        }
         _ => "",
     }
 }

@@ -117,7 +117,10 @@ impl Simulator {
             return Err(bad("seconds", "must be in (0, 3600]"));
         }
         if !(params.latitude_deg.abs() <= 85.0 && params.longitude_deg.abs() <= 180.0) {
-            return Err(bad("lat/lon", "latitude within ±85°, longitude within ±180°"));
+            return Err(bad(
+                "lat/lon",
+                "latitude within ±85°, longitude within ±180°",
+            ));
         }
         if !(16..=4096).contains(&params.width) || !(16..=4096).contains(&params.height) {
             return Err(bad("width/height", "each must be 16..=4096 pixels"));
@@ -259,7 +262,9 @@ impl Simulator {
             d: vec![0.0; 5],
             k: [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
             r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            p: [c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+            p: [
+                c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+            ],
         }
     }
 
@@ -443,7 +448,9 @@ pub fn write_drive(
             )?;
         }
         if tick % 100 == 0 {
-            let antenna = (sim.trajectory.pose(t) * sim.rig.base_from_gnss).translation.vector;
+            let antenna = (sim.trajectory.pose(t) * sim.rig.base_from_gnss)
+                .translation
+                .vector;
             let fix = match gnss.read(&sim.scene, &antenna, t, tick / 100) {
                 GnssReading::Fix { enu, sigma_m } => {
                     let (lat, lon, alt) = sim.origin.to_wgs84(&enu);
@@ -485,7 +492,11 @@ pub fn write_drive(
             exposure = Some(frame.stats.next_exposure);
             frame_stats.push((stamp.ns(), frame.stats));
             out.write(tp.info, stamp, &Payload::CameraInfo(sim.camera_info(stamp)))?;
-            out.write(tp.image, stamp, &image(stamp, w, h, PixelEncoding::Rgb8, frame.rgb))?;
+            out.write(
+                tp.image,
+                stamp,
+                &image(stamp, w, h, PixelEncoding::Rgb8, frame.rgb),
+            )?;
             out.write(
                 tp.seg_truth,
                 stamp,

@@ -29,7 +29,15 @@ const fn civil_from_days(z: i64) -> (i64, i64, i64) {
     let mp = (5 * doy + 2) / 153;
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    (if m <= 2 { yoe + era * 400 + 1 } else { yoe + era * 400 }, m, d)
+    (
+        if m <= 2 {
+            yoe + era * 400 + 1
+        } else {
+            yoe + era * 400
+        },
+        m,
+        d,
+    )
 }
 
 /// Parses `YYYY-MM-DDTHH:MM[:SS[.fff]](Z|±HH:MM)` into nanoseconds since the Unix epoch (UTC).
@@ -48,7 +56,8 @@ pub fn parse_iso8601(text: &str) -> Result<i64, SimError> {
         s.parse::<i64>().map_err(|_| bad(what))
     };
     let mut parts = date.split('-');
-    let (Some(y), Some(mo), Some(d), None) = (parts.next(), parts.next(), parts.next(), parts.next())
+    let (Some(y), Some(mo), Some(d), None) =
+        (parts.next(), parts.next(), parts.next(), parts.next())
     else {
         return Err(bad("the date must be YYYY-MM-DD"));
     };
@@ -167,7 +176,10 @@ impl SunPosition {
     /// Unit vector towards the sun in the local east-north-up frame.
     #[must_use]
     pub fn direction_enu(&self) -> Vector3<f64> {
-        let (a, e) = (self.azimuth_deg.to_radians(), self.elevation_deg.to_radians());
+        let (a, e) = (
+            self.azimuth_deg.to_radians(),
+            self.elevation_deg.to_radians(),
+        );
         Vector3::new(a.sin() * e.cos(), a.cos() * e.cos(), e.sin())
     }
 }
@@ -203,7 +215,8 @@ fn sun_position_with(
     use solar_positioning::{Location, RefractionCorrection, SolarPositions, time::JulianDate};
     let spa_err = |e: solar_positioning::Error| SimError::Sun(e.to_string());
     let (y, mo, d, h, mi, s) = civil_utc(unix_ns);
-    let jd = JulianDate::from_utc(y, mo, d, h, mi, s.min(59.999_999), delta_t_s).map_err(spa_err)?;
+    let jd =
+        JulianDate::from_utc(y, mo, d, h, mi, s.min(59.999_999), delta_t_s).map_err(spa_err)?;
     let refraction = RefractionCorrection::new(pressure_hpa, temperature_c).map_err(spa_err)?;
     let location = Location {
         latitude: latitude_deg,

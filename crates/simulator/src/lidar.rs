@@ -89,7 +89,10 @@ struct Return {
 /// Sweeps once, starting at drive time `start_s` (stamped `stamp`). `index` numbers the scan
 /// for the noise; `moving_car` puts the lead car in the scene.
 #[must_use]
-#[allow(clippy::too_many_arguments, reason = "the scene, the motion and the sensor")]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the scene, the motion and the sensor"
+)]
 pub fn sweep(
     scene: &Scene,
     traj: &Trajectory,
@@ -106,7 +109,8 @@ pub fn sweep(
         .map(|col| {
             let mut out = Vec::with_capacity(16);
             // Clockwise seen from above, starting behind the vehicle.
-            let azimuth = std::f64::consts::PI - std::f64::consts::TAU * col as f64 / COLUMNS as f64;
+            let azimuth =
+                std::f64::consts::PI - std::f64::consts::TAU * col as f64 / COLUMNS as f64;
             let (sa, ca) = azimuth.sin_cos();
             for (laser, elev) in ELEVATIONS_DEG.iter().enumerate() {
                 let dt = SWEEP_S * col as f64 / COLUMNS as f64 + LASER_STEP_S * laser as f64;

@@ -100,7 +100,11 @@ impl Output {
         let id = match &mut self.inner {
             Inner::Mcap(w) => {
                 let schema = w
-                    .add_schema(&kind.ros2_name(), "ros2msg", kind.definition(true).as_bytes())
+                    .add_schema(
+                        &kind.ros2_name(),
+                        "ros2msg",
+                        kind.definition(true).as_bytes(),
+                    )
                     .map_err(|e| mcap_err(&self.path, &e))?;
                 u32::from(
                     w.add_channel(schema, name, "cdr", &BTreeMap::new())

@@ -382,7 +382,9 @@ impl Grid {
             let t_exit = tmx.min(tmy).min(t1);
             let c = cy * self.nx + cx;
             let low = o.z + d.z * if d.z > 0.0 { t_enter } else { t_exit };
-            if low <= self.cell_top_m[c] && !self.cells[c].is_empty() && visit(&self.cells[c], t_exit)
+            if low <= self.cell_top_m[c]
+                && !self.cells[c].is_empty()
+                && visit(&self.cells[c], t_exit)
             {
                 return;
             }
@@ -456,7 +458,10 @@ mod tests {
             .intersect(&ray([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]), 0.0, 100.0)
             .expect("hit");
         assert!((t - 4.5).abs() < 1e-12);
-        assert!(c.intersect(&ray([0.0, 0.0, 3.5], [1.0, 0.0, 0.0]), 0.0, 100.0).is_none());
+        assert!(
+            c.intersect(&ray([0.0, 0.0, 3.5], [1.0, 0.0, 0.0]), 0.0, 100.0)
+                .is_none()
+        );
         let s = Shape::Sphere {
             center: Vector3::new(0.0, 0.0, 10.0),
             radius: 2.0,
@@ -496,8 +501,16 @@ mod tests {
         let grid = Grid::new(solids.clone(), 4.0);
         for _ in 0..2000 {
             let r = ray(
-                [rng.range(-60.0, 60.0), rng.range(-60.0, 60.0), rng.range(0.2, 5.0)],
-                [rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-0.3, 0.3)],
+                [
+                    rng.range(-60.0, 60.0),
+                    rng.range(-60.0, 60.0),
+                    rng.range(0.2, 5.0),
+                ],
+                [
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                    rng.range(-0.3, 0.3),
+                ],
             );
             let a = grid.nearest(&r, 300.0).map(|h| h.t);
             let b = nearest(&solids, &r, 300.0).map(|h| h.t);

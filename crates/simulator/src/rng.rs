@@ -91,7 +91,10 @@ mod tests {
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64;
         assert!(mean.abs() < 0.03, "mean {mean}");
         assert!((var - 1.0).abs() < 0.05, "variance {var}");
-        assert_eq!(n.gaussian(Stream::Imu, 12_345).to_bits(), xs[12_345].to_bits());
+        assert_eq!(
+            n.gaussian(Stream::Imu, 12_345).to_bits(),
+            xs[12_345].to_bits()
+        );
         assert_ne!(Noise::new(8).bits(Stream::Imu, 1), n.bits(Stream::Imu, 1));
     }
 }

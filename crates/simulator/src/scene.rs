@@ -232,9 +232,9 @@ impl Scene {
         let solids = campus_solids(&layout);
         let (x0, x1) = layout.car_park_x_m;
         let lamp_y = layout.centerline.half_y;
-        let lamps = (0..)
+        let lamps = (0..((x1 - x0) / 10.0).ceil().max(0.0) as u32)
             .map(|i| x0 + 5.0 + 10.0 * f64::from(i))
-            .take_while(|&x| x < x1)
+            .filter(|&x| x < x1)
             .map(|x| Vector3::new(x, lamp_y, layout.car_park_roof_m - 0.3))
             .collect();
         Self {
@@ -293,7 +293,10 @@ impl Scene {
     pub fn in_car_park(&self, p: &Vector3<f64>) -> bool {
         let (x0, x1) = self.layout.car_park_x_m;
         let hy = self.layout.centerline.half_y;
-        p.x > x0 && p.x < x1 && (p.y - hy).abs() < CAR_PARK_HALF_WIDTH_M && p.z < self.layout.car_park_roof_m
+        p.x > x0
+            && p.x < x1
+            && (p.y - hy).abs() < CAR_PARK_HALF_WIDTH_M
+            && p.z < self.layout.car_park_roof_m
     }
 
     /// The nearest surface along `ray` closer than `t_max`, static or among `moving`.
@@ -341,7 +344,10 @@ impl Scene {
         }
         let w = self.layout.road_half_width_m;
         let mut cuts = Cuts::default();
-        for edge in [self.layout.centerline.offset(w), self.layout.centerline.offset(-w)] {
+        for edge in [
+            self.layout.centerline.offset(w),
+            self.layout.centerline.offset(-w),
+        ] {
             edge.crossings([o.x, o.y], [d.x, d.y], &mut cuts);
         }
         let cuts = &mut cuts.t[..cuts.n];
@@ -467,7 +473,9 @@ fn campus_solids(layout: &Layout) -> Vec<Solid> {
     let w = layout.road_half_width_m;
     let (px0, px1) = layout.car_park_x_m;
     let near_car_park = |x: f64, y: f64, margin: f64| {
-        x > px0 - margin && x < px1 + margin && (y - c.half_y).abs() < CAR_PARK_HALF_WIDTH_M + margin
+        x > px0 - margin
+            && x < px1 + margin
+            && (y - c.half_y).abs() < CAR_PARK_HALF_WIDTH_M + margin
     };
     // Buildings: outside the loop along each side, and two inside.
     let box_solid = |cx: f64, cy: f64, hx: f64, hy: f64, h: f64, albedo: [f32; 3]| Solid {
@@ -505,12 +513,16 @@ fn campus_solids(layout: &Layout) -> Vec<Solid> {
     let a = facade(&mut rng);
     out.push(box_solid(30.0, -6.0, 16.0, 18.0, 16.0, a));
     // The car park: two walls and a roof over the northern side.
-    let (xm, hx) = ((px0 + px1) / 2.0, (px1 - px0) / 2.0);
+    let (xm, hx) = (f64::midpoint(px0, px1), (px1 - px0) / 2.0);
     let roof = layout.car_park_roof_m;
     for sy in [-1.0, 1.0] {
         out.push(Solid {
             shape: Shape::Box {
-                center: Vector3::new(xm, c.half_y + sy * (CAR_PARK_HALF_WIDTH_M + 0.2), roof / 2.0),
+                center: Vector3::new(
+                    xm,
+                    c.half_y + sy * (CAR_PARK_HALF_WIDTH_M + 0.2),
+                    roof / 2.0,
+                ),
                 half: Vector3::new(hx, 0.2, roof / 2.0 + 0.2),
                 yaw: 0.0,
             },
@@ -534,7 +546,13 @@ fn campus_solids(layout: &Layout) -> Vec<Solid> {
         for sy in [-1.0, 1.0] {
             if rng.range(0.0, 1.0) < 0.7 {
                 let y = c.half_y + sy * (CAR_PARK_HALF_WIDTH_M - 2.4);
-                out.push(car(x, y, CURB_M.1, std::f64::consts::FRAC_PI_2, CAR_COLOURS[k % 5]));
+                out.push(car(
+                    x,
+                    y,
+                    CURB_M.1,
+                    std::f64::consts::FRAC_PI_2,
+                    CAR_COLOURS[k % 5],
+                ));
                 k += 1;
             }
         }
@@ -624,7 +642,13 @@ fn campus_solids(layout: &Layout) -> Vec<Solid> {
         if rng.range(0.0, 1.0) < 0.75 {
             let x = c.half_x + w + layout.sidewalk_m + 1.8;
             let z = CURB_M.0;
-            out.push(car(x, y, z, std::f64::consts::FRAC_PI_2 * 0.0 + std::f64::consts::FRAC_PI_2, CAR_COLOURS[k % 5]));
+            out.push(car(
+                x,
+                y,
+                z,
+                std::f64::consts::FRAC_PI_2 * 0.0 + std::f64::consts::FRAC_PI_2,
+                CAR_COLOURS[k % 5],
+            ));
             k += 1;
         }
         y += 2.7;
@@ -695,6 +719,7 @@ mod tests {
             .collect();
         let lo = hs.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = hs.iter().copied().fold(0.0, f64::max);
-        assert!(lo >= 0.08 - 1e-9 && lo < 0.085 && hi <= 0.15 + 1e-9 && hi > 0.145);
+        assert!((0.08 - 1e-9..0.085).contains(&lo), "{lo}");
+        assert!((0.145..=0.15 + 1e-9).contains(&hi), "{hi}");
     }
 }

@@ -316,7 +316,7 @@ mod tests {
         let mut max_v: f64 = 0.0;
         let mut stopped_s = 0.0;
         let mut prev = traj.state(0.0);
-        assert_eq!(prev.speed_m_s, 0.0);
+        assert!(prev.speed_m_s.abs() < 1e-12);
         for i in 1..12_000 {
             let st = traj.state(f64::from(i) * 0.01);
             max_v = max_v.max(st.speed_m_s);
@@ -324,7 +324,10 @@ mod tests {
             assert!(st.speed_m_s * st.speed_m_s * st.curvature <= p.lateral_m_s2 + 0.2);
             if st.speed_m_s < 1e-9 && st.s_m > 1.0 {
                 stopped_s += 0.01;
-                assert!((st.s_m - p.stop_at_m).abs() < 0.05, "stops at the line: {st:?}");
+                assert!(
+                    (st.s_m - p.stop_at_m).abs() < 0.05,
+                    "stops at the line: {st:?}"
+                );
             }
             prev = st;
         }
@@ -347,6 +350,9 @@ mod tests {
         let truth = start.inverse() * traj.pose(60.0);
         let err = (odo.pose().translation.vector - truth.translation.vector).norm();
         let dist = traj.state(60.0).s_m;
-        assert!(err > 0.001 * dist && err < 0.05 * dist, "error {err} over {dist} m");
+        assert!(
+            err > 0.001 * dist && err < 0.05 * dist,
+            "error {err} over {dist} m"
+        );
     }
 }

@@ -35,16 +35,51 @@ fn a_three_second_mcap_drive_reads_back_with_the_expected_topics_rates_and_count
         ("/tf_static", "tf2_msgs/msg/TFMessage", 1, None),
         ("/tf", "tf2_msgs/msg/TFMessage", 150, Some(50.0)),
         ("/odom", "nav_msgs/msg/Odometry", 150, Some(50.0)),
-        ("/ground_truth/odom", "nav_msgs/msg/Odometry", 150, Some(50.0)),
+        (
+            "/ground_truth/odom",
+            "nav_msgs/msg/Odometry",
+            150,
+            Some(50.0),
+        ),
         ("/imu/data", "sensor_msgs/msg/Imu", 300, Some(100.0)),
         ("/gnss/fix", "sensor_msgs/msg/NavSatFix", 3, Some(1.0)),
-        ("/lidar/points", "sensor_msgs/msg/PointCloud2", 30, Some(10.0)),
-        ("/lidar/truth", "sensor_msgs/msg/PointCloud2", 30, Some(10.0)),
+        (
+            "/lidar/points",
+            "sensor_msgs/msg/PointCloud2",
+            30,
+            Some(10.0),
+        ),
+        (
+            "/lidar/truth",
+            "sensor_msgs/msg/PointCloud2",
+            30,
+            Some(10.0),
+        ),
         ("/camera/image_raw", "sensor_msgs/msg/Image", 30, Some(10.0)),
-        ("/camera/camera_info", "sensor_msgs/msg/CameraInfo", 30, Some(10.0)),
-        ("/segmentation/truth", "sensor_msgs/msg/Image", 30, Some(10.0)),
-        ("/segmentation/shadow_blind", "sensor_msgs/msg/Image", 30, Some(10.0)),
-        ("/segmentation/overexposure_blind", "sensor_msgs/msg/Image", 30, Some(10.0)),
+        (
+            "/camera/camera_info",
+            "sensor_msgs/msg/CameraInfo",
+            30,
+            Some(10.0),
+        ),
+        (
+            "/segmentation/truth",
+            "sensor_msgs/msg/Image",
+            30,
+            Some(10.0),
+        ),
+        (
+            "/segmentation/shadow_blind",
+            "sensor_msgs/msg/Image",
+            30,
+            Some(10.0),
+        ),
+        (
+            "/segmentation/overexposure_blind",
+            "sensor_msgs/msg/Image",
+            30,
+            Some(10.0),
+        ),
     ];
     assert_eq!(s.topics.len(), expect.len());
     for (name, ty, count, rate) in expect {
@@ -60,8 +95,14 @@ fn a_three_second_mcap_drive_reads_back_with_the_expected_topics_rates_and_count
     let cloud = topic("/lidar/points").cloud.clone().expect("cloud facts");
     assert!(cloud.has_ring && cloud.has_time);
     assert_eq!(cloud.rings, 16);
-    let img = topic("/camera/image_raw").image.clone().expect("image facts");
-    assert_eq!((img.width, img.height, img.encoding.as_str()), (96, 60, "rgb8"));
+    let img = topic("/camera/image_raw")
+        .image
+        .clone()
+        .expect("image facts");
+    assert_eq!(
+        (img.width, img.height, img.encoding.as_str()),
+        (96, 60, "rgb8")
+    );
     assert!(s.roles.lidar.is_some() && s.roles.camera.is_some() && s.roles.gnss.is_some());
     assert_eq!(s.gnss_fixes, 3);
 }

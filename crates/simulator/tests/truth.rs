@@ -1,5 +1,6 @@
 //! The truth is consistent with itself: lidar points labelled road lie on the road plane, and
 #![allow(clippy::print_stderr, reason = "the measured share is worth seeing")]
+#![allow(clippy::naive_bytecount, reason = "a test counts a few frames")]
 //! truth-road lidar points projected into the camera land on road pixels of the truth image.
 
 use nalgebra::{Point3, Vector3};
@@ -36,7 +37,10 @@ fn lidar_points_labelled_road_lie_on_the_road_plane_within_the_range_noise() {
         assert!(rings.iter().all(|&r| r < 16));
         assert!(scan.cloud.len() > 15_000, "{} points", scan.cloud.len());
         for (i, p) in scan.cloud.points.iter().enumerate() {
-            assert_eq!(scan.truth.points[i].intensity, f32::from(scan.classes[i].id()));
+            assert_eq!(
+                scan.truth.points[i].intensity.to_bits(),
+                f32::from(scan.classes[i].id()).to_bits()
+            );
             let w = to_world(&sim, k as f64 * 0.1, [p.x, p.y, p.z], times[i]);
             match scan.classes[i] {
                 Class::Road => zs.push(w.z),
@@ -102,9 +106,17 @@ fn the_camera_sees_road_sky_and_sunlit_and_shadowed_ground() {
     let f = sim.frame(10, None).expect("renders");
     let count = |c: Class| f.truth.iter().filter(|&&x| x == c.id()).count();
     let n = f.truth.len() as f64;
-    assert!(count(Class::Road) as f64 / n > 0.2, "road {}", count(Class::Road));
+    assert!(
+        count(Class::Road) as f64 / n > 0.2,
+        "road {}",
+        count(Class::Road)
+    );
     assert!(count(Class::Sky) > 0 || count(Class::Building) > 0);
-    assert!(f.stats.mean_luma > 40.0 && f.stats.mean_luma < 220.0, "{:?}", f.stats);
+    assert!(
+        f.stats.mean_luma > 40.0 && f.stats.mean_luma < 220.0,
+        "{:?}",
+        f.stats
+    );
     // The shadow-blind model differs from the truth exactly on the strongly shadowed road.
     let changed = f
         .truth
