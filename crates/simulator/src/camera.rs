@@ -158,7 +158,8 @@ pub fn render(
             *out = shade(scene, moving, &ray, &sun_dir, sun_e, sky_e);
             if sun_visible {
                 // Veiling glare from the lens: strong near the sun, a wide weak halo.
-                let angle = d.dot(&sun_dir).clamp(-1.0, 1.0).acos();
+                // The chord length stands in for the angle: the same near the sun, where it matters.
+                let angle = (2.0 * (1.0 - d.dot(&sun_dir))).max(0.0).sqrt();
                 let g = (3.0 * (-angle / 0.04).exp() + 0.12 * (-angle / 0.35).exp()) as f32;
                 for c in &mut out.radiance {
                     *c += g;
@@ -186,7 +187,7 @@ pub fn render(
                 let x = f64::from(s.radiance[c]) * e;
                 let sigma = params.read_noise + 0.01 * x.max(0.0).sqrt();
                 let i = (frame_index * (w * h) as u64 + p as u64) * 3 + c as u64;
-                let x = (x + sigma * noise.gaussian(Stream::CameraPixel, i)).clamp(0.0, 1.0);
+                let x = (x + sigma * noise.gaussian_fast(Stream::CameraPixel, i)).clamp(0.0, 1.0);
                 row[u * 3 + c] = gamma[(x * GAMMA_MAX).round() as usize];
             }
         }
@@ -291,7 +292,9 @@ fn shade(
     } else {
         0.0
     };
+    // Under the roof the sun never reaches: no shadow ray needed.
     let lit = direct > 0.0
+        && !covered
         && !scene.occluded(
             &Ray {
                 origin: p + n * 1e-4,

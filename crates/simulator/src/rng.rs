@@ -48,6 +48,17 @@ impl Noise {
         (self.bits(stream, index) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
 
+    /// Approximately standard normal, cheaply: the sum of four 16-bit uniforms (Irwin–Hall),
+    /// scaled to unit variance. Tails end at ±3.46σ; used for per-pixel camera noise, where
+    /// it saves the transcendental functions of Box–Muller on millions of values per frame.
+    #[must_use]
+    pub fn gaussian_fast(&self, stream: Stream, index: u64) -> f64 {
+        let b = self.bits(stream, index);
+        let sum = (b & 0xffff) + ((b >> 16) & 0xffff) + ((b >> 32) & 0xffff) + (b >> 48);
+        // Mean 2 × 65535, variance 4 × 65536² / 12.
+        (sum as f64 - 131_070.0) * (3.0_f64.sqrt() / 65_536.0)
+    }
+
     /// Standard normal (Box–Muller over two uniforms of the index).
     #[must_use]
     pub fn gaussian(&self, stream: Stream, index: u64) -> f64 {
@@ -96,5 +107,10 @@ mod tests {
             xs[12_345].to_bits()
         );
         assert_ne!(Noise::new(8).bits(Stream::Imu, 1), n.bits(Stream::Imu, 1));
+        let fast: Vec<f64> = (0..20_000)
+            .map(|i| n.gaussian_fast(Stream::CameraPixel, i))
+            .collect();
+        let var = fast.iter().map(|x| x * x).sum::<f64>() / fast.len() as f64;
+        assert!((var - 1.0).abs() < 0.05, "fast variance {var}");
     }
 }
