@@ -254,8 +254,10 @@ impl Scene {
     #[must_use]
     pub fn curb_height(&self, x: f64, y: f64) -> f64 {
         let (lo, hi) = CURB_M;
-        let theta = y.atan2(x);
-        0.5 * (lo + hi) + 0.5 * (hi - lo) * (3.0 * theta).sin()
+        // sin 3θ of the polar angle θ, without trigonometry: 3 sin θ − 4 sin³ θ.
+        let r = x.hypot(y);
+        let s = if r > 1e-9 { y / r } else { 0.0 };
+        0.5 * (lo + hi) + 0.5 * (hi - lo) * (3.0 * s - 4.0 * s * s * s)
     }
 
     /// Lateral offset from the road's centre line (m, positive outwards).
@@ -343,6 +345,30 @@ impl Scene {
             return None;
         }
         let w = self.layout.road_half_width_m;
+        // The lateral offset changes by at most the distance travelled: when both road edges
+        // are farther than the ray's ground track, the track is one piece (most rays).
+        let p_lo = ray.at(t_lo);
+        let track = d.x.hypot(d.y) * (t_hi - t_lo);
+        let edge_gap = (self.lateral_offset(p_lo.x, p_lo.y).abs() - w).abs();
+        if edge_gap > track + 1e-6 {
+            if d.z >= 0.0 {
+                return None;
+            }
+            let road = self.lateral_offset(p_lo.x, p_lo.y).abs() < w;
+            let mut t = if road {
+                -o.z / d.z
+            } else {
+                (self.curb_height(p_lo.x, p_lo.y) - o.z) / d.z
+            };
+            if !road {
+                for _ in 0..2 {
+                    let q = ray.at(t);
+                    t = (self.curb_height(q.x, q.y) - o.z) / d.z;
+                }
+            }
+            return (t >= t_lo && t <= t_hi + 1e-9 && t > 1e-9 && t <= t_max)
+                .then(|| self.ground_hit(ray, t, Vector3::z()));
+        }
         let mut cuts = Cuts::default();
         for edge in [
             self.layout.centerline.offset(w),
