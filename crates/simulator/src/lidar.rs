@@ -122,12 +122,14 @@ pub fn sweep(
                     origin: world_from_lidar.translation.vector,
                     dir: world_from_lidar.rotation * dir_l,
                 };
-                let moving = if moving_car {
-                    vec![traj.lead_car(t)]
+                let lead;
+                let moving: &[_] = if moving_car {
+                    lead = [traj.lead_car(t)];
+                    &lead
                 } else {
-                    Vec::new()
+                    &[]
                 };
-                let Some(hit) = scene.cast(&ray, &moving, params.max_range_m) else {
+                let Some(hit) = scene.cast(&ray, moving, params.max_range_m) else {
                     continue;
                 };
                 let i = (index * COLUMNS as u64 + col as u64) * 16 + laser as u64;

@@ -4,7 +4,7 @@
 //!
 //! World frame: east-north-up, metres, origin at the loop's centre (placed on Earth by
 //! [`crate::geo::GeoOrigin`]). The road surface is the plane z = 0; everything off the road
-//! (sidewalks, grass) stands on a curb 8–15 cm high whose height varies slowly around the loop.
+//! (sidewalks, grass) stands on a curb: 9 cm on the inside of the loop, 14 cm outside.
 //! The layout does not depend on the seed: the same campus is driven by every drive, so drives
 //! at different times of day can be compared.
 
@@ -206,8 +206,11 @@ impl Default for Layout {
     }
 }
 
-/// Lowest and highest curb (m).
+/// Lowest and highest curb the scene may have (m).
 pub const CURB_M: (f64, f64) = (0.08, 0.15);
+/// Curb height inside and outside the loop (m).
+pub const CURB_INNER_M: f64 = 0.09;
+pub const CURB_OUTER_M: f64 = 0.14;
 
 const ALBEDO_ROAD: [f32; 3] = [0.09, 0.09, 0.10];
 const ALBEDO_MARKING: [f32; 3] = [0.65, 0.65, 0.62];
@@ -250,14 +253,15 @@ impl Scene {
         self.grid.solids()
     }
 
-    /// Curb height at a place (m): 8–15 cm, varying slowly around the loop.
+    /// Curb height at a place (m): 9 cm on the inside of the loop, 14 cm outside. Constant
+    /// on each side, so every raised top is a plane and its hits are exact.
     #[must_use]
     pub fn curb_height(&self, x: f64, y: f64) -> f64 {
-        let (lo, hi) = CURB_M;
-        // sin 3θ of the polar angle θ, without trigonometry: 3 sin θ − 4 sin³ θ.
-        let r = x.hypot(y);
-        let s = if r > 1e-9 { y / r } else { 0.0 };
-        0.5 * (lo + hi) + 0.5 * (hi - lo) * (3.0 * s - 4.0 * s * s * s)
+        if self.lateral_offset(x, y) < 0.0 {
+            CURB_INNER_M
+        } else {
+            CURB_OUTER_M
+        }
     }
 
     /// Lateral offset from the road's centre line (m, positive outwards).
@@ -330,6 +334,11 @@ impl Scene {
     /// ground is flat (road at 0, or off-road at the curb height), so the hit is either the
     /// curb's vertical face at the piece's start or the piece's top.
     fn cast_ground(&self, ray: &Ray, t_max: f64) -> Option<Hit> {
+        self.cast_ground_with(ray, t_max, true)
+    }
+
+    /// [`Self::cast_ground`], with the one-piece shortcut switchable so a test can compare.
+    fn cast_ground_with(&self, ray: &Ray, t_max: f64, shortcut: bool) -> Option<Hit> {
         let (o, d) = (ray.origin, ray.dir);
         let top = CURB_M.1 + 1e-6;
         if d.z >= 0.0 && o.z >= top {
@@ -350,22 +359,16 @@ impl Scene {
         let p_lo = ray.at(t_lo);
         let track = d.x.hypot(d.y) * (t_hi - t_lo);
         let edge_gap = (self.lateral_offset(p_lo.x, p_lo.y).abs() - w).abs();
-        if edge_gap > track + 1e-6 {
+        if shortcut && edge_gap > track + 1e-6 {
             if d.z >= 0.0 {
                 return None;
             }
             let road = self.lateral_offset(p_lo.x, p_lo.y).abs() < w;
-            let mut t = if road {
+            let t = if road {
                 -o.z / d.z
             } else {
-                (self.curb_height(p_lo.x, p_lo.y) - o.z) / d.z
+                self.curb_top(ray, p_lo)
             };
-            if !road {
-                for _ in 0..2 {
-                    let q = ray.at(t);
-                    t = (self.curb_height(q.x, q.y) - o.z) / d.z;
-                }
-            }
             return (t >= t_lo && t <= t_hi + 1e-9 && t > 1e-9 && t <= t_max)
                 .then(|| self.ground_hit(ray, t, Vector3::z()));
         }
@@ -404,13 +407,7 @@ impl Scene {
                         });
                     }
                     if d.z < 0.0 {
-                        // The top's height changes slowly: two fixed-point steps converge
-                        // far below a millimetre.
-                        let mut t = (self.curb_height(mid.x, mid.y) - o.z) / d.z;
-                        for _ in 0..2 {
-                            let q = ray.at(t);
-                            t = (self.curb_height(q.x, q.y) - o.z) / d.z;
-                        }
+                        let t = self.curb_top(ray, mid);
                         if t >= start && t <= end && t > 1e-9 {
                             return Some(self.ground_hit(ray, t, Vector3::z()));
                         }
@@ -420,6 +417,11 @@ impl Scene {
             start = end;
         }
         None
+    }
+
+    /// Where a descending ray meets the raised top on the side of `near`.
+    fn curb_top(&self, ray: &Ray, near: Vector3<f64>) -> f64 {
+        (self.curb_height(near.x, near.y) - ray.origin.z) / ray.dir.z
     }
 
     fn ground_hit(&self, ray: &Ray, t: f64, normal: Vector3<f64>) -> Hit {
@@ -735,17 +737,50 @@ mod tests {
     }
 
     #[test]
+    fn the_one_piece_shortcut_finds_the_same_ground_hits_as_cutting_at_every_edge() {
+        let scene = Scene::campus(Layout::default());
+        let mut rng = SplitMix::new(11);
+        let mut hits = 0;
+        for _ in 0..20_000 {
+            // Rays from sensor heights near the road's edges, in every direction.
+            let s = rng.range(0.0, scene.layout.centerline.length());
+            let (x, y, _, _) = scene
+                .layout
+                .centerline
+                .offset(rng.range(-6.0, 6.0))
+                .point_at(s);
+            let ray = Ray {
+                origin: Vector3::new(x, y, rng.range(0.16, 2.5)),
+                dir: Vector3::new(
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 0.3),
+                )
+                .normalize(),
+            };
+            let a = scene.cast_ground_with(&ray, 100.0, true);
+            let b = scene.cast_ground_with(&ray, 100.0, false);
+            match (a, b) {
+                (Some(a), Some(b)) => {
+                    hits += 1;
+                    assert!((a.t - b.t).abs() < 1e-9, "{a:?} {b:?}");
+                    assert_eq!(a.class, b.class);
+                }
+                (None, None) => {}
+                _ => panic!("{ray:?}: {a:?} vs {b:?}"),
+            }
+        }
+        assert!(hits > 10_000, "{hits}");
+    }
+
+    #[test]
     fn curbs_are_8_to_15_cm_high() {
         let scene = Scene::campus(Layout::default());
-        let hs: Vec<f64> = (0..360)
-            .map(|i| {
-                let a = f64::from(i).to_radians();
-                scene.curb_height(80.0 * a.cos(), 55.0 * a.sin())
-            })
-            .collect();
-        let lo = hs.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = hs.iter().copied().fold(0.0, f64::max);
-        assert!((0.08 - 1e-9..0.085).contains(&lo), "{lo}");
-        assert!((0.145..=0.15 + 1e-9).contains(&hi), "{hi}");
+        let inner = scene.curb_height(0.0, 0.0);
+        let outer = scene.curb_height(0.0, 100.0);
+        assert!((inner - 0.09).abs() < 1e-12 && (outer - 0.14).abs() < 1e-12);
+        for h in [inner, outer] {
+            assert!((CURB_M.0..=CURB_M.1).contains(&h));
+        }
     }
 }

@@ -339,6 +339,41 @@ mod tests {
     }
 
     #[test]
+    fn gnss_reports_no_fix_under_the_car_park_roof_and_recovers_after_it() {
+        let scene = Scene::campus(Layout::default());
+        let traj = Trajectory::plan(scene.layout.centerline, &DrivingParams::default(), 80.0);
+        let mut gnss = Gnss::new(Noise::new(2));
+        let (mut covered, mut no_fix_covered, mut fixes_after) = (0, 0, 0);
+        let mut left_at: Option<f64> = None;
+        for i in 0..80 {
+            let t = f64::from(i);
+            let antenna = traj.pose(t) * nalgebra::Point3::new(0.0, 0.0, 1.95);
+            let inside = scene.in_car_park(&antenna.coords);
+            let reading = gnss.read(&scene, &antenna.coords, t, i as u64);
+            if inside {
+                covered += 1;
+                if reading == GnssReading::NoFix {
+                    no_fix_covered += 1;
+                }
+            } else if covered > 0 {
+                let left = *left_at.get_or_insert(t);
+                if t - left >= REACQUIRE_S {
+                    if let GnssReading::Fix { enu, .. } = reading {
+                        fixes_after += 1;
+                        assert!((enu - antenna.coords).norm() < 10.0);
+                    }
+                }
+            }
+        }
+        assert!(
+            covered >= 3,
+            "the drive passes under the roof for {covered} s"
+        );
+        assert_eq!(no_fix_covered, covered);
+        assert!(fixes_after > 10, "{fixes_after}");
+    }
+
+    #[test]
     fn odometry_drifts_by_about_a_percent_of_the_distance() {
         let layout = Layout::default();
         let traj = Trajectory::plan(layout.centerline, &DrivingParams::default(), 60.0);
