@@ -160,7 +160,18 @@ pub fn render(
                 // Veiling glare from the lens: strong near the sun, a wide weak halo.
                 // The chord length stands in for the angle: the same near the sun, where it matters.
                 let angle = (2.0 * (1.0 - d.dot(&sun_dir))).max(0.0).sqrt();
-                let g = (3.0 * (-angle / 0.04).exp() + 0.12 * (-angle / 0.35).exp()) as f32;
+                // Each term is dropped where it falls below 10⁻⁵ of full scale.
+                let core = if angle < 0.6 {
+                    3.0 * (-angle / 0.04).exp()
+                } else {
+                    0.0
+                };
+                let halo = if angle < 3.5 {
+                    0.12 * (-angle / 0.35).exp()
+                } else {
+                    0.0
+                };
+                let g = (core + halo) as f32;
                 for c in &mut out.radiance {
                     *c += g;
                 }
@@ -188,7 +199,8 @@ pub fn render(
                 let sigma = params.read_noise + 0.01 * x.max(0.0).sqrt();
                 let i = (frame_index * (w * h) as u64 + p as u64) * 3 + c as u64;
                 let x = (x + sigma * noise.gaussian_fast(Stream::CameraPixel, i)).clamp(0.0, 1.0);
-                row[u * 3 + c] = gamma[(x * GAMMA_MAX).round() as usize];
+                // x is in [0, 1]: adding ½ and truncating rounds.
+                row[u * 3 + c] = gamma[(x * GAMMA_MAX + 0.5) as usize];
             }
         }
     });

@@ -1,13 +1,22 @@
-//! Synthetic drives with exact ground truth, for measuring the pipeline where real drives
-//! have no labels.
+//! Synthetic drives with exact ground truth, so the lidar road extraction and the scores can
+//! be measured where real drives have no labels (and so the demo has data).
 //!
-//! A drive is an ego vehicle going around a campus loop ([`scene::Scene`]) with a VLP-16
-//! ([`lidar`]), a front camera ([`camera`]), GNSS, IMU and wheel odometry
-//! ([`trajectory`]), written as MCAP or a ROS1 bag by [`drive::write_drive`]. Every lidar
-//! point and every pixel carries its true class. It is not a physics simulator: the vehicle
-//! follows its path exactly and the sensors see an ideal geometric world plus documented noise.
+//! A drive is an ego vehicle going anticlockwise around a campus loop ([`scene::Scene`]:
+//! road, curbs, sidewalks, grass, buildings, trees, poles, parked cars, a roofed car park, a car
+//! driving ahead) with the paper's rig ([`rig::Rig`]): a VLP-16 pitched 7° down
+//! ([`lidar`]), a front camera pitched 15° down ([`camera`]), GNSS, IMU and drifting wheel
+//! odometry ([`trajectory`]). The sun is where it really is for the place and time
+//! ([`geo`]). [`drive::write_drive`] streams it all into MCAP or a ROS1 bag ([`output`]);
+//! the topics are listed in [`drive`]. Every lidar point and every pixel carries its true
+//! class ([`classes`]: Cityscapes train ids), and two "model" label images fail in documented
+//! ways (road missed in strong shadow, saturated road missed).
 //!
-//! Start reading at [`drive::Params`], [`scene::Scene`] and [`drive::write_drive`].
+//! It is not a physics or photometric simulator: the vehicle follows its path exactly, the
+//! road is flat, surfaces are Lambertian, and the sensors see an ideal geometric world plus
+//! the documented noise. Everything random is a pure function of `(seed, stream, index)`
+//! ([`rng`]), so the same parameters give the same bytes whatever the thread count.
+//!
+//! Start reading at [`drive::Params`], [`drive::Simulator`] and [`scene::Scene::cast`].
 
 pub mod camera;
 pub mod classes;

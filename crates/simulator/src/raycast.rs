@@ -26,11 +26,13 @@ impl Ray {
 /// A solid's shape.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
-    /// A box with its centre, half extents along its own axes and its heading (rad, about z).
+    /// A box with its centre, half extents along its own axes and the cosine and sine of its
+    /// heading about z (kept so a ray test needs no trigonometry). Build with
+    /// [`Shape::turned_box`].
     Box {
         center: Vector3<f64>,
         half: Vector3<f64>,
-        yaw: f64,
+        cos_sin: (f64, f64),
     },
     /// A vertical cylinder: axis at (x, y), from `z0` to `z1`.
     Cylinder {
@@ -64,12 +66,26 @@ pub struct Hit {
 }
 
 impl Shape {
+    /// A box turned by `yaw` (rad) about the vertical.
+    #[must_use]
+    pub fn turned_box(center: Vector3<f64>, half: Vector3<f64>, yaw: f64) -> Self {
+        let (s, c) = yaw.sin_cos();
+        Self::Box {
+            center,
+            half,
+            cos_sin: (c, s),
+        }
+    }
+
     /// The nearest intersection in (`t_min`, `t_max`) and its outward normal.
     #[must_use]
     pub fn intersect(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<(f64, Vector3<f64>)> {
         match *self {
-            Self::Box { center, half, yaw } => {
-                let (s, c) = yaw.sin_cos();
+            Self::Box {
+                center,
+                half,
+                cos_sin: (c, s),
+            } => {
                 let rel = ray.origin - center;
                 // Into the box frame: rotate by −yaw.
                 let o = [c * rel.x + s * rel.y, -s * rel.x + c * rel.y, rel.z];
@@ -171,8 +187,11 @@ impl Shape {
     #[must_use]
     pub fn footprint(&self) -> [f64; 4] {
         match *self {
-            Self::Box { center, half, yaw } => {
-                let (s, c) = yaw.sin_cos();
+            Self::Box {
+                center,
+                half,
+                cos_sin: (c, s),
+            } => {
                 let ex = (c * half.x).abs() + (s * half.y).abs();
                 let ey = (s * half.x).abs() + (c * half.y).abs();
                 [center.x - ex, center.y - ey, center.x + ex, center.y + ey]
@@ -432,11 +451,11 @@ mod tests {
 
     #[test]
     fn a_turned_box_is_hit_on_its_near_face_at_the_exact_distance() {
-        let b = Shape::Box {
-            center: Vector3::new(10.0, 0.0, 1.0),
-            half: Vector3::new(1.0, 2.0, 1.0),
-            yaw: std::f64::consts::FRAC_PI_2,
-        };
+        let b = Shape::turned_box(
+            Vector3::new(10.0, 0.0, 1.0),
+            Vector3::new(1.0, 2.0, 1.0),
+            std::f64::consts::FRAC_PI_2,
+        );
         // Turned 90°, its 2 m half extent lies along x: the near face is at x = 8.
         let (t, n) = b
             .intersect(&ray([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]), 0.0, 100.0)
@@ -479,11 +498,11 @@ mod tests {
             .map(|i| {
                 let (x, y) = (rng.range(-50.0, 50.0), rng.range(-50.0, 50.0));
                 solid(match i % 3 {
-                    0 => Shape::Box {
-                        center: Vector3::new(x, y, 2.0),
-                        half: Vector3::new(rng.range(0.5, 4.0), rng.range(0.5, 4.0), 2.0),
-                        yaw: rng.range(0.0, 3.0),
-                    },
+                    0 => Shape::turned_box(
+                        Vector3::new(x, y, 2.0),
+                        Vector3::new(rng.range(0.5, 4.0), rng.range(0.5, 4.0), 2.0),
+                        rng.range(0.0, 3.0),
+                    ),
                     1 => Shape::Cylinder {
                         x,
                         y,

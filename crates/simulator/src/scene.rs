@@ -358,12 +358,12 @@ impl Scene {
         // are farther than the ray's ground track, the track is one piece (most rays).
         let p_lo = ray.at(t_lo);
         let track = d.x.hypot(d.y) * (t_hi - t_lo);
-        let edge_gap = (self.lateral_offset(p_lo.x, p_lo.y).abs() - w).abs();
-        if shortcut && edge_gap > track + 1e-6 {
+        let offset = self.lateral_offset(p_lo.x, p_lo.y).abs();
+        if shortcut && (offset - w).abs() > track + 1e-6 {
             if d.z >= 0.0 {
                 return None;
             }
-            let road = self.lateral_offset(p_lo.x, p_lo.y).abs() < w;
+            let road = offset < w;
             let t = if road {
                 -o.z / d.z
             } else {
@@ -476,11 +476,11 @@ pub const CAR_PARK_HALF_WIDTH_M: f64 = 9.0;
 #[must_use]
 pub fn car(x: f64, y: f64, ground_z: f64, yaw: f64, albedo: [f32; 3]) -> Solid {
     Solid {
-        shape: Shape::Box {
-            center: Vector3::new(x, y, ground_z + 0.2 + 0.65),
-            half: Vector3::new(2.25, 0.9, 0.65),
+        shape: Shape::turned_box(
+            Vector3::new(x, y, ground_z + 0.2 + 0.65),
+            Vector3::new(2.25, 0.9, 0.65),
             yaw,
-        },
+        ),
         class: Class::Car,
         albedo,
     }
@@ -507,11 +507,11 @@ fn campus_solids(layout: &Layout) -> Vec<Solid> {
     };
     // Buildings: outside the loop along each side, and two inside.
     let box_solid = |cx: f64, cy: f64, hx: f64, hy: f64, h: f64, albedo: [f32; 3]| Solid {
-        shape: Shape::Box {
-            center: Vector3::new(cx, cy, h / 2.0),
-            half: Vector3::new(hx, hy, h / 2.0),
-            yaw: 0.0,
-        },
+        shape: Shape::turned_box(
+            Vector3::new(cx, cy, h / 2.0),
+            Vector3::new(hx, hy, h / 2.0),
+            0.0,
+        ),
         class: Class::Building,
         albedo,
     };
@@ -545,25 +545,25 @@ fn campus_solids(layout: &Layout) -> Vec<Solid> {
     let roof = layout.car_park_roof_m;
     for sy in [-1.0, 1.0] {
         out.push(Solid {
-            shape: Shape::Box {
-                center: Vector3::new(
+            shape: Shape::turned_box(
+                Vector3::new(
                     xm,
                     c.half_y + sy * (CAR_PARK_HALF_WIDTH_M + 0.2),
                     roof / 2.0,
                 ),
-                half: Vector3::new(hx, 0.2, roof / 2.0 + 0.2),
-                yaw: 0.0,
-            },
+                Vector3::new(hx, 0.2, roof / 2.0 + 0.2),
+                0.0,
+            ),
             class: Class::Building,
             albedo: ALBEDO_CONCRETE,
         });
     }
     out.push(Solid {
-        shape: Shape::Box {
-            center: Vector3::new(xm, c.half_y, roof + 0.2),
-            half: Vector3::new(hx, CAR_PARK_HALF_WIDTH_M + 0.4, 0.2),
-            yaw: 0.0,
-        },
+        shape: Shape::turned_box(
+            Vector3::new(xm, c.half_y, roof + 0.2),
+            Vector3::new(hx, CAR_PARK_HALF_WIDTH_M + 0.4, 0.2),
+            0.0,
+        ),
         class: Class::Building,
         albedo: ALBEDO_CONCRETE,
     });
