@@ -89,8 +89,8 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 604)]
     pub height: u32,
 
-    /// Camera frame rate (Hz; must divide 100).
-    #[arg(long, default_value_t = 10.0)]
+    /// Camera frame rate (Hz; must divide 100). 10 Hz doubles the rendering time.
+    #[arg(long, default_value_t = 5.0)]
     pub camera_hz: f64,
 
     /// Leave out the car driving ahead (a static scene).

@@ -42,7 +42,8 @@ fn simulate_writes_a_drive_that_inspect_reads_and_prints_a_json_summary() {
     let v: Value = serde_json::from_slice(&out.stdout).expect("one JSON document");
     assert_eq!(v["format"], "bag");
     assert_eq!(v["scans"], 10);
-    assert_eq!(v["frames"], 10);
+    // The default camera rate is 5 Hz.
+    assert_eq!(v["frames"], 5);
     assert_eq!(v["topics"]["/imu/data"], 100);
     assert_eq!(v["topics"]["/gnss/fix"], 1);
     let elevation = v["sun_at_start"]["elevation_deg"].as_f64().expect("sun");

@@ -55,6 +55,8 @@ pub struct Params {
     pub longitude_deg: f64,
     pub altitude_m: f64,
     /// Camera resolution and rate (100 / `camera_hz` must be a whole number of 10 ms ticks).
+    /// The default rate is 5 Hz: at 10 Hz rendering dominates and a 60 s drive takes about a
+    /// minute on 2 cores instead of about half of one.
     pub width: u32,
     pub height: u32,
     pub camera_hz: f64,
@@ -79,7 +81,7 @@ impl Default for Params {
             altitude_m: 40.0,
             width: 960,
             height: 604,
-            camera_hz: 10.0,
+            camera_hz: 5.0,
             moving_car: true,
             driving: DrivingParams::default(),
             lidar: LidarParams::default(),

@@ -70,9 +70,6 @@ impl Output {
                     .profile("ros2")
                     .library("roadtruth-simulator")
                     .compression(Some(mcap::Compression::Zstd))
-                    // Level 1: camera frames are most of the bytes; higher levels cost more
-                    // time than they save space on noisy images.
-                    .compression_level(1)
                     // A fixed worker count: the output must not depend on the machine.
                     .compression_threads(2)
                     .chunk_size(Some(MCAP_CHUNK_BYTES))

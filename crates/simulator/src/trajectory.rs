@@ -357,11 +357,11 @@ mod tests {
                 }
             } else if covered > 0 {
                 let left = *left_at.get_or_insert(t);
-                if t - left >= REACQUIRE_S {
-                    if let GnssReading::Fix { enu, .. } = reading {
-                        fixes_after += 1;
-                        assert!((enu - antenna.coords).norm() < 10.0);
-                    }
+                if t - left >= REACQUIRE_S
+                    && let GnssReading::Fix { enu, .. } = reading
+                {
+                    fixes_after += 1;
+                    assert!((enu - antenna.coords).norm() < 10.0);
                 }
             }
         }

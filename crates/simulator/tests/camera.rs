@@ -12,6 +12,7 @@ fn the_car_park_is_dark_and_leaving_it_overexposes_until_the_camera_adapts() {
         width: 96,
         height: 60,
         moving_car: false,
+        camera_hz: 10.0,
         ..Params::default()
     })
     .expect("valid params");
@@ -41,7 +42,7 @@ fn the_car_park_is_dark_and_leaving_it_overexposes_until_the_camera_adapts() {
     };
     // Inside, the exposure sits at the sensor's limit and the image stays dark.
     let before = mean(enter - 20..enter - 10, &|s| s.mean_luma);
-    let middle = (enter + leave) / 2;
+    let middle = u64::midpoint(enter, leave);
     let settled = at(middle);
     let max_e = sim.params.camera.max_exposure;
     assert!((settled.exposure - max_e).abs() < 1e-9, "{settled:?}");

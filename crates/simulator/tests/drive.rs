@@ -12,6 +12,7 @@ fn short(seed: u64) -> Params {
         seed,
         width: 96,
         height: 60,
+        camera_hz: 10.0,
         ..Params::default()
     }
 }

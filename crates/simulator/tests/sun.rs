@@ -17,6 +17,7 @@ fn drive_at(start: &str) -> Simulator {
         height: 151,
         moving_car: false,
         start_unix_ns: parse_iso8601(start).expect("valid"),
+        camera_hz: 10.0,
         ..Params::default()
     })
     .expect("valid params")

@@ -13,6 +13,7 @@ fn static_drive() -> Simulator {
         width: 480,
         height: 302,
         moving_car: false,
+        camera_hz: 10.0,
         ..Params::default()
     })
     .expect("valid params")
