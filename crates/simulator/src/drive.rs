@@ -5,7 +5,7 @@
 //! | `/tf_static` | tf2_msgs/TFMessage | once | base_link → velodyne, camera (optical), gnss, imu |
 //! | `/tf` | tf2_msgs/TFMessage | 50 Hz | odom → base_link (the drifting odometry) |
 //! | `/odom` | nav_msgs/Odometry | 50 Hz | wheel + gyro dead reckoning in `odom` |
-//! | `/ground_truth/odom` | nav_msgs/Odometry | 50 Hz | the exact pose of base_link in `map` (ENU) |
+//! | `/truth/odom` | nav_msgs/Odometry | 50 Hz | the exact pose of base_link in `map` (ENU) |
 //! | `/imu/data` | sensor_msgs/Imu | 100 Hz | gyro and accelerometer with bias and noise |
 //! | `/gnss/fix` | sensor_msgs/NavSatFix | 1 Hz | WGS84 with noise; NO_FIX (NaN position) under the car park's roof and for 2 s after |
 //! | `/lidar/points` | sensor_msgs/PointCloud2 | 10 Hz | the VLP-16 sweep (see [`crate::lidar`]) |
@@ -342,7 +342,7 @@ fn topics(out: &mut Output) -> Result<Topics> {
         tf_static: out.add_topic("/tf_static", MsgKind::TfMessage)?,
         tf: out.add_topic("/tf", MsgKind::TfMessage)?,
         odom: out.add_topic("/odom", MsgKind::Odometry)?,
-        truth_odom: out.add_topic("/ground_truth/odom", MsgKind::Odometry)?,
+        truth_odom: out.add_topic("/truth/odom", MsgKind::Odometry)?,
         imu: out.add_topic("/imu/data", MsgKind::Imu)?,
         gnss: out.add_topic("/gnss/fix", MsgKind::NavSatFix)?,
         points: out.add_topic("/lidar/points", MsgKind::PointCloud2)?,

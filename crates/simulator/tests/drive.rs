@@ -37,7 +37,7 @@ fn a_three_second_mcap_drive_reads_back_with_the_expected_topics_rates_and_count
         ("/tf", "tf2_msgs/msg/TFMessage", 150, Some(50.0)),
         ("/odom", "nav_msgs/msg/Odometry", 150, Some(50.0)),
         (
-            "/ground_truth/odom",
+            "/truth/odom",
             "nav_msgs/msg/Odometry",
             150,
             Some(50.0),
