@@ -36,12 +36,7 @@ fn a_three_second_mcap_drive_reads_back_with_the_expected_topics_rates_and_count
         ("/tf_static", "tf2_msgs/msg/TFMessage", 1, None),
         ("/tf", "tf2_msgs/msg/TFMessage", 150, Some(50.0)),
         ("/odom", "nav_msgs/msg/Odometry", 150, Some(50.0)),
-        (
-            "/truth/odom",
-            "nav_msgs/msg/Odometry",
-            150,
-            Some(50.0),
-        ),
+        ("/truth/odom", "nav_msgs/msg/Odometry", 150, Some(50.0)),
         ("/imu/data", "sensor_msgs/msg/Imu", 300, Some(100.0)),
         ("/gnss/fix", "sensor_msgs/msg/NavSatFix", 3, Some(1.0)),
         (
