@@ -1,6 +1,7 @@
 //! The independent Python readers (`mcap` + `mcap-ros2-support`, and `rosbags`) decode every
 //! message of a simulated drive, with the expected counts. Skips, saying why, when python3 or
-//! the packages are absent (`pip install mcap mcap-ros2-support rosbags`).
+//! the packages are absent. The interpreter is `ROADTRUTH_PYTHON`, else the project's `.venv`
+//! (`make setup` and `.ci/run` create it from `scripts/requirements.txt`), else `python3`.
 #![allow(clippy::print_stderr, reason = "skips print why")]
 
 use std::path::Path;
@@ -9,20 +10,36 @@ use std::process::Command;
 use roadtruth_simulator::drive::{Params, write_drive};
 use roadtruth_simulator::output::Format;
 
+/// The Python with the pinned reference readers.
+fn python() -> std::path::PathBuf {
+    if let Some(p) = std::env::var_os("ROADTRUTH_PYTHON") {
+        return p.into();
+    }
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python");
+    if venv.is_file() {
+        venv
+    } else {
+        "python3".into()
+    }
+}
+
 fn python_has_readers() -> bool {
-    let ok = Command::new("python3")
+    let ok = Command::new(python())
         .args(["-c", "import mcap, mcap_ros2, rosbags"])
         .output()
         .is_ok_and(|o| o.status.success());
     if !ok {
-        eprintln!("SKIP: python3 with mcap, mcap-ros2-support and rosbags is not installed");
+        eprintln!(
+            "SKIP: {} lacks mcap, mcap-ros2-support or rosbags (run `make setup`)",
+            python().display()
+        );
     }
     ok
 }
 
 fn read_with_python(path: &Path) -> serde_json::Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_drive.py");
-    let out = Command::new("python3")
+    let out = Command::new(python())
         .arg(script)
         .arg(path)
         .output()
