@@ -227,6 +227,68 @@ where
     }
 }
 
+/// A container whose messages live in blocks (chunks, or runs of records outside chunks) that
+/// [`read_chunked`] loads in log-time order. ROS1 bags and MCAP files implement it.
+pub(crate) trait Chunked: Sync {
+    /// The container's own description of one block.
+    type Block: Sync;
+
+    /// Every block.
+    fn blocks(&self) -> &[Self::Block];
+    /// Earliest and latest log time in the block, as the index says.
+    fn time_range(&self, block: &Self::Block) -> (Stamp, Stamp);
+    /// Whether the block holds a message of a selected channel; blocks without one are never
+    /// loaded.
+    fn holds_selected(&self, block: &Self::Block, selected: &[bool]) -> bool;
+    /// How to load the block.
+    fn plan<'s>(&'s self, block: &Self::Block, selected: &[bool]) -> Plan<'s>;
+    /// The selected messages of a block its [`Plan::Decompress`] turned into `buf`.
+    fn parse_decompressed(
+        &self,
+        block: &Self::Block,
+        buf: &Arc<[u8]>,
+        selected: &[bool],
+    ) -> Result<Vec<SourceMessage<'static>>>;
+    /// Hands the block's mapped pages back once its messages are out.
+    fn release(&self, block: &Self::Block);
+}
+
+/// The selected messages of a chunked container, in log-time order (the [`Source::messages`]
+/// of ROS1 bags and MCAP files).
+///
+/// [`Source::messages`]: crate::source::Source::messages
+pub(crate) fn read_chunked<'s, C: Chunked>(
+    source: &'s C,
+    selected: &[bool],
+) -> Box<dyn Iterator<Item = Result<SourceMessage<'s>>> + Send + 's> {
+    let blocks = source.blocks();
+    let spans = blocks
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| source.holds_selected(b, selected))
+        .map(|(key, b)| {
+            let (start, end) = source.time_range(b);
+            ChunkSpan { start, end, key }
+        })
+        .collect();
+    let selected: Arc<[bool]> = selected.into();
+    let parse_selected = Arc::clone(&selected);
+    let merge = ChunkMerge::new(spans, move |span: &ChunkSpan| match blocks.get(span.key) {
+        Some(block) => source.plan(block, &selected),
+        None => Plan::Ready(Ok(Vec::new())),
+    })
+    .parsing(move |span: &ChunkSpan, buf| match blocks.get(span.key) {
+        Some(block) => source.parse_decompressed(block, &buf, &parse_selected),
+        None => Ok(Vec::new()),
+    })
+    .releasing(move |span: &ChunkSpan| {
+        if let Some(block) = blocks.get(span.key) {
+            source.release(block);
+        }
+    });
+    Box::new(merge)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -22,7 +22,7 @@ use roadtruth_types::Stamp;
 
 use crate::error::{RecordingError, Result};
 use crate::mapped::MappedFile;
-use crate::merge::{ChunkMerge, ChunkSpan, Plan};
+use crate::merge::{self, Plan};
 use crate::source::{
     Body, Bytes, Channel, Encoding, Format, Source, SourceInfo, SourceMessage, Warning, WarningSink,
 };
@@ -48,7 +48,7 @@ pub struct McapSource {
 
 /// A loadable unit of messages.
 #[derive(Debug, Clone)]
-struct Block {
+pub(crate) struct Block {
     kind: BlockKind,
     start: Stamp,
     end: Stamp,
@@ -189,7 +189,7 @@ impl McapSource {
     }
 
     /// The selected messages of a decompressed chunk, as ranges of its shared buffer.
-    fn parse_decompressed(
+    fn parse_chunk(
         &self,
         chunk_offset: u64,
         shared: &Arc<[u8]>,
@@ -294,7 +294,7 @@ impl McapSource {
                         )?;
                     }
                     ChunkData::Shared(shared) => {
-                        out = self.parse_decompressed(chunk.offset as u64, shared, selected)?;
+                        out = self.parse_chunk(chunk.offset as u64, shared, selected)?;
                     }
                 }
             }
@@ -313,45 +313,53 @@ impl Source for McapSource {
         selected: &[bool],
         _warnings: &WarningSink,
     ) -> Box<dyn Iterator<Item = Result<SourceMessage<'s>>> + Send + 's> {
-        let selected = selected.to_vec();
-        let holds_selected = |block: &Block| match &block.channels {
+        merge::read_chunked(self, selected)
+    }
+}
+
+impl merge::Chunked for McapSource {
+    type Block = Block;
+
+    fn blocks(&self) -> &[Block] {
+        &self.blocks
+    }
+
+    fn time_range(&self, block: &Block) -> (Stamp, Stamp) {
+        (block.start, block.end)
+    }
+
+    fn holds_selected(&self, block: &Block, selected: &[bool]) -> bool {
+        match &block.channels {
             None => true,
             Some(ids) => ids.iter().any(|id| {
                 self.dense
                     .get(id)
                     .is_some_and(|&d| selected.get(d as usize).copied().unwrap_or(false))
             }),
+        }
+    }
+
+    fn plan<'s>(&'s self, block: &Block, selected: &[bool]) -> Plan<'s> {
+        McapSource::plan(self, block, selected)
+    }
+
+    fn parse_decompressed(
+        &self,
+        block: &Block,
+        buf: &Arc<[u8]>,
+        selected: &[bool],
+    ) -> Result<Vec<SourceMessage<'static>>> {
+        let offset = match block.kind {
+            BlockKind::Chunk { offset } => offset as u64,
+            BlockKind::Loose { start, .. } => start as u64,
         };
-        let spans: Vec<ChunkSpan> = self
-            .blocks
-            .iter()
-            .enumerate()
-            .filter(|(_, b)| holds_selected(b))
-            .map(|(key, b)| ChunkSpan {
-                start: b.start,
-                end: b.end,
-                key,
-            })
-            .collect();
-        let parse_selected = selected.clone();
-        let merge = ChunkMerge::new(spans, move |span: &ChunkSpan| {
-            match self.blocks.get(span.key) {
-                Some(block) => self.plan(block, &selected),
-                None => Plan::Ready(Ok(Vec::new())),
-            }
-        })
-        .parsing(move |span: &ChunkSpan, buf| {
-            let offset = match self.blocks.get(span.key).map(|b| &b.kind) {
-                Some(BlockKind::Chunk { offset }) => *offset as u64,
-                _ => 0,
-            };
-            self.parse_decompressed(offset, &buf, &parse_selected)
-        });
-        Box::new(merge.releasing(|span: &ChunkSpan| {
-            if let Some(range) = self.blocks.get(span.key).and_then(|b| self.block_range(b)) {
-                self.map.release(range);
-            }
-        }))
+        self.parse_chunk(offset, buf, selected)
+    }
+
+    fn release(&self, block: &Block) {
+        if let Some(range) = self.block_range(block) {
+            self.map.release(range);
+        }
     }
 }
 

@@ -17,7 +17,7 @@ use roadtruth_types::Stamp;
 
 use crate::error::{RecordingError, Result};
 use crate::mapped::MappedFile;
-use crate::merge::{ChunkMerge, ChunkSpan, Plan};
+use crate::merge::{self, Plan};
 use crate::ros1::Compression;
 use crate::ros1::record::{
     self, ConnectionHeader, FORMAT, Fault, Framed, MAGIC, Origin, RawRecord, Record, op,
@@ -43,7 +43,7 @@ pub struct Ros1Bag {
 
 /// A unit the merge loads at once: a chunk, or a run of messages stored outside chunks.
 #[derive(Debug, Clone)]
-struct Block {
+pub(crate) struct Block {
     kind: BlockKind,
     start: Stamp,
     end: Stamp,
@@ -123,7 +123,7 @@ impl Ros1Bag {
     }
 
     /// The selected messages of a decompressed chunk, as ranges of its shared buffer.
-    fn parse_decompressed(
+    fn parse_chunk(
         &self,
         offset: u64,
         buf: &Arc<[u8]>,
@@ -166,7 +166,7 @@ impl Ros1Bag {
                     );
                 }
                 let buf = decompress(path, *offset, *compression, *size, stored)?;
-                self.parse_decompressed(*offset, &buf, selected)
+                self.parse_chunk(*offset, &buf, selected)
             }
             BlockKind::Loose { range } => {
                 let Some(stored) = self.map.get(range.clone()) else {
@@ -195,45 +195,50 @@ impl Source for Ros1Bag {
         selected: &[bool],
         _warnings: &WarningSink,
     ) -> Box<dyn Iterator<Item = Result<SourceMessage<'s>>> + Send + 's> {
-        let selected = selected.to_vec();
-        // Chunks holding none of the selected connections are never decompressed.
-        let spans = self
-            .blocks
+        merge::read_chunked(self, selected)
+    }
+}
+
+impl merge::Chunked for Ros1Bag {
+    type Block = Block;
+
+    fn blocks(&self) -> &[Block] {
+        &self.blocks
+    }
+
+    fn time_range(&self, block: &Block) -> (Stamp, Stamp) {
+        (block.start, block.end)
+    }
+
+    fn holds_selected(&self, block: &Block, selected: &[bool]) -> bool {
+        block
+            .counts
             .iter()
-            .enumerate()
-            .filter(|(_, b)| {
-                b.counts
-                    .iter()
-                    .any(|&(conn, n)| n > 0 && self.selected_channel(conn, &selected).is_some())
-            })
-            .map(|(key, b)| ChunkSpan {
-                start: b.start,
-                end: b.end,
-                key,
-            })
-            .collect();
-        let parse_selected = selected.clone();
-        let merge = ChunkMerge::new(spans, move |span: &ChunkSpan| {
-            match self.blocks.get(span.key) {
-                Some(block) => self.plan(block, &selected),
-                None => Plan::Ready(Ok(Vec::new())),
-            }
-        })
-        .parsing(move |span: &ChunkSpan, buf| {
-            let offset = match self.blocks.get(span.key).map(|b| &b.kind) {
-                Some(BlockKind::Chunk { offset, .. }) => *offset,
-                _ => 0,
-            };
-            self.parse_decompressed(offset, &buf, &parse_selected)
+            .any(|&(conn, n)| n > 0 && self.selected_channel(conn, selected).is_some())
+    }
+
+    fn plan<'s>(&'s self, block: &Block, selected: &[bool]) -> Plan<'s> {
+        Ros1Bag::plan(self, block, selected)
+    }
+
+    fn parse_decompressed(
+        &self,
+        block: &Block,
+        buf: &Arc<[u8]>,
+        selected: &[bool],
+    ) -> Result<Vec<SourceMessage<'static>>> {
+        let offset = match &block.kind {
+            BlockKind::Chunk { offset, .. } => *offset,
+            BlockKind::Loose { range } => range.start as u64,
+        };
+        self.parse_chunk(offset, buf, selected)
+    }
+
+    fn release(&self, block: &Block) {
+        self.map.release(match &block.kind {
+            BlockKind::Chunk { data, .. } => data.clone(),
+            BlockKind::Loose { range } => range.clone(),
         });
-        Box::new(merge.releasing(|span: &ChunkSpan| {
-            if let Some(block) = self.blocks.get(span.key) {
-                self.map.release(match &block.kind {
-                    BlockKind::Chunk { data, .. } => data.clone(),
-                    BlockKind::Loose { range } => range.clone(),
-                });
-            }
-        }))
     }
 }
 
