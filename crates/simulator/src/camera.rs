@@ -4,15 +4,21 @@
 //! appear by themselves: over-exposure in bright sun, glare when the sun is low ahead, a dark
 //! car park, and a washed-out image for a second after leaving it.
 //!
-//! Each frame also gives the exact class of every pixel and two "model" label images with
+//! Each frame also gives the exact class of every pixel and three "model" label images with
 //! documented failure modes:
 //! - `shadow_blind`: road pixels in strong shadow (sun above 5°, the point shadowed, and the
 //!   sunlit version at least twice as bright) are labelled sidewalk (1): the classic
 //!   failure of a model trained on overcast days.
 //! - `overexposure_blind`: road pixels whose rendered colour is saturated (every channel
 //!   ≥ 250) are labelled sidewalk (1).
+//! - `boundary_noise`: road pixels within [`BOUNDARY_PX`] pixels (Chebyshev distance) of a
+//!   non-road pixel of the truth are labelled sidewalk (1) with probability [`BOUNDARY_FLIP`],
+//!   decided by `Noise::uniform(Stream::BoundaryNoise, frame × width × height + pixel)`: a
+//!   model with ragged road edges. Its expected road recall over a frame is
+//!   `1 − BOUNDARY_FLIP × (road pixels in the band) / (road pixels)`, and it has no false
+//!   road, so its precision is 1. Pixels on the image border see no boundary beyond it.
 //!
-//! Everything else in both variants equals the truth, so a frame's expected score is known.
+//! Everything else in every variant equals the truth, so a frame's expected score is known.
 //!
 //! Radiometry is in arbitrary linear units: a white surface facing a high sun receives 1.5,
 //! the clear sky adds up to 0.35; the exposure multiplies radiance, the result is clipped to
@@ -80,6 +86,7 @@ pub struct Frame {
     pub truth: Vec<u8>,
     pub shadow_blind: Vec<u8>,
     pub overexposure_blind: Vec<u8>,
+    pub boundary_noise: Vec<u8>,
     pub stats: FrameStats,
 }
 
@@ -251,13 +258,74 @@ pub fn render(
         sun_visible,
         next_exposure: next,
     };
+    let boundary_noise = boundary_noise(&truth, w, h, noise, frame_index);
     Frame {
         rgb,
         truth,
         shadow_blind,
         overexposure_blind,
+        boundary_noise,
         stats,
     }
+}
+
+/// How far (pixels, Chebyshev) from a road/non-road boundary the `boundary_noise` model errs.
+pub const BOUNDARY_PX: usize = 3;
+/// The probability that the `boundary_noise` model labels a road pixel in that band sidewalk.
+pub const BOUNDARY_FLIP: f64 = 0.5;
+
+/// For each pixel of a `w × h` label image: is a non-road pixel within [`BOUNDARY_PX`]
+/// (Chebyshev distance)? A separable dilation of the non-road mask: rows, then columns.
+#[must_use]
+pub fn near_non_road(truth: &[u8], w: usize, h: usize) -> Vec<bool> {
+    let road = Class::Road.id();
+    let k = BOUNDARY_PX;
+    let mut rows = vec![false; w * h];
+    for v in 0..h {
+        let line = &truth[v * w..(v + 1) * w];
+        for u in 0..w {
+            let (a, b) = (u.saturating_sub(k), (u + k + 1).min(w));
+            rows[v * w + u] = line[a..b].iter().any(|&c| c != road);
+        }
+    }
+    let mut out = vec![false; w * h];
+    for v in 0..h {
+        let (a, b) = (v.saturating_sub(k), (v + k + 1).min(h));
+        for u in 0..w {
+            out[v * w + u] = (a..b).any(|r| rows[r * w + u]);
+        }
+    }
+    out
+}
+
+/// The `boundary_noise` model's labels for frame `frame_index` (see the module docs).
+#[must_use]
+pub fn boundary_noise(
+    truth: &[u8],
+    w: usize,
+    h: usize,
+    noise: &Noise,
+    frame_index: u64,
+) -> Vec<u8> {
+    let road = Class::Road.id();
+    let miss = Class::Sidewalk.id();
+    let near = near_non_road(truth, w, h);
+    let base = frame_index * (w * h) as u64;
+    truth
+        .iter()
+        .zip(&near)
+        .enumerate()
+        .map(|(p, (&c, &near))| {
+            if c == road
+                && near
+                && noise.uniform(Stream::BoundaryNoise, base + p as u64) < BOUNDARY_FLIP
+            {
+                miss
+            } else {
+                c
+            }
+        })
+        .collect()
 }
 
 /// Gamma encoding (1/2.2) by table: 2¹⁶ steps keep the dark end exact to one code value.

@@ -15,6 +15,7 @@
 //! | `/segmentation/truth` | sensor_msgs/Image mono8 | with each image | the exact class of each pixel |
 //! | `/segmentation/shadow_blind` | sensor_msgs/Image mono8 | with each image | a model that misses road in strong shadow |
 //! | `/segmentation/overexposure_blind` | sensor_msgs/Image mono8 | with each image | a model that misses saturated road |
+//! | `/segmentation/boundary_noise` | sensor_msgs/Image mono8 | with each image | a model that misses half the road within 3 px of its edges |
 //!
 //! Every message's log time is its header stamp. A sweep is stamped at its first firing; a
 //! camera frame is taken half-way through a sweep.
@@ -335,6 +336,7 @@ struct Topics {
     seg_truth: TopicId,
     seg_shadow: TopicId,
     seg_exposure: TopicId,
+    seg_boundary: TopicId,
 }
 
 fn topics(out: &mut Output) -> Result<Topics> {
@@ -352,6 +354,7 @@ fn topics(out: &mut Output) -> Result<Topics> {
         seg_truth: out.add_topic("/segmentation/truth", MsgKind::Image)?,
         seg_shadow: out.add_topic("/segmentation/shadow_blind", MsgKind::Image)?,
         seg_exposure: out.add_topic("/segmentation/overexposure_blind", MsgKind::Image)?,
+        seg_boundary: out.add_topic("/segmentation/boundary_noise", MsgKind::Image)?,
     })
 }
 
@@ -513,6 +516,11 @@ pub fn write_drive(
                 tp.seg_exposure,
                 stamp,
                 &image(stamp, w, h, PixelEncoding::Mono8, frame.overexposure_blind),
+            )?;
+            out.write(
+                tp.seg_boundary,
+                stamp,
+                &image(stamp, w, h, PixelEncoding::Mono8, frame.boundary_noise),
             )?;
         }
         odometer.step(&truth, TICK_S);

@@ -8,8 +8,8 @@
 //! odometry ([`trajectory`]). The sun is where it really is for the place and time
 //! ([`geo`]). [`drive::write_drive`] streams it all into MCAP or a ROS1 bag ([`output`]);
 //! the topics are listed in [`drive`]. Every lidar point and every pixel carries its true
-//! class ([`classes`]: Cityscapes train ids), and two "model" label images fail in documented
-//! ways (road missed in strong shadow, saturated road missed).
+//! class ([`classes`]: Cityscapes train ids), and three "model" label images fail in documented
+//! ways (road missed in strong shadow, saturated road missed, ragged road edges).
 //!
 //! It is not a physics or photometric simulator: the vehicle follows its path exactly, the
 //! road is flat, surfaces are Lambertian, and the sensors see an ideal geometric world plus

@@ -21,6 +21,7 @@ pub enum Stream {
     Imu = 5,
     Odometry = 6,
     Gnss = 7,
+    BoundaryNoise = 8,
 }
 
 /// Counter-based noise generator seeded by `--seed`.

@@ -76,6 +76,12 @@ fn a_three_second_mcap_drive_reads_back_with_the_expected_topics_rates_and_count
             30,
             Some(10.0),
         ),
+        (
+            "/segmentation/boundary_noise",
+            "sensor_msgs/msg/Image",
+            30,
+            Some(10.0),
+        ),
     ];
     assert_eq!(s.topics.len(), expect.len());
     for (name, ty, count, rate) in expect {
@@ -119,7 +125,7 @@ fn a_bag_drive_reads_back_with_ros1_types() {
     assert_eq!(points.message_type, "sensor_msgs/PointCloud2");
     assert_eq!(points.count, 30);
     assert!(s.topics.iter().all(|t| t.decodable), "{:?}", s.topics);
-    assert_eq!(s.message_count, 1 + 150 * 3 + 300 + 3 + 30 * 7);
+    assert_eq!(s.message_count, 1 + 150 * 3 + 300 + 3 + 30 * 8);
 }
 
 #[test]

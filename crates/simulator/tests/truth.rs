@@ -128,3 +128,66 @@ fn the_camera_sees_road_sky_and_sunlit_and_shadowed_ground() {
     let expected = (f.stats.shadowed_road * count(Class::Road) as f64).round() as usize;
     assert_eq!(changed, expected);
 }
+
+#[test]
+fn the_boundary_noise_model_errs_only_near_road_edges_with_the_documented_recall() {
+    use roadtruth_simulator::camera::{BOUNDARY_FLIP, BOUNDARY_PX};
+    let sim = static_drive();
+    let f = sim.frame(10, None).expect("renders");
+    let (w, h) = (
+        sim.rig.camera.width as usize,
+        sim.rig.camera.height as usize,
+    );
+    let road = Class::Road.id();
+    let k = BOUNDARY_PX as i64;
+    // Brute force, independent of the model's own dilation.
+    let near_edge = |p: usize| {
+        let (u, v) = ((p % w) as i64, (p / w) as i64);
+        (-k..=k).any(|dv| {
+            (-k..=k).any(|du| {
+                let (x, y) = (u + du, v + dv);
+                x >= 0
+                    && y >= 0
+                    && x < w as i64
+                    && y < h as i64
+                    && f.truth[y as usize * w + x as usize] != road
+            })
+        })
+    };
+    let (mut band, mut flipped, mut road_px) = (0usize, 0usize, 0usize);
+    for p in 0..w * h {
+        let (t, m) = (f.truth[p], f.boundary_noise[p]);
+        if t == road {
+            road_px += 1;
+            if near_edge(p) {
+                band += 1;
+            }
+        }
+        if t != m {
+            assert!(
+                t == road && m == Class::Sidewalk.id(),
+                "pixel {p}: {t} → {m}"
+            );
+            assert!(near_edge(p), "pixel {p} changed {k}+ px from any edge");
+            flipped += 1;
+        }
+    }
+    assert!(band > 1_000, "{band} road pixels near an edge");
+    // Flips are Bernoulli(BOUNDARY_FLIP) over the band: within 5σ of the mean.
+    let mean = BOUNDARY_FLIP * band as f64;
+    let sigma = (band as f64 * BOUNDARY_FLIP * (1.0 - BOUNDARY_FLIP)).sqrt();
+    assert!(
+        (flipped as f64 - mean).abs() < 5.0 * sigma,
+        "{flipped} flipped of {band}"
+    );
+    let recall = 1.0 - flipped as f64 / road_px as f64;
+    let expected = 1.0 - mean / road_px as f64;
+    eprintln!(
+        "boundary_noise: band {band} of {road_px} road px, recall {recall:.4} (expected {expected:.4})"
+    );
+    assert!((recall - expected).abs() < 5.0 * sigma / road_px as f64);
+    assert!((0.5..0.99).contains(&recall), "recall {recall}");
+    // A pure function of (seed, frame, pixel): the same frame again gives the same labels.
+    let again = sim.frame(10, None).expect("renders");
+    assert_eq!(again.boundary_noise, f.boundary_noise);
+}
