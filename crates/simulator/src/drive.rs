@@ -61,7 +61,8 @@ pub struct Params {
     pub width: u32,
     pub height: u32,
     pub camera_hz: f64,
-    /// Put the car that drives ahead into the scene.
+    /// Put the moving cars into the scene: the lead car and the car cutting in in front of
+    /// the ego vehicle ([`crate::trajectory::Trajectory::cut_in_pose`]).
     pub moving_car: bool,
     pub driving: DrivingParams,
     pub lidar: LidarParams,
@@ -234,7 +235,7 @@ impl Simulator {
     pub fn frame(&self, k: u64, exposure: Option<f64>) -> Result<Frame> {
         let t = self.frame_tick(k) as f64 * TICK_S;
         let moving: Vec<Solid> = if self.params.moving_car {
-            vec![self.trajectory.lead_car(t)]
+            self.trajectory.moving_cars(t).to_vec()
         } else {
             Vec::new()
         };

@@ -3,7 +3,7 @@
 //!
 //! A drive is an ego vehicle going anticlockwise around a campus loop ([`scene::Scene`]:
 //! road, curbs, sidewalks, grass, buildings, trees, poles, parked cars, a roofed car park, a car
-//! driving ahead) with the paper's rig ([`rig::Rig`]): a VLP-16 pitched 7° down
+//! driving ahead, a car cutting in from the outer lane at 11 s) with the paper's rig ([`rig::Rig`]): a VLP-16 pitched 7° down
 //! ([`lidar`]), a front camera pitched 15° down ([`camera`]), GNSS, IMU and drifting wheel
 //! odometry ([`trajectory`]). The sun is where it really is for the place and time
 //! ([`geo`]). [`drive::write_drive`] streams it all into MCAP or a ROS1 bag ([`output`]);

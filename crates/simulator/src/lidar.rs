@@ -87,7 +87,7 @@ struct Return {
 }
 
 /// Sweeps once, starting at drive time `start_s` (stamped `stamp`). `index` numbers the scan
-/// for the noise; `moving_car` puts the lead car in the scene.
+/// for the noise; `moving_car` puts the lead car and the car cutting in in the scene.
 #[must_use]
 #[allow(
     clippy::too_many_arguments,
@@ -122,10 +122,10 @@ pub fn sweep(
                     origin: world_from_lidar.translation.vector,
                     dir: world_from_lidar.rotation * dir_l,
                 };
-                let lead;
+                let cars;
                 let moving: &[_] = if moving_car {
-                    lead = [traj.lead_car(t)];
-                    &lead
+                    cars = traj.moving_cars(t);
+                    &cars
                 } else {
                     &[]
                 };

@@ -1,6 +1,6 @@
 //! The world: a campus-like closed loop of road with curbs, sidewalks and grass, buildings,
 //! trees, street-light poles, parked cars, a roofed car park over part of the loop, and the
-//! car driving ahead of the ego vehicle.
+//! cars driving ahead of the ego vehicle (their motion is in [`crate::trajectory`]).
 //!
 //! World frame: east-north-up, metres, origin at the loop's centre (placed on Earth by
 //! [`crate::geo::GeoOrigin`]). The road surface is the plane z = 0; everything off the road

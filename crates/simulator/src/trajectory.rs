@@ -154,6 +154,62 @@ impl Trajectory {
         let (x, y, yaw, _) = self.lane.point_at(st.s_m + gap);
         car(x, y, 0.0, yaw, [0.75, 0.75, 0.78])
     }
+
+    /// Where the car cutting in is at `t`: (x, y, heading). It keeps [`CUT_IN_GAP_M`] ahead
+    /// of the ego vehicle along the lane (from 3 m, pulling ahead over the first
+    /// [`CUT_IN_START_S`] seconds), in the outer lane [`ADJACENT_LANE_M`] to the right,
+    /// then moves into the ego lane between [`CUT_IN_START_S`] and [`cut_in_time_s`] on a
+    /// smoothstep, heading into the move, and stays there.
+    #[must_use]
+    pub fn cut_in_pose(&self, t: f64) -> (f64, f64, f64) {
+        let st = self.state(t);
+        let smooth = |u: f64| {
+            let u = u.clamp(0.0, 1.0);
+            u * u * (3.0 - 2.0 * u)
+        };
+        let gap = 3.0 + (CUT_IN_GAP_M - 3.0) * smooth(t / CUT_IN_START_S);
+        let u = (t - CUT_IN_START_S) / CUT_IN_S;
+        let right = ADJACENT_LANE_M * (1.0 - smooth(u));
+        // d(right)/dt: negative while moving left.
+        let rate = if (0.0..1.0).contains(&u) {
+            -ADJACENT_LANE_M * 6.0 * u * (1.0 - u) / CUT_IN_S
+        } else {
+            0.0
+        };
+        let (x, y, yaw, _) = self.lane.point_at(st.s_m + gap);
+        // Right of an anticlockwise heading is outwards, where the outer lane is.
+        let (sy, cy) = yaw.sin_cos();
+        let heading = yaw + (-rate).atan2(st.speed_m_s.max(1.0));
+        (x + right * sy, y - right * cy, heading)
+    }
+
+    /// The car cutting in (see [`Trajectory::cut_in_pose`]).
+    #[must_use]
+    pub fn cut_in_car(&self, t: f64) -> Solid {
+        let (x, y, yaw) = self.cut_in_pose(t);
+        car(x, y, 0.0, yaw, [0.55, 0.12, 0.10])
+    }
+
+    /// The cars that move: the lead car and the car cutting in.
+    #[must_use]
+    pub fn moving_cars(&self, t: f64) -> [Solid; 2] {
+        [self.lead_car(t), self.cut_in_car(t)]
+    }
+}
+
+/// When the car cutting in starts to move into the ego lane, and how long the move takes (s).
+pub const CUT_IN_START_S: f64 = 8.0;
+pub const CUT_IN_S: f64 = 3.0;
+/// How far ahead of the ego vehicle the car cutting in drives, centre to `base_link`, along
+/// the lane (m): behind the lead car, whose rear is at least 12.75 m ahead.
+pub const CUT_IN_GAP_M: f64 = 8.0;
+/// From the ego lane's centre to the outer lane's (m): the lanes sit at ±1.9 m.
+pub const ADJACENT_LANE_M: f64 = 3.8;
+
+/// The time (s) at which the car cutting in is wholly in the ego lane, ahead of the ego.
+#[must_use]
+pub const fn cut_in_time_s() -> f64 {
+    CUT_IN_START_S + CUT_IN_S
 }
 
 /// Wheel-speed + gyro dead reckoning with a scale error, a gyro bias and white noise, so the
