@@ -61,6 +61,8 @@ pub struct Params {
     pub width: u32,
     pub height: u32,
     pub camera_hz: f64,
+    /// Width of the road, curb to curb (m, 6–9), the same all around the loop.
+    pub road_width_m: f64,
     /// Put the moving cars into the scene: the lead car and the car cutting in in front of
     /// the ego vehicle ([`crate::trajectory::Trajectory::cut_in_pose`]).
     pub moving_car: bool,
@@ -85,6 +87,7 @@ impl Default for Params {
             height: 604,
             camera_hz: 5.0,
             moving_car: true,
+            road_width_m: 7.5,
             driving: DrivingParams::default(),
             lidar: LidarParams::default(),
             camera: CameraParams::default(),
@@ -141,7 +144,13 @@ impl Simulator {
         if params.start_unix_ns < 0 {
             return Err(bad("start", "must be after 1970"));
         }
-        let scene = Scene::campus(Layout::default());
+        if !(6.0..=9.0).contains(&params.road_width_m) {
+            return Err(bad("road_width_m", "must be in [6, 9]"));
+        }
+        let scene = Scene::campus(Layout {
+            road_half_width_m: params.road_width_m / 2.0,
+            ..Layout::default()
+        });
         let trajectory = Trajectory::plan(
             scene.layout.centerline,
             &params.driving,

@@ -573,7 +573,8 @@ fn campus_solids(layout: &Layout) -> Vec<Solid> {
     while x < px1 - 3.0 {
         for sy in [-1.0, 1.0] {
             if rng.range(0.0, 1.0) < 0.7 {
-                let y = c.half_y + sy * (CAR_PARK_HALF_WIDTH_M - 2.4);
+                // Off a wide road: the rows move to the wall (a car is 4.5 m long).
+                let y = c.half_y + sy * (CAR_PARK_HALF_WIDTH_M - 2.4).max(w + 2.25);
                 out.push(car(
                     x,
                     y,
