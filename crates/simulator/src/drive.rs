@@ -61,8 +61,9 @@ pub struct Params {
     pub width: u32,
     pub height: u32,
     pub camera_hz: f64,
-    /// Width of the road, curb to curb (m, 6–9), the same all around the loop.
-    pub road_width_m: f64,
+    /// Width of the road, curb to curb (m, each 6–9), in the loop's south-east, north-east,
+    /// north-west and south-west quadrants ([`crate::scene::Layout::road_half_widths_m`]).
+    pub road_widths_m: [f64; 4],
     /// Put the moving cars into the scene: the lead car and the car cutting in in front of
     /// the ego vehicle ([`crate::trajectory::Trajectory::cut_in_pose`]).
     pub moving_car: bool,
@@ -87,7 +88,7 @@ impl Default for Params {
             height: 604,
             camera_hz: 5.0,
             moving_car: true,
-            road_width_m: 7.5,
+            road_widths_m: [7.5, 9.0, 6.0, 8.0],
             driving: DrivingParams::default(),
             lidar: LidarParams::default(),
             camera: CameraParams::default(),
@@ -144,11 +145,11 @@ impl Simulator {
         if params.start_unix_ns < 0 {
             return Err(bad("start", "must be after 1970"));
         }
-        if !(6.0..=9.0).contains(&params.road_width_m) {
-            return Err(bad("road_width_m", "must be in [6, 9]"));
+        if !params.road_widths_m.iter().all(|w| (6.0..=9.0).contains(w)) {
+            return Err(bad("road_widths_m", "each must be in [6, 9]"));
         }
         let scene = Scene::campus(Layout {
-            road_half_width_m: params.road_width_m / 2.0,
+            road_half_widths_m: params.road_widths_m.map(|w| w / 2.0),
             ..Layout::default()
         });
         let trajectory = Trajectory::plan(

@@ -5,6 +5,8 @@
 //! World frame: east-north-up, metres, origin at the loop's centre (placed on Earth by
 //! [`crate::geo::GeoOrigin`]). The road surface is the plane z = 0; everything off the road
 //! (sidewalks, grass) stands on a curb: 9 cm on the inside of the loop, 14 cm outside.
+//! The road is 7.5, 9, 6 and 8 m wide in the loop's south-east, north-east, north-west and
+//! south-west quadrants ([`Layout::road_half_widths_m`]).
 //! The layout does not depend on the seed: the same campus is driven by every drive, so drives
 //! at different times of day can be compared.
 
@@ -151,11 +153,27 @@ impl RoundedRect {
     }
 }
 
-/// Crossings of a line with the road's two edges (a line meets each outline at most 8 times).
-#[derive(Default)]
+/// Crossings of a line with the road's edges: each quadrant's two (a line meets each
+/// outline at most 8 times) and the two axes.
 struct Cuts {
-    t: [f64; 24],
+    t: [f64; 72],
     n: usize,
+}
+
+impl Default for Cuts {
+    fn default() -> Self {
+        Self { t: [0.0; 72], n: 0 }
+    }
+}
+
+/// The quadrant of (x, y): 0 south-east, 1 north-east, 2 north-west, 3 south-west.
+fn quadrant(x: f64, y: f64) -> usize {
+    match (x >= 0.0, y >= 0.0) {
+        (true, false) => 0,
+        (true, true) => 1,
+        (false, true) => 2,
+        (false, false) => 3,
+    }
 }
 
 impl Cuts {
@@ -180,8 +198,11 @@ pub enum Ground {
 pub struct Layout {
     /// The road's centre line.
     pub centerline: RoundedRect,
-    /// Half the road's width (m).
-    pub road_half_width_m: f64,
+    /// Half the road's width (m) in each quadrant of the loop: south-east, north-east,
+    /// north-west, south-west (the order the ego drives them from its start). The width steps
+    /// where the axes cross the road, at the middle of each straight side, with a curb face
+    /// across the road's edge there, so every piece of ground is still a plane.
+    pub road_half_widths_m: [f64; 4],
     /// Width of the sidewalks on both sides (m).
     pub sidewalk_m: f64,
     /// The car park: x range on the northern side, roof height.
@@ -190,7 +211,8 @@ pub struct Layout {
 }
 
 impl Default for Layout {
-    /// A 150 × 100 m loop (centre line), 7.5 m of road, 2.5 m sidewalks, a 50 m car park.
+    /// A 150 × 100 m loop (centre line), 7.5, 9, 6 and 8 m of road, 2.5 m sidewalks, a 50 m
+    /// car park.
     fn default() -> Self {
         Self {
             centerline: RoundedRect {
@@ -198,7 +220,7 @@ impl Default for Layout {
                 half_y: 50.0,
                 radius: 22.0,
             },
-            road_half_width_m: 3.75,
+            road_half_widths_m: [3.75, 4.5, 3.0, 4.0],
             sidewalk_m: 2.5,
             car_park_x_m: (-30.0, 20.0),
             car_park_roof_m: 3.4,
@@ -270,15 +292,20 @@ impl Scene {
         self.layout.centerline.signed_distance(x, y)
     }
 
+    /// Half the road's width at (x, y) (m): the width of its quadrant.
+    #[must_use]
+    pub fn road_half_width(&self, x: f64, y: f64) -> f64 {
+        self.layout.road_half_widths_m[quadrant(x, y)]
+    }
+
     /// What the ground is at (x, y).
     #[must_use]
     pub fn ground(&self, x: f64, y: f64) -> Ground {
         let d = self.lateral_offset(x, y).abs();
-        if d < self.layout.road_half_width_m {
+        let w = self.road_half_width(x, y);
+        if d < w {
             Ground::Road
-        } else if d < self.layout.road_half_width_m + self.layout.sidewalk_m
-            || self.in_car_park(&Vector3::new(x, y, 0.0))
-        {
+        } else if d < w + self.layout.sidewalk_m || self.in_car_park(&Vector3::new(x, y, 0.0)) {
             Ground::Sidewalk
         } else {
             Ground::Grass
@@ -353,13 +380,18 @@ impl Scene {
         if t_lo >= t_hi {
             return None;
         }
-        let w = self.layout.road_half_width_m;
         // The lateral offset changes by at most the distance travelled: when both road edges
-        // are farther than the ray's ground track, the track is one piece (most rays).
+        // and both axes (where the width steps) are farther than the ray's ground track, the
+        // track is one piece (most rays).
         let p_lo = ray.at(t_lo);
+        let w = self.road_half_width(p_lo.x, p_lo.y);
         let track = d.x.hypot(d.y) * (t_hi - t_lo);
         let offset = self.lateral_offset(p_lo.x, p_lo.y).abs();
-        if shortcut && (offset - w).abs() > track + 1e-6 {
+        if shortcut
+            && (offset - w).abs() > track + 1e-6
+            && p_lo.x.abs() > track + 1e-6
+            && p_lo.y.abs() > track + 1e-6
+        {
             if d.z >= 0.0 {
                 return None;
             }
@@ -373,11 +405,31 @@ impl Scene {
                 .then(|| self.ground_hit(ray, t, Vector3::z()));
         }
         let mut cuts = Cuts::default();
-        for edge in [
-            self.layout.centerline.offset(w),
-            self.layout.centerline.offset(-w),
-        ] {
-            edge.crossings([o.x, o.y], [d.x, d.y], &mut cuts);
+        for (q, &w) in self.layout.road_half_widths_m.iter().enumerate() {
+            let mut mine = Cuts::default();
+            for edge in [
+                self.layout.centerline.offset(w),
+                self.layout.centerline.offset(-w),
+            ] {
+                edge.crossings([o.x, o.y], [d.x, d.y], &mut mine);
+            }
+            // Each quadrant's edges count only inside it (on its boundary too: a spare cut
+            // splits a flat piece in two and changes nothing).
+            for &t in &mine.t[..mine.n] {
+                let p = ray.at(t);
+                if quadrant(p.x, p.y) == q || p.x.abs() < 1e-9 || p.y.abs() < 1e-9 {
+                    cuts.push(t);
+                }
+            }
+        }
+        // The axes, where the width steps: a face there runs across the road, its normal
+        // along the ray's crossing axis.
+        let mut steps = [f64::NAN; 2];
+        for axis in 0..2 {
+            if d[axis].abs() > 1e-15 {
+                steps[axis] = -o[axis] / d[axis];
+                cuts.push(steps[axis]);
+            }
         }
         let cuts = &mut cuts.t[..cuts.n];
         cuts.sort_unstable_by(f64::total_cmp);
@@ -386,7 +438,7 @@ impl Scene {
         for end in inside.chain(std::iter::once(t_hi)) {
             if end > start {
                 let mid = ray.at(0.5 * (start + end));
-                let road = self.lateral_offset(mid.x, mid.y).abs() < w;
+                let road = self.ground(mid.x, mid.y) == Ground::Road;
                 if road {
                     if d.z < 0.0 {
                         let t = -o.z / d.z;
@@ -398,7 +450,14 @@ impl Scene {
                     let p = ray.at(start);
                     if start > t_lo && p.z <= self.curb_height(p.x, p.y) {
                         // The curb's face, facing the road.
-                        let n = self.face_normal(p.x, p.y, &d);
+                        let across = if start.to_bits() == steps[0].to_bits() {
+                            Some(Vector3::x())
+                        } else if start.to_bits() == steps[1].to_bits() {
+                            Some(Vector3::y())
+                        } else {
+                            None
+                        };
+                        let n = self.face_normal(p.x, p.y, &d, across);
                         return Some(Hit {
                             t: start,
                             normal: n,
@@ -456,14 +515,26 @@ impl Scene {
         along.rem_euclid(9.0) < 3.0
     }
 
-    fn face_normal(&self, x: f64, y: f64, d: &Vector3<f64>) -> Vector3<f64> {
+    /// The face's normal towards the ray: `across` for a face where the width steps, the
+    /// road edge's normal otherwise.
+    fn face_normal(
+        &self,
+        x: f64,
+        y: f64,
+        d: &Vector3<f64>,
+        across: Option<Vector3<f64>>,
+    ) -> Vector3<f64> {
         let e = 1e-4;
         let c = &self.layout.centerline;
-        let g = Vector3::new(
-            c.signed_distance(x + e, y) - c.signed_distance(x - e, y),
-            c.signed_distance(x, y + e) - c.signed_distance(x, y - e),
-            0.0,
-        );
+        let g = if let Some(n) = across {
+            n
+        } else {
+            Vector3::new(
+                c.signed_distance(x + e, y) - c.signed_distance(x - e, y),
+                c.signed_distance(x, y + e) - c.signed_distance(x, y - e),
+                0.0,
+            )
+        };
         let n = g.try_normalize(1e-12).unwrap_or_else(Vector3::x);
         if n.dot(d) > 0.0 { -n } else { n }
     }
@@ -498,7 +569,12 @@ fn campus_solids(layout: &Layout) -> Vec<Solid> {
     let mut rng = SplitMix::new(0x00ca_3905);
     let mut out = Vec::new();
     let c = layout.centerline;
-    let w = layout.road_half_width_m;
+    // The widest road, for what stands beside it around the loop.
+    let w = layout
+        .road_half_widths_m
+        .iter()
+        .copied()
+        .fold(0.0, f64::max);
     let (px0, px1) = layout.car_park_x_m;
     let near_car_park = |x: f64, y: f64, margin: f64| {
         x > px0 - margin
@@ -646,10 +722,12 @@ fn campus_solids(layout: &Layout) -> Vec<Solid> {
         }
         s += rng.range(14.0, 24.0);
     }
-    let poles = c.offset(w + 0.6);
+    // On the outer sidewalk, 0.6 m from the curb of each quadrant.
     let mut s = 0.0;
-    while s < poles.length() {
-        let (x, y, _, _) = poles.point_at(s);
+    while s < c.length() {
+        let (x, y, yaw, _) = c.point_at(s);
+        let out_m = layout.road_half_widths_m[quadrant(x, y)] + 0.6;
+        let (x, y) = (x + out_m * yaw.sin(), y - out_m * yaw.cos());
         if !near_car_park(x, y, 1.0) {
             out.push(Solid {
                 shape: Shape::Cylinder {
@@ -772,6 +850,31 @@ mod tests {
             }
         }
         assert!(hits > 10_000, "{hits}");
+    }
+
+    #[test]
+    fn where_the_width_steps_a_curb_face_runs_across_the_road_edge() {
+        let scene = Scene::campus(Layout::default());
+        // On the southern side the road is 8 m wide west of x = 0 and 7.5 m east of it:
+        // 3.9 m out from the centre line is road to the west, raised sidewalk to the east.
+        let ray = Ray {
+            origin: Vector3::new(-2.0, -53.9, 0.05),
+            dir: Vector3::x(),
+        };
+        assert_eq!(scene.ground(-1.0, -53.9), Ground::Road);
+        assert_eq!(scene.ground(1.0, -53.9), Ground::Sidewalk);
+        let h = scene.cast(&ray, &[], 100.0).expect("the step's face");
+        assert!((h.t - 2.0).abs() < 1e-9, "{h:?}");
+        assert_eq!(h.class, Class::Sidewalk);
+        assert!((h.normal + Vector3::x()).norm() < 1e-6, "{h:?}");
+        // Coming down onto the road beside the step hits the road plane exactly.
+        let down = Ray {
+            origin: Vector3::new(-0.5, -53.9, 1.0),
+            dir: Vector3::new(0.1, 0.0, -1.0).normalize(),
+        };
+        let h = scene.cast(&down, &[], 100.0).expect("the road");
+        assert_eq!(h.class, Class::Road);
+        assert!(down.at(h.t).z.abs() < 1e-9);
     }
 
     #[test]
