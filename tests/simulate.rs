@@ -66,7 +66,7 @@ fn simulate_writes_a_drive_that_inspect_reads_and_prints_a_json_summary() {
     );
     let s: Value = serde_json::from_slice(&out.stdout).expect("one JSON document");
     assert_eq!(s["format"], "ros1_bag");
-    assert_eq!(s["topics"].as_array().expect("topics").len(), 13);
+    assert_eq!(s["topics"].as_array().expect("topics").len(), 14);
     assert_eq!(s["roles"]["lidar"], "/lidar/points");
 }
 
