@@ -15,6 +15,7 @@
 //! | `/segmentation/truth` | sensor_msgs/Image mono8 | with each image | the exact class of each pixel |
 //! | `/segmentation/shadow_blind` | sensor_msgs/Image mono8 | with each image | a model that misses road in strong shadow |
 //! | `/segmentation/overexposure_blind` | sensor_msgs/Image mono8 | with each image | a model that misses saturated road |
+//! | `/segmentation/boundary_noise` | sensor_msgs/Image mono8 | with each image | a model that misses half the road within 3 px of its edges |
 //!
 //! Every message's log time is its header stamp. A sweep is stamped at its first firing; a
 //! camera frame is taken half-way through a sweep.
@@ -60,7 +61,11 @@ pub struct Params {
     pub width: u32,
     pub height: u32,
     pub camera_hz: f64,
-    /// Put the car that drives ahead into the scene.
+    /// Width of the road, curb to curb (m, each 6–9), in the loop's south-east, north-east,
+    /// north-west and south-west quadrants ([`crate::scene::Layout::road_half_widths_m`]).
+    pub road_widths_m: [f64; 4],
+    /// Put the moving cars into the scene: the lead car and the car cutting in in front of
+    /// the ego vehicle ([`crate::trajectory::Trajectory::cut_in_pose`]).
     pub moving_car: bool,
     pub driving: DrivingParams,
     pub lidar: LidarParams,
@@ -83,6 +88,7 @@ impl Default for Params {
             height: 604,
             camera_hz: 5.0,
             moving_car: true,
+            road_widths_m: [7.5, 9.0, 6.0, 8.0],
             driving: DrivingParams::default(),
             lidar: LidarParams::default(),
             camera: CameraParams::default(),
@@ -139,7 +145,13 @@ impl Simulator {
         if params.start_unix_ns < 0 {
             return Err(bad("start", "must be after 1970"));
         }
-        let scene = Scene::campus(Layout::default());
+        if !params.road_widths_m.iter().all(|w| (6.0..=9.0).contains(w)) {
+            return Err(bad("road_widths_m", "each must be in [6, 9]"));
+        }
+        let scene = Scene::campus(Layout {
+            road_half_widths_m: params.road_widths_m.map(|w| w / 2.0),
+            ..Layout::default()
+        });
         let trajectory = Trajectory::plan(
             scene.layout.centerline,
             &params.driving,
@@ -233,7 +245,7 @@ impl Simulator {
     pub fn frame(&self, k: u64, exposure: Option<f64>) -> Result<Frame> {
         let t = self.frame_tick(k) as f64 * TICK_S;
         let moving: Vec<Solid> = if self.params.moving_car {
-            vec![self.trajectory.lead_car(t)]
+            self.trajectory.moving_cars(t).to_vec()
         } else {
             Vec::new()
         };
@@ -335,6 +347,7 @@ struct Topics {
     seg_truth: TopicId,
     seg_shadow: TopicId,
     seg_exposure: TopicId,
+    seg_boundary: TopicId,
 }
 
 fn topics(out: &mut Output) -> Result<Topics> {
@@ -352,6 +365,7 @@ fn topics(out: &mut Output) -> Result<Topics> {
         seg_truth: out.add_topic("/segmentation/truth", MsgKind::Image)?,
         seg_shadow: out.add_topic("/segmentation/shadow_blind", MsgKind::Image)?,
         seg_exposure: out.add_topic("/segmentation/overexposure_blind", MsgKind::Image)?,
+        seg_boundary: out.add_topic("/segmentation/boundary_noise", MsgKind::Image)?,
     })
 }
 
@@ -513,6 +527,11 @@ pub fn write_drive(
                 tp.seg_exposure,
                 stamp,
                 &image(stamp, w, h, PixelEncoding::Mono8, frame.overexposure_blind),
+            )?;
+            out.write(
+                tp.seg_boundary,
+                stamp,
+                &image(stamp, w, h, PixelEncoding::Mono8, frame.boundary_noise),
             )?;
         }
         odometer.step(&truth, TICK_S);

@@ -3,13 +3,13 @@
 //!
 //! A drive is an ego vehicle going anticlockwise around a campus loop ([`scene::Scene`]:
 //! road, curbs, sidewalks, grass, buildings, trees, poles, parked cars, a roofed car park, a car
-//! driving ahead) with the paper's rig ([`rig::Rig`]): a VLP-16 pitched 7° down
+//! driving ahead, a car cutting in from the outer lane at 11 s) with the paper's rig ([`rig::Rig`]): a VLP-16 pitched 7° down
 //! ([`lidar`]), a front camera pitched 15° down ([`camera`]), GNSS, IMU and drifting wheel
 //! odometry ([`trajectory`]). The sun is where it really is for the place and time
 //! ([`geo`]). [`drive::write_drive`] streams it all into MCAP or a ROS1 bag ([`output`]);
 //! the topics are listed in [`drive`]. Every lidar point and every pixel carries its true
-//! class ([`classes`]: Cityscapes train ids), and two "model" label images fail in documented
-//! ways (road missed in strong shadow, saturated road missed).
+//! class ([`classes`]: Cityscapes train ids), and three "model" label images fail in documented
+//! ways (road missed in strong shadow, saturated road missed, ragged road edges).
 //!
 //! It is not a physics or photometric simulator: the vehicle follows its path exactly, the
 //! road is flat, surfaces are Lambertian, and the sensors see an ideal geometric world plus
