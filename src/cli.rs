@@ -93,7 +93,7 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 5.0)]
     pub camera_hz: f64,
 
-    /// Leave out the car driving ahead (a static scene).
+    /// Leave out the moving cars (the one ahead and the one cutting in): a static scene.
     #[arg(long)]
     pub no_moving_car: bool,
 
