@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # `make run`: until the full demo exists, show what roadtruth reads: `roadtruth inspect` on the
-# real recordings in ../shared/data, or on a KITTI-style folder the script writes itself.
+# real recordings in ../shared/data, and on a short synthetic drive it simulates itself.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=target/release/roadtruth
@@ -16,6 +16,10 @@ if [ -d "$data/bags" ]; then
     "$bin" inspect "$rec" --velodyne-calibration "$data/thirdparty/nebula_vlp16/VLP16.yaml" || true
   done
 else
-  echo "../shared/data is absent: nothing real to inspect. Point ROADTRUTH_SHARED_DATA at it." >&2
-  exit 2
+  echo "../shared/data is absent: skipping the real recordings (set ROADTRUTH_SHARED_DATA to show them)."
 fi
+mkdir -p target/demo
+printf '\n$ roadtruth simulate --out target/demo/drive.mcap --seconds 10 --seed 1\n'
+"$bin" simulate --out target/demo/drive.mcap --seconds 10 --seed 1
+printf '\n$ roadtruth inspect target/demo/drive.mcap\n'
+"$bin" inspect target/demo/drive.mcap
