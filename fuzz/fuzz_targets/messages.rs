@@ -7,18 +7,7 @@ use roadtruth_recording::msg::{self, DecodeOptions};
 use roadtruth_recording::velodyne::Calibration;
 use roadtruth_recording::{Encoding, Payload};
 
-const TYPES: [&str; 10] = [
-    "sensor_msgs/msg/PointCloud2",
-    "sensor_msgs/msg/Image",
-    "sensor_msgs/msg/CompressedImage",
-    "sensor_msgs/msg/CameraInfo",
-    "sensor_msgs/msg/NavSatFix",
-    "sensor_msgs/msg/Imu",
-    "nav_msgs/msg/Odometry",
-    "tf2_msgs/msg/TFMessage",
-    "velodyne_msgs/msg/VelodyneScan",
-    "std_msgs/msg/String",
-];
+use roadtruth_recording::fixtures::FUZZ_MESSAGE_TYPES as TYPES;
 
 static OPTIONS: LazyLock<DecodeOptions> = LazyLock::new(|| DecodeOptions {
     velodyne: Arc::new(Calibration::vlp16()),

@@ -7,7 +7,9 @@
 use std::path::{Path, PathBuf};
 
 use roadtruth_recording::Encoding;
-use roadtruth_recording::fixtures::{encode_payload, sample_bag, sample_mcap, sample_payloads};
+use roadtruth_recording::fixtures::{
+    FUZZ_MESSAGE_TYPES, encode_payload, sample_bag, sample_mcap, sample_payloads,
+};
 use roadtruth_recording::ros1::Compression;
 
 fn put(dir: &Path, name: &str, bytes: &[u8]) -> std::io::Result<()> {
@@ -132,19 +134,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     put(&kitti, "frame", &parts.join(&0u8))?;
 
     // Messages: selector byte (type index << 1 | ros1) then the payload.
-    let types = [
-        "sensor_msgs/msg/PointCloud2",
-        "sensor_msgs/msg/Image",
-        "sensor_msgs/msg/CompressedImage",
-        "sensor_msgs/msg/CameraInfo",
-        "sensor_msgs/msg/NavSatFix",
-        "sensor_msgs/msg/Imu",
-        "nav_msgs/msg/Odometry",
-        "tf2_msgs/msg/TFMessage",
-    ];
     let messages = root.join("messages");
     for (_, _, ros2_type, payload) in sample_payloads() {
-        let index = types.iter().position(|t| *t == ros2_type).unwrap_or(0) as u8;
+        let index = FUZZ_MESSAGE_TYPES
+            .iter()
+            .position(|t| *t == ros2_type)
+            .unwrap_or(0) as u8;
         for (bit, encoding) in [(0u8, Encoding::Cdr), (1, Encoding::Ros1)] {
             let mut seed = vec![index << 1 | bit];
             seed.extend(encode_payload(encoding, &payload));

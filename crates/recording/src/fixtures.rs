@@ -15,6 +15,21 @@ use crate::ros1::{BagWriter, BagWriterOptions, Compression};
 use crate::source::Encoding;
 use crate::stream::Payload;
 
+/// The message types the `messages` fuzz target picks from by its first byte (the seeds write
+/// that byte from a type's index here): every decoded type, then one roadtruth does not know.
+pub const FUZZ_MESSAGE_TYPES: [&str; 10] = [
+    "sensor_msgs/msg/PointCloud2",
+    "sensor_msgs/msg/Image",
+    "sensor_msgs/msg/CompressedImage",
+    "sensor_msgs/msg/CameraInfo",
+    "sensor_msgs/msg/NavSatFix",
+    "sensor_msgs/msg/Imu",
+    "nav_msgs/msg/Odometry",
+    "tf2_msgs/msg/TFMessage",
+    "velodyne_msgs/msg/VelodyneScan",
+    "std_msgs/msg/String",
+];
+
 /// The first log time of the samples.
 pub const T0: i64 = 1_700_000_000_000_000_000;
 

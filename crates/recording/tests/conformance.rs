@@ -230,10 +230,7 @@ fn the_rosbags_mcap_bag_reads_exactly_as_its_expected_file() {
     };
     check_recording(&exp, &dir);
     // The same file opened directly as a plain MCAP.
-    let file = common::shared_data()
-        .expect("present")
-        .join(exp["path"].as_str().expect("path"));
-    check_recording(&exp, &file);
+    check_recording(&exp, &storage_file(&exp));
 }
 
 #[test]
@@ -243,8 +240,12 @@ fn the_rosbags_sqlite3_bag_reads_exactly_as_its_expected_file() {
     };
     check_recording(&exp, &dir);
     // The same .db3 opened bare, without metadata.yaml.
-    let file = common::shared_data()
+    check_recording(&exp, &storage_file(&exp));
+}
+
+/// The storage file inside a rosbag2 folder, as expected.json names it.
+fn storage_file(exp: &Value) -> std::path::PathBuf {
+    common::shared_data()
         .expect("present")
-        .join(exp["path"].as_str().expect("path"));
-    check_recording(&exp, &file);
+        .join(exp["path"].as_str().expect("path"))
 }
