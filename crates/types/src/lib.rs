@@ -7,12 +7,14 @@
 mod camera;
 mod cloud;
 mod image;
+mod mask;
 mod pose;
 mod stamp;
 
 pub use camera::{CameraInfo, DistortionModel};
 pub use cloud::{PointCloud, PointXyzi};
 pub use image::{BayerPattern, CompressedFormat, CompressedImage, Image, PixelEncoding};
+pub use mask::RoadMask;
 pub use pose::{FixStatus, GnssFix, Header, Imu, Odometry, StampedTransform};
 pub use stamp::Stamp;
 
