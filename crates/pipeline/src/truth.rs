@@ -29,6 +29,10 @@ impl TruthImage {
 
     /// Number of pixels with the given value.
     #[must_use]
+    #[allow(
+        clippy::naive_bytecount,
+        reason = "one pass per frame; not worth a dependency"
+    )]
     pub fn count(&self, value: u8) -> usize {
         self.data.iter().filter(|&&b| b == value).count()
     }

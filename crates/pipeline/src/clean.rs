@@ -1,0 +1,181 @@
+//! Cleaning a sweep (SPEC §4 step 3): statistical outlier removal over neighbours along and
+//! across rings, then a median filter of range along each ring.
+
+use crate::params::CleanParams;
+use crate::sensor::Rings;
+
+/// Marks outliers invalid: a point whose mean distance to its `m + 1` nearest neighbours
+/// (chosen among the `m` next along its ring on each side and the nearest-azimuth points of
+/// the rings above and below), divided by its range, exceeds μ + n·σ of the sweep's. Taking
+/// the nearest few, as PCL's statistical filter does, keeps an outlier from dragging its
+/// neighbours out with it. Dividing by range keeps far points,
+/// whose neighbours are naturally farther apart, from being flagged for being far.
+/// Returns the number of points removed.
+pub fn remove_outliers(
+    points: &[[f32; 3]],
+    rings: &Rings,
+    valid: &mut [bool],
+    params: &CleanParams,
+) -> usize {
+    let m = params.neighbours_along.max(1);
+    let mut score = vec![f32::NAN; points.len()];
+    let mut candidates: Vec<f32> = Vec::with_capacity(2 * m + 2);
+    for (k, ring) in rings.rings.iter().enumerate() {
+        let n = ring.len();
+        if n < 2 * m + 1 {
+            continue;
+        }
+        for (j, &i) in ring.iter().enumerate() {
+            let p = points[i as usize];
+            let range = norm(p);
+            if range <= 1e-3 {
+                continue;
+            }
+            candidates.clear();
+            for d in 1..=m {
+                for q in [ring[(j + d) % n], ring[(j + n - d) % n]] {
+                    candidates.push(dist(p, points[q as usize]));
+                }
+            }
+            for other in [k.checked_sub(1), Some(k + 1)].into_iter().flatten() {
+                if let Some(q) = rings
+                    .rings
+                    .get(other)
+                    .and_then(|r| nearest_azimuth(r, &rings.azimuth, rings.azimuth[i as usize]))
+                {
+                    candidates.push(dist(p, points[q as usize]));
+                }
+            }
+            candidates.sort_by(f32::total_cmp);
+            let k = (m + 1).min(candidates.len());
+            score[i as usize] = candidates[..k].iter().sum::<f32>() / k as f32 / range;
+        }
+    }
+    let finite: Vec<f64> = score
+        .iter()
+        .filter(|s| s.is_finite())
+        .map(|&s| f64::from(s))
+        .collect();
+    if finite.len() < 3 {
+        return 0;
+    }
+    let mean = finite.iter().sum::<f64>() / finite.len() as f64;
+    let var = finite.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / finite.len() as f64;
+    let limit = mean + params.n_sigma * var.sqrt();
+    let mut removed = 0;
+    for (i, s) in score.iter().enumerate() {
+        if s.is_finite() && f64::from(*s) > limit && valid[i] {
+            valid[i] = false;
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// Replaces each valid point's range by the median range of the `window` valid points around
+/// it on its ring, keeping its direction.
+pub fn median_filter(points: &mut [[f32; 3]], rings: &Rings, valid: &[bool], window: usize) {
+    let half = window / 2;
+    let mut ranges: Vec<f32> = Vec::new();
+    let mut members: Vec<u32> = Vec::new();
+    let mut scratch: Vec<f32> = Vec::with_capacity(window);
+    for ring in &rings.rings {
+        members.clear();
+        members.extend(ring.iter().copied().filter(|&i| valid[i as usize]));
+        let n = members.len();
+        if n < window {
+            continue;
+        }
+        ranges.clear();
+        ranges.extend(members.iter().map(|&i| norm(points[i as usize])));
+        for j in 0..n {
+            scratch.clear();
+            scratch.extend((0..window).map(|d| ranges[(j + n + d - half) % n]));
+            scratch.sort_by(f32::total_cmp);
+            let median = scratch[half];
+            let r = ranges[j];
+            if r > 1e-3 {
+                let p = &mut points[members[j] as usize];
+                let s = median / r;
+                *p = [p[0] * s, p[1] * s, p[2] * s];
+            }
+        }
+    }
+}
+
+/// The member of an azimuth-sorted ring nearest in azimuth to `a`.
+#[must_use]
+pub fn nearest_azimuth(ring: &[u32], azimuth: &[f32], a: f32) -> Option<u32> {
+    if ring.is_empty() {
+        return None;
+    }
+    let j = ring.partition_point(|&i| azimuth[i as usize] < a);
+    let candidates = [j.checked_sub(1), Some(j % ring.len())];
+    candidates
+        .into_iter()
+        .flatten()
+        .map(|j| ring[j])
+        .min_by(|&x, &y| {
+            let dx = crate::sensor::wrap_pi(azimuth[x as usize] - a).abs();
+            let dy = crate::sensor::wrap_pi(azimuth[y as usize] - a).abs();
+            dx.total_cmp(&dy)
+        })
+}
+
+fn norm(p: [f32; 3]) -> f32 {
+    (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()
+}
+
+fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
+    norm([a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two rings of a flat ground circle, sorted by azimuth.
+    fn ground(n: usize) -> (Vec<[f32; 3]>, Rings) {
+        let mut points = Vec::new();
+        let mut rings = Rings::default();
+        for (k, r) in [5.0f32, 6.0].into_iter().enumerate() {
+            let mut ring = Vec::new();
+            for j in 0..n {
+                let a = -std::f32::consts::PI + std::f32::consts::TAU * j as f32 / n as f32;
+                ring.push(points.len() as u32);
+                // ±1.5 cm of deterministic "noise" so the sweep's σ is not zero.
+                let e = 1.0 + 0.003 * ((j * 7919 % 13) as f32 - 6.0) / 6.0;
+                points.push([r * e * a.cos(), r * e * a.sin(), -1.8 * e]);
+                rings.azimuth.push(a);
+            }
+            rings.rings.push(ring);
+            rings.elevation_deg.push(-20.0 + k as f64);
+        }
+        (points, rings)
+    }
+
+    #[test]
+    fn a_point_floating_in_front_of_the_ring_is_removed_and_only_it() {
+        let (mut points, rings) = ground(720);
+        points[100] = [points[100][0] * 0.5, points[100][1] * 0.5, -0.4];
+        let mut valid = vec![true; points.len()];
+        let removed = remove_outliers(&points, &rings, &mut valid, &CleanParams::default());
+        assert_eq!(removed, 1);
+        assert!(!valid[100]);
+    }
+
+    #[test]
+    fn the_median_filter_pulls_a_range_spike_back_onto_the_ring() {
+        let (mut points, rings) = ground(720);
+        points[10] = [
+            points[10][0] * 0.9,
+            points[10][1] * 0.9,
+            points[10][2] * 0.9,
+        ];
+        let valid = vec![true; points.len()];
+        let neighbours: Vec<f32> = (8..13).filter(|&i| i != 10).map(|i| norm(points[i])).collect();
+        median_filter(&mut points, &rings, &valid, 5);
+        let r = norm(points[10]);
+        assert!(neighbours.iter().any(|&n| (n - r).abs() < 1e-5), "{r} not one of {neighbours:?}");
+    }
+}

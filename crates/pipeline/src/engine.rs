@@ -1,0 +1,411 @@
+//! The streaming pipeline: typed messages in time order go in, each camera frame's lidar truth
+//! comes out as soon as the scans around it are processed. Each scan is processed once and
+//! shared by every frame that needs it; what no frame can need any more is dropped, so memory
+//! stays flat however long the drive.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Vector3};
+use roadtruth_types::{CameraInfo, Odometry, PointCloud, Stamp, StampedTransform};
+
+use crate::camera::CameraModel;
+use crate::frame::{self, Build, FrameCalibration, Quality};
+use crate::params::{Intrinsics, Params};
+use crate::poses::{PoseSource, PoseTrack, StaticTransforms};
+use crate::scan::{self, ProcessedScan};
+use crate::score::Unscored;
+use crate::truth::TruthImage;
+
+/// Where the vehicle's motion comes from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Motion {
+    /// nav_msgs/Odometry messages (their `child_frame_id` is the vehicle frame).
+    Odometry,
+    /// Dynamic transforms `odom_frame → base_frame` on `/tf`.
+    Tf {
+        odom_frame: String,
+        base_frame: String,
+    },
+    /// None: every frame is scored from its own scan, without deskew or accumulation.
+    None,
+}
+
+/// How the engine is set up for one recording.
+#[derive(Debug, Clone)]
+pub struct EngineConfig {
+    pub params: Params,
+    pub motion: Motion,
+    /// Resolved intrinsics (`Auto` is taken as `Raw`).
+    pub intrinsics: Intrinsics,
+}
+
+/// One camera image of the recording (its pixels stay with the caller).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FrameInput {
+    /// Position of the image in the recording's camera stream, from 0.
+    pub index: u64,
+    pub stamp: Stamp,
+    pub frame_id: String,
+}
+
+/// How the camera looks out of the vehicle, for the sun's position relative to it.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CameraPose {
+    /// Azimuth of the optical axis relative to the vehicle's heading, clockwise (°).
+    pub yaw_from_heading_deg: f64,
+    /// Downward tilt of the optical axis (°).
+    pub pitch_down_deg: f64,
+    pub hfov_deg: f64,
+    pub vfov_deg: f64,
+}
+
+/// A frame's lidar truth, ready to be scored against a prediction.
+#[derive(Debug, Clone)]
+pub struct FrameTruth {
+    pub index: u64,
+    pub stamp: Stamp,
+    /// `None` when the frame cannot be scored whatever the prediction (`unscored` says why).
+    pub truth: Option<TruthImage>,
+    pub quality: Quality,
+    pub unscored: Option<Unscored>,
+    pub camera: Option<CameraPose>,
+    /// Pose of the vehicle in the odometry frame at the image's time.
+    pub odom_from_base: Option<Isometry3<f64>>,
+}
+
+/// The streaming pipeline.
+#[derive(Debug)]
+pub struct Engine {
+    config: EngineConfig,
+    tf: StaticTransforms,
+    poses: PoseTrack,
+    base_frame: Option<String>,
+    camera_info: Option<CameraInfo>,
+    raw_scans: VecDeque<PointCloud>,
+    scans: VecDeque<Arc<ProcessedScan>>,
+    scan_failure: Option<(Stamp, Unscored)>,
+    frames: VecDeque<FrameInput>,
+    clock: Stamp,
+    scans_processed: u64,
+}
+
+impl Engine {
+    /// A new engine.
+    #[must_use]
+    pub fn new(config: EngineConfig) -> Self {
+        let base_frame = match &config.motion {
+            Motion::Tf { base_frame, .. } => Some(base_frame.clone()),
+            _ => None,
+        };
+        Self {
+            config,
+            tf: StaticTransforms::new(),
+            poses: PoseTrack::new(),
+            base_frame,
+            camera_info: None,
+            raw_scans: VecDeque::new(),
+            scans: VecDeque::new(),
+            scan_failure: None,
+            frames: VecDeque::new(),
+            clock: Stamp(i64::MIN),
+            scans_processed: 0,
+        }
+    }
+
+    /// Scans processed so far.
+    #[must_use]
+    pub fn scans_processed(&self) -> u64 {
+        self.scans_processed
+    }
+
+    /// Scans and frames held right now (for memory checks).
+    #[must_use]
+    pub fn held(&self) -> (usize, usize, usize) {
+        (
+            self.raw_scans.len() + self.scans.len(),
+            self.frames.len(),
+            self.poses.len(),
+        )
+    }
+
+    fn tick(&mut self, t: Stamp) {
+        self.clock = self.clock.max(t);
+    }
+
+    /// `/tf_static` transforms, or `/tf` transforms (the odometry edge goes to the pose
+    /// track when motion comes from TF; every other edge is taken as fixed).
+    pub fn push_transforms(&mut self, transforms: &[StampedTransform], out: &mut Vec<FrameTruth>) {
+        for t in transforms {
+            if let Motion::Tf {
+                odom_frame,
+                base_frame,
+            } = &self.config.motion
+                && !t.is_static
+                && t.parent_frame.trim_start_matches('/') == odom_frame
+                && t.child_frame.trim_start_matches('/') == base_frame
+            {
+                self.poses.push(t.stamp, t.parent_from_child);
+            } else {
+                self.tf.insert(t);
+            }
+            self.tick(t.stamp);
+        }
+        self.advance(out, false);
+    }
+
+    /// An odometry message (used when motion comes from odometry).
+    pub fn push_odometry(&mut self, odometry: &Odometry, out: &mut Vec<FrameTruth>) {
+        if self.config.motion == Motion::Odometry {
+            if self.base_frame.is_none() {
+                self.base_frame = Some(odometry.child_frame_id.trim_start_matches('/').to_owned());
+            }
+            self.poses.push(odometry.stamp, odometry.pose);
+        }
+        self.tick(odometry.stamp);
+        self.advance(out, false);
+    }
+
+    /// The camera's calibration (the latest one is used).
+    pub fn push_camera_info(&mut self, info: &CameraInfo) {
+        self.camera_info = Some(info.clone());
+    }
+
+    /// A lidar sweep.
+    pub fn push_scan(&mut self, cloud: PointCloud, out: &mut Vec<FrameTruth>) {
+        self.tick(cloud.stamp);
+        self.raw_scans.push_back(cloud);
+        self.advance(out, false);
+    }
+
+    /// A camera image.
+    pub fn push_frame(&mut self, frame: FrameInput, out: &mut Vec<FrameTruth>) {
+        self.tick(frame.stamp);
+        self.frames.push_back(frame);
+        self.advance(out, false);
+    }
+
+    /// Advances the clock without data (e.g. other topics of the recording).
+    pub fn push_clock(&mut self, t: Stamp, out: &mut Vec<FrameTruth>) {
+        self.tick(t);
+        self.advance(out, false);
+    }
+
+    /// The end of the recording: everything pending comes out.
+    pub fn finish(&mut self, out: &mut Vec<FrameTruth>) {
+        self.advance(out, true);
+    }
+
+    fn uses_motion(&self) -> bool {
+        self.config.motion != Motion::None
+    }
+
+    fn sweep_period_s(&self) -> f64 {
+        let n = self.scans.len();
+        if n >= 2 {
+            let span = self.scans[n - 1].stamp.seconds_since(self.scans[0].stamp);
+            if span > 0.0 {
+                return span / (n - 1) as f64;
+            }
+        }
+        self.config.params.sensor.sweep_period_s
+    }
+
+    fn advance(&mut self, out: &mut Vec<FrameTruth>, finished: bool) {
+        let lookahead = if self.uses_motion() {
+            self.config.params.walk.lookahead_s
+        } else {
+            0.0
+        };
+        while let Some(cloud) = self.raw_scans.front() {
+            if !finished && self.clock.seconds_since(cloud.stamp) < lookahead {
+                break;
+            }
+            let Some(cloud) = self.raw_scans.pop_front() else {
+                break;
+            };
+            self.process_scan(&cloud);
+        }
+        let future = self.config.params.accumulate.future_scans;
+        let wait = lookahead + (future as f64 + 2.0) * self.sweep_period_s();
+        while let Some(frame) = self.frames.front() {
+            let later = self
+                .scans
+                .iter()
+                .rev()
+                .take_while(|s| s.stamp > frame.stamp)
+                .count();
+            let ready = finished
+                || (later >= future && self.raw_scans.iter().all(|s| s.stamp > frame.stamp))
+                || self.clock.seconds_since(frame.stamp) > wait;
+            if !ready {
+                break;
+            }
+            let Some(frame) = self.frames.pop_front() else {
+                break;
+            };
+            out.push(self.frame_truth(&frame));
+        }
+        self.prune();
+    }
+
+    fn base_from_lidar(&self, lidar_frame: &str) -> Option<Isometry3<f64>> {
+        match &self.base_frame {
+            Some(base) => self.tf.lookup(base, lidar_frame),
+            None => Some(Isometry3::identity()),
+        }
+    }
+
+    fn process_scan(&mut self, cloud: &PointCloud) {
+        let poses = self.uses_motion().then_some(&self.poses);
+        let Some(base_from_lidar) = self.base_from_lidar(&cloud.frame_id) else {
+            self.scan_failure = Some((cloud.stamp, Unscored::NoCalibration));
+            return;
+        };
+        match scan::process(cloud, &base_from_lidar, poses, &self.config.params) {
+            Ok(processed) => {
+                self.scans.push_back(Arc::new(processed));
+                self.scans_processed += 1;
+            }
+            Err(_) => self.scan_failure = Some((cloud.stamp, Unscored::NoRings)),
+        }
+    }
+
+    fn frame_truth(&self, frame: &FrameInput) -> FrameTruth {
+        let mut result = FrameTruth {
+            index: frame.index,
+            stamp: frame.stamp,
+            truth: None,
+            quality: Quality::default(),
+            unscored: None,
+            camera: None,
+            odom_from_base: self
+                .poses
+                .at(frame.stamp, self.config.params.deskew.max_pose_gap_s),
+        };
+        result.quality.pose_source = Some(match self.config.motion {
+            Motion::Odometry => PoseSource::Odometry,
+            Motion::Tf { .. } => PoseSource::Tf,
+            Motion::None => PoseSource::None,
+        });
+        match self.try_frame(frame, &mut result) {
+            Ok((truth, quality)) => {
+                if quality.lidar_road_pixels < self.config.params.score.min_lidar_road_pixels {
+                    result.unscored = Some(Unscored::TooFewLidarRoadPixels);
+                }
+                result.quality = Quality {
+                    pose_source: result.quality.pose_source,
+                    ..quality
+                };
+                result.truth = Some(truth);
+            }
+            Err(reason) => result.unscored = Some(reason),
+        }
+        result
+    }
+
+    fn try_frame(
+        &self,
+        frame: &FrameInput,
+        result: &mut FrameTruth,
+    ) -> Result<(TruthImage, Quality), Unscored> {
+        let params = &self.config.params;
+        let info = self.camera_info.as_ref().ok_or(Unscored::NoCameraInfo)?;
+        let camera = CameraModel::from_info(info, self.config.intrinsics)
+            .map_err(|_| Unscored::NoCameraInfo)?;
+        // Nearest processed scan.
+        let reference = self
+            .scans
+            .iter()
+            .enumerate()
+            .min_by_key(|(_, s)| (s.stamp.ns() - frame.stamp.ns()).unsigned_abs())
+            .map(|(i, _)| i);
+        let Some(reference) = reference.filter(|&i| {
+            self.scans[i].stamp.seconds_since(frame.stamp).abs() <= params.project.max_scan_offset_s
+        }) else {
+            return Err(match self.scan_failure {
+                Some((t, reason))
+                    if t.seconds_since(frame.stamp).abs() <= params.project.max_scan_offset_s =>
+                {
+                    reason
+                }
+                _ => Unscored::NoScan,
+            });
+        };
+        let lidar_frame = self.scans[reference].frame_id.clone();
+        let camera_frame = if info.frame_id.is_empty() {
+            frame.frame_id.as_str()
+        } else {
+            info.frame_id.as_str()
+        };
+        let camera_from_lidar = self
+            .tf
+            .lookup(camera_frame, &lidar_frame)
+            .ok_or(Unscored::NoCalibration)?;
+        result.camera = self.camera_pose(camera_frame, &camera);
+        let odom_from_lidar_at_frame = if self.uses_motion() {
+            let base_from_lidar = self
+                .base_from_lidar(&lidar_frame)
+                .ok_or(Unscored::NoCalibration)?;
+            let pose = self
+                .poses
+                .at(frame.stamp, params.deskew.max_pose_gap_s)
+                .ok_or(Unscored::NoPose)?;
+            Some(pose * base_from_lidar)
+        } else {
+            None
+        };
+        let calibration = FrameCalibration {
+            camera,
+            camera_from_lidar,
+        };
+        let build = Build {
+            params,
+            calibration: &calibration,
+            odom_from_lidar_at_frame,
+        };
+        let scans: Vec<&ProcessedScan> = self.scans.iter().map(AsRef::as_ref).collect();
+        let (truth, mut quality) = frame::truth_image(&build, &scans, reference, frame.stamp);
+        if self.uses_motion() {
+            let span = params.sensor.sweep_period_s;
+            let from = Stamp(
+                frame.stamp.ns()
+                    - ((params.accumulate.past_scans as f64 + 1.0) * span * 1e9) as i64,
+            );
+            let to = Stamp(
+                frame.stamp.ns()
+                    + ((params.accumulate.future_scans as f64 + 1.0) * span * 1e9) as i64,
+            );
+            quality.largest_pose_gap_s = self.poses.largest_gap_s(from, to);
+        }
+        Ok((truth, quality))
+    }
+
+    fn camera_pose(&self, camera_frame: &str, camera: &CameraModel) -> Option<CameraPose> {
+        let base = self.base_frame.as_deref()?;
+        let base_from_camera = self.tf.lookup(base, camera_frame)?;
+        let axis = base_from_camera.rotation * Vector3::z();
+        let (hfov_deg, vfov_deg) = camera.fov_deg();
+        Some(CameraPose {
+            yaw_from_heading_deg: -axis.y.atan2(axis.x).to_degrees(),
+            pitch_down_deg: (-axis.z).clamp(-1.0, 1.0).asin().to_degrees(),
+            hfov_deg,
+            vfov_deg,
+        })
+    }
+
+    fn prune(&mut self) {
+        let past = self.config.params.accumulate.past_scans;
+        // The oldest time a frame still to come may refer to.
+        let oldest = self.frames.front().map_or(self.clock, |f| f.stamp);
+        let first_needed = self
+            .scans
+            .partition_point(|s| s.stamp < oldest)
+            .saturating_sub(past + 1);
+        self.scans.drain(..first_needed);
+        if let Some(first) = self.scans.front() {
+            let keep = Stamp(first.stamp.ns() - 1_000_000_000);
+            self.poses.prune_before(keep.min(oldest));
+        }
+    }
+}

@@ -1,0 +1,255 @@
+//! Sensor profiles and ring organisation (SPEC §4 step 1): points grouped by ring, rings ordered
+//! by elevation (lowest first, whatever the sensor's numbering), each ring ordered by azimuth
+//! and treated as a closed loop, so a walk crosses the sweep's seam like any other point.
+
+use roadtruth_types::PointCloud;
+
+use crate::params::SensorParams;
+
+/// What the pipeline needs to know about a spinning lidar.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorProfile {
+    pub name: &'static str,
+    pub rings: usize,
+    /// The lowest rings that hit the road within the camera's view.
+    pub ground_rings: usize,
+}
+
+const PROFILES: [SensorProfile; 6] = [
+    // The paper's sensor: the 6 lowest of 16 rings (−15° … −5°).
+    SensorProfile {
+        name: "vlp16",
+        rings: 16,
+        ground_rings: 6,
+    },
+    SensorProfile {
+        name: "vlp32",
+        rings: 32,
+        ground_rings: 14,
+    },
+    SensorProfile {
+        name: "hdl32",
+        rings: 32,
+        ground_rings: 14,
+    },
+    // KITTI's HDL-64E: the lower block (−24.3° … −8.3°, ground at 3.8–12 m from 1.73 m up)
+    // and the upper block's rings below about −3° (ground to ~30 m).
+    SensorProfile {
+        name: "hdl64",
+        rings: 64,
+        ground_rings: 44,
+    },
+    // Ouster OS-64/OS-128 (±22.5°): the rings below about −3°.
+    SensorProfile {
+        name: "os64",
+        rings: 64,
+        ground_rings: 26,
+    },
+    SensorProfile {
+        name: "os128",
+        rings: 128,
+        ground_rings: 52,
+    },
+];
+
+impl SensorProfile {
+    /// A profile by name.
+    #[must_use]
+    pub fn named(name: &str) -> Option<Self> {
+        PROFILES.iter().find(|p| p.name == name).cloned()
+    }
+
+    /// The profile for a cloud: the one named in the params, else by ring count (16 → VLP-16,
+    /// 32 → HDL-32, 64 → HDL-64E, 128 → OS-128), else a generic one walking the lower 40 %.
+    #[must_use]
+    pub fn for_cloud(rings: usize, params: &SensorParams) -> Self {
+        let mut profile = Self::named(&params.profile).unwrap_or_else(|| match rings {
+            16 => PROFILES[0].clone(),
+            32 => PROFILES[2].clone(),
+            64 => PROFILES[3].clone(),
+            128 => PROFILES[5].clone(),
+            n => SensorProfile {
+                name: "generic",
+                rings: n,
+                ground_rings: (n * 2 / 5).max(1),
+            },
+        });
+        if params.ground_rings > 0 {
+            profile.ground_rings = params.ground_rings;
+        }
+        profile.ground_rings = profile.ground_rings.min(rings);
+        profile
+    }
+}
+
+/// A sweep's points organised by ring.
+#[derive(Debug, Clone, Default)]
+pub struct Rings {
+    /// `rings[k]`: indices into the cloud's points of the k-th lowest ring, by ascending
+    /// azimuth (counter-clockwise seen from above).
+    pub rings: Vec<Vec<u32>>,
+    /// Median elevation of each ring (°), ascending.
+    pub elevation_deg: Vec<f64>,
+    /// Azimuth of every point (rad, atan2(y, x)), parallel to the cloud's points.
+    pub azimuth: Vec<f32>,
+}
+
+/// Why a sweep cannot be organised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum RingError {
+    #[error("the cloud has no ring ids (and none could be derived)")]
+    NoRings,
+    #[error("the cloud's ring ids are not parallel to its points")]
+    RingLength,
+}
+
+/// Groups and orders a sweep's points (step 1).
+pub fn organise(cloud: &PointCloud, params: &SensorParams) -> Result<Rings, RingError> {
+    let ring_ids = cloud.ring.as_ref().ok_or(RingError::NoRings)?;
+    if ring_ids.len() != cloud.points.len() {
+        return Err(RingError::RingLength);
+    }
+    let count = cloud.ring_count();
+    let mut groups: Vec<Vec<u32>> = vec![Vec::new(); count];
+    let azimuth: Vec<f32> = cloud.points.iter().map(|p| p.y.atan2(p.x)).collect();
+    for (i, &r) in ring_ids.iter().enumerate() {
+        groups[usize::from(r)].push(i as u32);
+    }
+    let mut rings: Vec<(f64, Vec<u32>)> = groups
+        .into_iter()
+        .filter(|g| !g.is_empty())
+        .map(|g| (median_elevation_deg(cloud, &g), g))
+        .collect();
+    match params.ring_order.as_str() {
+        "bottom_up" => {}
+        "top_down" => rings.reverse(),
+        _ => rings.sort_by(|a, b| a.0.total_cmp(&b.0)),
+    }
+    for (_, g) in &mut rings {
+        g.sort_by(|&a, &b| azimuth[a as usize].total_cmp(&azimuth[b as usize]));
+    }
+    Ok(Rings {
+        elevation_deg: rings.iter().map(|(e, _)| *e).collect(),
+        rings: rings.into_iter().map(|(_, g)| g).collect(),
+        azimuth,
+    })
+}
+
+fn median_elevation_deg(cloud: &PointCloud, indices: &[u32]) -> f64 {
+    // A sample is plenty for a median, and keeps organising a 120 k-point sweep cheap.
+    let step = (indices.len() / 64).max(1);
+    let mut e: Vec<f64> = indices
+        .iter()
+        .step_by(step)
+        .map(|&i| {
+            let p = cloud.points[i as usize];
+            let h = f64::from(p.x).hypot(f64::from(p.y));
+            f64::from(p.z).atan2(h).to_degrees()
+        })
+        .collect();
+    e.sort_by(f64::total_cmp);
+    e.get(e.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// Each point's time relative to the sweep's stamp (s): the recorded per-point time when
+/// present, else estimated from its azimuth, the sweep period and the direction of rotation.
+#[must_use]
+pub fn point_times(cloud: &PointCloud, rings: &Rings, params: &SensorParams) -> (Vec<f32>, bool) {
+    if let Some(t) = &cloud.time_offset_s
+        && t.len() == cloud.points.len()
+    {
+        return (t.clone(), true);
+    }
+    let omega = std::f32::consts::TAU / params.sweep_period_s as f32;
+    let a0 = params.stamp_azimuth_deg.to_radians() as f32;
+    let sign = if params.rotation == "clockwise" {
+        1.0
+    } else {
+        -1.0
+    };
+    let times = rings
+        .azimuth
+        .iter()
+        .map(|&a| sign * wrap_pi(a0 - a) / omega)
+        .collect();
+    (times, false)
+}
+
+/// An angle wrapped into (−π, π].
+#[must_use]
+pub fn wrap_pi(a: f32) -> f32 {
+    let mut a = a % std::f32::consts::TAU;
+    if a > std::f32::consts::PI {
+        a -= std::f32::consts::TAU;
+    } else if a <= -std::f32::consts::PI {
+        a += std::f32::consts::TAU;
+    }
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use roadtruth_types::PointXyzi;
+
+    fn cloud_with(points: &[(f32, f32, f32, u16)]) -> PointCloud {
+        PointCloud {
+            points: points
+                .iter()
+                .map(|&(x, y, z, _)| PointXyzi {
+                    x,
+                    y,
+                    z,
+                    intensity: 0.0,
+                })
+                .collect(),
+            ring: Some(points.iter().map(|p| p.3).collect()),
+            ..PointCloud::default()
+        }
+    }
+
+    #[test]
+    fn rings_are_ordered_by_elevation_whatever_their_numbering() {
+        // Ring id 0 is the highest beam here (Ouster numbers top-down).
+        let cloud = cloud_with(&[
+            (5.0, 0.0, 0.5, 0),
+            (5.0, 1.0, 0.5, 0),
+            (5.0, 0.0, -1.5, 1),
+            (5.0, -1.0, -1.5, 1),
+            (5.0, 1.0, -1.5, 1),
+        ]);
+        let rings = organise(&cloud, &SensorParams::default()).expect("has rings");
+        assert_eq!(rings.rings, vec![vec![3, 2, 4], vec![0, 1]]);
+        assert!(rings.elevation_deg[0] < rings.elevation_deg[1]);
+        let bottom_up = SensorParams {
+            ring_order: "bottom_up".into(),
+            ..SensorParams::default()
+        };
+        let rings = organise(&cloud, &bottom_up).expect("has rings");
+        assert_eq!(rings.rings[0], vec![0, 1], "taken as numbered");
+    }
+
+    #[test]
+    fn time_from_azimuth_is_zero_at_the_stamp_azimuth_and_spans_one_period() {
+        let cloud = cloud_with(&[(1.0, 0.0, 0.0, 0), (0.0, 1.0, 0.0, 0), (0.0, -1.0, 0.0, 0)]);
+        let rings = organise(&cloud, &SensorParams::default()).expect("has rings");
+        let (t, recorded) = point_times(&cloud, &rings, &SensorParams::default());
+        assert!(!recorded);
+        // Clockwise: the left (+y) side is swept a quarter turn before the front.
+        assert!(t[0].abs() < 1e-6);
+        assert!((t[1] + 0.025).abs() < 1e-6, "{t:?}");
+        assert!((t[2] - 0.025).abs() < 1e-6, "{t:?}");
+    }
+
+    #[test]
+    fn profiles_follow_the_ring_count_unless_named() {
+        let p = SensorParams::default();
+        assert_eq!(SensorProfile::for_cloud(16, &p).ground_rings, 6);
+        assert_eq!(SensorProfile::for_cloud(64, &p).name, "hdl64");
+        let named = SensorParams {
+            profile: "os64".into(),
+            ..p
+        };
+        assert_eq!(SensorProfile::for_cloud(64, &named).name, "os64");
+    }
+}

@@ -1,0 +1,358 @@
+//! The road walk (SPEC §4 step 4, the paper's §III-B): on each ground-hitting ring, start where
+//! the vehicle's path crosses the ring (the vehicle drove there, so it is road) and walk
+//! outwards both ways until the ring bends (an obstacle), steps (a curb) or breaks (a gap).
+
+use crate::params::WalkParams;
+use crate::sensor::Rings;
+
+/// Label of a lidar point.
+pub mod label {
+    /// Not walked.
+    pub const UNKNOWN: u8 = 0;
+    /// Walked: road.
+    pub const ROAD: u8 = 1;
+    /// The stop point of a walk and what lies beyond it on the ring.
+    pub const NOT_ROAD: u8 = 2;
+    /// Removed as an outlier.
+    pub const REMOVED: u8 = 3;
+}
+
+/// What the walk of one sweep found.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct WalkSummary {
+    /// Rings whose walk started (a start point on the road was found).
+    pub rings_walked: usize,
+    /// Ground rings whose start point was rejected (something stands in the path).
+    pub rings_blocked: usize,
+}
+
+/// Why a walk stopped (kept for tests and diagnostics).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stop {
+    Angle,
+    Curb,
+    Gap,
+    Length,
+    Met,
+}
+
+/// Walks the `ground_rings` lowest rings. `path` is the vehicle's future path in the sweep's
+/// frame (metres, ordered from now on), at road height plus a constant; `labels` must be
+/// `UNKNOWN` or `REMOVED` (for invalid points) on entry.
+pub fn walk(
+    points: &[[f32; 3]],
+    rings: &Rings,
+    ground_rings: usize,
+    path: &[[f64; 3]],
+    params: &WalkParams,
+    labels: &mut [u8],
+) -> WalkSummary {
+    let mut summary = WalkSummary::default();
+    let members: Vec<Vec<u32>> = rings
+        .rings
+        .iter()
+        .take(ground_rings)
+        .map(|r| {
+            r.iter()
+                .copied()
+                .filter(|&i| labels[i as usize] != label::REMOVED)
+                .collect()
+        })
+        .collect();
+    // Start candidates and their height above the path.
+    let starts: Vec<Option<(usize, f64)>> = members
+        .iter()
+        .map(|ring| crossing(points, ring, path))
+        .collect();
+    let mut offsets: Vec<f64> = starts.iter().flatten().map(|s| s.1).collect();
+    if offsets.is_empty() {
+        return summary;
+    }
+    offsets.sort_by(f64::total_cmp);
+    let reference = offsets[offsets.len() / 2];
+    for (ring, start) in members.iter().zip(&starts) {
+        let Some((j0, offset)) = *start else { continue };
+        if (offset - reference).abs() > params.start_height_tolerance_m {
+            summary.rings_blocked += 1;
+            continue;
+        }
+        summary.rings_walked += 1;
+        walk_ring(points, ring, j0, params, labels);
+    }
+    summary
+}
+
+/// Where the path crosses the ring: the first path point whose horizontal distance from the
+/// sensor reaches the ring's range at that azimuth. Returns the ring position nearest to it
+/// and its height above the path there.
+fn crossing(points: &[[f32; 3]], ring: &[u32], path: &[[f64; 3]]) -> Option<(usize, f64)> {
+    if ring.len() < 8 {
+        return None;
+    }
+    let azimuth = |i: u32| {
+        let p = points[i as usize];
+        p[1].atan2(p[0])
+    };
+    for q in path {
+        let rho = q[0].hypot(q[1]);
+        if rho < 0.5 {
+            continue;
+        }
+        let a = q[1].atan2(q[0]) as f32;
+        let j = ring.partition_point(|&i| azimuth(i) < a) % ring.len();
+        let jm = (j + ring.len() - 1) % ring.len();
+        let pick = if (crate::sensor::wrap_pi(azimuth(ring[jm]) - a)).abs()
+            < (crate::sensor::wrap_pi(azimuth(ring[j]) - a)).abs()
+        {
+            jm
+        } else {
+            j
+        };
+        let p = points[ring[pick] as usize];
+        let ring_rho = f64::from(p[0]).hypot(f64::from(p[1]));
+        if rho >= ring_rho {
+            return Some((pick, f64::from(p[2]) - q[2]));
+        }
+    }
+    None
+}
+
+fn walk_ring(points: &[[f32; 3]], ring: &[u32], j0: usize, params: &WalkParams, labels: &mut [u8]) {
+    let n = ring.len();
+    labels[ring[j0] as usize] = label::ROAD;
+    let mut walked = 1usize;
+    for dir in [1isize, -1] {
+        let stop = walk_side(points, ring, j0, dir, params, labels, &mut walked);
+        if let Some((j_stop, Stop::Angle | Stop::Curb)) = stop {
+            mark_beyond(points, ring, j_stop, dir, params.non_road_extent_m, labels);
+        }
+        if walked >= n {
+            break;
+        }
+    }
+}
+
+/// Walks one way from `j0`; returns the stop position and why.
+fn walk_side(
+    points: &[[f32; 3]],
+    ring: &[u32],
+    j0: usize,
+    dir: isize,
+    params: &WalkParams,
+    labels: &mut [u8],
+    walked: &mut usize,
+) -> Option<(usize, Stop)> {
+    let n = ring.len() as isize;
+    let at = |j: isize| ring[j.rem_euclid(n) as usize] as usize;
+    let p = |j: isize| {
+        let q = points[at(j)];
+        [f64::from(q[0]), f64::from(q[1]), f64::from(q[2])]
+    };
+    let max_cos = params.max_angle_change_deg.to_radians().cos();
+    // Heights and arc positions of the road walked on this side, newest last.
+    let mut heights: Vec<f64> = vec![p(j0 as isize)[2]];
+    let mut trail: Vec<isize> = vec![j0 as isize];
+    let mut arc = 0.0;
+    let mut j = j0 as isize;
+    loop {
+        let next = j + dir;
+        if labels[at(next)] == crate::walk::label::ROAD || *walked >= ring.len() {
+            return Some((next.rem_euclid(n) as usize, Stop::Met));
+        }
+        let (b, prev) = (p(next), p(j));
+        let step = (b[0] - prev[0]).hypot(b[1] - prev[1]);
+        if step > params.max_gap_m {
+            return Some((next.rem_euclid(n) as usize, Stop::Gap));
+        }
+        let window = heights.len().min(params.height_window.max(1));
+        let road_z = heights[heights.len() - window..].iter().sum::<f64>() / window as f64;
+        if (b[2] - road_z).abs() >= params.curb_height_m {
+            return Some((next.rem_euclid(n) as usize, Stop::Curb));
+        }
+        if let (Some(a), Some(c)) = (
+            back_by(&trail, &p, params.segment_m),
+            ahead_by(next, dir, n, &p, params.segment_m),
+        ) {
+            let v1 = sub(b, a);
+            let v2 = sub(c, b);
+            let cos = dot(v1, v2) / (dot(v1, v1).sqrt() * dot(v2, v2).sqrt()).max(1e-12);
+            if cos < max_cos {
+                return Some((next.rem_euclid(n) as usize, Stop::Angle));
+            }
+        }
+        arc += step;
+        if arc > params.max_walk_m {
+            return Some((next.rem_euclid(n) as usize, Stop::Length));
+        }
+        labels[at(next)] = label::ROAD;
+        *walked += 1;
+        heights.push(b[2]);
+        trail.push(next);
+        j = next;
+    }
+}
+
+/// The walked point at least `len` metres (horizontally) behind the trail's end.
+fn back_by(trail: &[isize], p: &impl Fn(isize) -> [f64; 3], len: f64) -> Option<[f64; 3]> {
+    let head = p(*trail.last()?);
+    trail
+        .iter()
+        .rev()
+        .map(|&j| p(j))
+        .find(|q| horizontal(*q, head) >= len)
+}
+
+/// The ring point at least `len` metres ahead of `from`, within a few times that arc.
+fn ahead_by(
+    from: isize,
+    dir: isize,
+    n: isize,
+    p: &impl Fn(isize) -> [f64; 3],
+    len: f64,
+) -> Option<[f64; 3]> {
+    let b = p(from);
+    let mut j = from;
+    for _ in 0..n.min(4096) {
+        j += dir;
+        let q = p(j);
+        let d = horizontal(q, b);
+        if d >= len {
+            return Some(q);
+        }
+    }
+    None
+}
+
+fn mark_beyond(
+    points: &[[f32; 3]],
+    ring: &[u32],
+    j_stop: usize,
+    dir: isize,
+    extent: f64,
+    labels: &mut [u8],
+) {
+    let n = ring.len() as isize;
+    let stop = points[ring[j_stop] as usize];
+    let mut j = j_stop as isize;
+    for _ in 0..n {
+        let i = ring[j.rem_euclid(n) as usize] as usize;
+        if labels[i] == label::ROAD {
+            break;
+        }
+        let q = points[i];
+        let d = f64::from(q[0] - stop[0]).hypot(f64::from(q[1] - stop[1]));
+        if d > extent {
+            break;
+        }
+        labels[i] = label::NOT_ROAD;
+        j += dir;
+    }
+}
+
+fn horizontal(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One ring at 6 m around a sensor 1.8 m up: a road 7 m wide (|y| < 3.5) with 12 cm curbs.
+    fn street(n: usize) -> (Vec<[f32; 3]>, Rings) {
+        let mut points = Vec::new();
+        let mut rings = Rings::default();
+        let mut ring = Vec::new();
+        for j in 0..n {
+            let a = -std::f32::consts::PI + std::f32::consts::TAU * j as f32 / n as f32;
+            let (x, y) = (6.0 * a.cos(), 6.0 * a.sin());
+            let z = if y.abs() < 3.5 { -1.8 } else { -1.68 };
+            ring.push(points.len() as u32);
+            points.push([x, y, z]);
+            rings.azimuth.push(a);
+        }
+        rings.rings.push(ring);
+        rings.elevation_deg.push(-16.0);
+        (points, rings)
+    }
+
+    fn straight_path() -> Vec<[f64; 3]> {
+        (0..100).map(|i| [f64::from(i) * 0.2, 0.0, -1.8]).collect()
+    }
+
+    #[test]
+    fn the_walk_labels_the_road_between_the_curbs() {
+        let (points, rings) = street(3600);
+        let mut labels = vec![label::UNKNOWN; points.len()];
+        let s = walk(
+            &points,
+            &rings,
+            1,
+            &straight_path(),
+            &WalkParams::default(),
+            &mut labels,
+        );
+        assert_eq!(s.rings_walked, 1);
+        for (p, l) in points.iter().zip(&labels) {
+            let on_road = p[1].abs() < 3.5 && p[0] > 0.0;
+            if *l == label::ROAD {
+                assert!(on_road, "road label at {p:?}");
+            }
+            if on_road {
+                assert_eq!(*l, label::ROAD, "missed road at {p:?}");
+            }
+        }
+        // Beyond each curb, the stop point and the next metres are non-road.
+        let not_road = labels.iter().filter(|&&l| l == label::NOT_ROAD).count();
+        assert!(not_road > 100, "{not_road}");
+    }
+
+    #[test]
+    fn a_ring_whose_start_is_on_an_obstacle_is_not_walked() {
+        let (mut points, rings) = street(3600);
+        // A box standing across the path on this ring only, 0.5 m up.
+        for p in &mut points {
+            if p[0] > 0.0 && p[1].abs() < 0.5 {
+                p[2] = -1.3;
+            }
+        }
+        let (mut points2, rings2) = street(3600);
+        for p in &mut points2 {
+            p[0] *= 1.2;
+            p[1] *= 1.2;
+        }
+        let mut all = points.clone();
+        all.extend(points2);
+        let mut r = rings;
+        let offset = points.len() as u32;
+        r.rings
+            .push(rings2.rings[0].iter().map(|i| i + offset).collect());
+        r.azimuth.extend(rings2.azimuth);
+        r.elevation_deg.push(-14.0);
+        // Three rings so the median height is the road's.
+        let (points3, rings3) = street(3600);
+        let offset3 = all.len() as u32;
+        all.extend(points3.iter().map(|p| [p[0] * 1.4, p[1] * 1.4, p[2]]));
+        r.rings
+            .push(rings3.rings[0].iter().map(|i| i + offset3).collect());
+        r.azimuth.extend(rings3.azimuth);
+        r.elevation_deg.push(-12.0);
+        let mut labels = vec![label::UNKNOWN; all.len()];
+        let s = walk(
+            &all,
+            &r,
+            3,
+            &straight_path(),
+            &WalkParams::default(),
+            &mut labels,
+        );
+        assert_eq!((s.rings_walked, s.rings_blocked), (2, 1));
+    }
+}
