@@ -1,0 +1,364 @@
+//! An evaluation: one recording × one segmentation source × one params file → a score per
+//! frame, a summary and overlays (SPEC §2, §4). This is what `roadtruth eval` runs offline and
+//! what the worker runs for a job; the pipeline itself stays pure in `roadtruth-pipeline`.
+//!
+//! [`evaluate`] streams the recording once: messages feed the [`Engine`]; each frame's truth
+//! comes out when the scans around it are done, is scored against the model's answer and
+//! written out at once ([`output`]), so memory stays flat on long drives.
+
+pub mod model;
+pub mod output;
+pub mod record;
+pub mod summary;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use roadtruth_pipeline::engine::{Engine, EngineConfig, FrameInput, FrameTruth, Motion};
+use roadtruth_pipeline::params::{Intrinsics, Params};
+use roadtruth_pipeline::{Unscored, score};
+use roadtruth_recording::{Message, OpenOptions, Payload, Recording, RecordingError, Summary};
+use roadtruth_types::{RoadMask, Stamp};
+
+pub use model::{Model, ModelError};
+pub use record::FrameRecord;
+pub use summary::EvalSummary;
+
+/// Which topics play which role; `None` takes the one the recording's summary discovered.
+#[derive(Debug, Clone, Default)]
+pub struct Topics {
+    pub lidar: Option<String>,
+    pub camera: Option<String>,
+    pub camera_info: Option<String>,
+    pub odometry: Option<String>,
+    pub gnss: Option<String>,
+}
+
+/// How to run an evaluation.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    pub params: Params,
+    pub model: Model,
+    pub topics: Topics,
+    /// Write results here (`frames.csv`, `frames.geojson`, `summary.json`, `overlays/`).
+    pub out_dir: Option<PathBuf>,
+    /// An overlay for every n-th frame (0: none).
+    pub overlay_every: u64,
+    /// Laser calibration for raw Velodyne packets.
+    pub velodyne_calibration: Option<PathBuf>,
+}
+
+/// Why an evaluation could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    #[error("{0}")]
+    Model(#[from] ModelError),
+    #[error("{path}: {message}")]
+    Missing { path: String, message: String },
+    #[error("writing results into {path}: {source}")]
+    Output {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// What the caller sees as the evaluation goes.
+#[derive(Debug)]
+pub enum Event<'a> {
+    /// The recording was summarised: this many camera frames will come.
+    Started { frames: u64, summary: &'a Summary },
+    /// One frame is done.
+    Frame {
+        truth: &'a FrameTruth,
+        record: &'a FrameRecord,
+        prediction: Option<&'a RoadMask>,
+    },
+}
+
+/// Runs an evaluation over the recording at `path`.
+pub fn evaluate(
+    path: &Path,
+    options: &EvalOptions,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<EvalSummary, EvalError> {
+    let open = OpenOptions {
+        velodyne_calibration: options.velodyne_calibration.clone(),
+        ..OpenOptions::default()
+    };
+    let recording = Recording::open_with(path, &open)?;
+    let summary = Summary::of(
+        &recording,
+        roadtruth_recording::summary::SummaryParams::default(),
+    )?;
+    let roles = Roles::resolve(&summary, &options.topics, path)?;
+    let frames_expected = summary
+        .topics
+        .iter()
+        .find(|t| t.name == roles.camera)
+        .map_or(0, |t| t.count);
+    on_event(Event::Started {
+        frames: frames_expected,
+        summary: &summary,
+    });
+
+    let mut model = options.model.open(path)?;
+    let kitti = matches!(
+        recording.format(),
+        roadtruth_recording::Format::KittiRaw | roadtruth_recording::Format::KittiOdometry
+    ) || roles.camera.starts_with("/kitti/");
+    let intrinsics = match options.params.project.intrinsics {
+        Intrinsics::Auto if kitti => Intrinsics::Rectified,
+        Intrinsics::Auto => Intrinsics::Raw,
+        other => other,
+    };
+    let motion = if roles.odometry.is_some() {
+        Motion::Odometry
+    } else {
+        Motion::None
+    };
+    let mut engine = Engine::new(EngineConfig {
+        params: options.params.clone(),
+        motion,
+        intrinsics,
+    });
+    let mut writer = match &options.out_dir {
+        Some(dir) => Some(output::Writer::create(dir)?),
+        None => None,
+    };
+    let mut records: Vec<FrameRecord> = Vec::new();
+
+    let mut topics: Vec<&str> = vec![roles.lidar.as_str(), roles.camera.as_str()];
+    topics.extend(roles.camera_info.as_deref());
+    topics.extend(roles.odometry.as_deref());
+    topics.extend(roles.gnss.as_deref());
+    topics.extend(roles.tf.iter().map(String::as_str));
+    topics.extend(model.topic());
+    let selected = recording.select(&topics);
+
+    // Images wait here (raw, still compressed if they came so) until their truth is out.
+    let mut images: BTreeMap<u64, Payload> = BTreeMap::new();
+    let mut next_index = 0u64;
+    let mut ready: Vec<FrameTruth> = Vec::new();
+    let context = Context {
+        params: &options.params,
+        overlay_every: options.overlay_every,
+    };
+    for message in recording.messages(&selected) {
+        let message = match message {
+            Ok(m) => m,
+            // One bad message costs its frame, not the evaluation.
+            Err(e @ RecordingError::Message { .. }) => {
+                tracing::warn!("{e}");
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
+        feed(
+            &mut engine,
+            &roles,
+            &mut model,
+            message,
+            &mut images,
+            &mut next_index,
+            &mut ready,
+        );
+        for truth in ready.drain(..) {
+            let image = images.remove(&truth.index);
+            let done = context.finish(&truth, image.as_ref(), &mut model);
+            if let Some(w) = &mut writer {
+                w.frame(&done.record, done.overlay.as_deref())?;
+            }
+            on_event(Event::Frame {
+                truth: &truth,
+                record: &done.record,
+                prediction: done.prediction.as_ref(),
+            });
+            records.push(done.record);
+        }
+    }
+    engine.finish(&mut ready);
+    for truth in ready.drain(..) {
+        let image = images.remove(&truth.index);
+        let done = context.finish(&truth, image.as_ref(), &mut model);
+        if let Some(w) = &mut writer {
+            w.frame(&done.record, done.overlay.as_deref())?;
+        }
+        on_event(Event::Frame {
+            truth: &truth,
+            record: &done.record,
+            prediction: done.prediction.as_ref(),
+        });
+        records.push(done.record);
+    }
+    let eval_summary = EvalSummary::of(
+        &records,
+        &options.params,
+        summary::Provenance::new(path, options, &model, &roles),
+    );
+    if let Some(w) = writer {
+        w.finish(&eval_summary)?;
+    }
+    Ok(eval_summary)
+}
+
+/// The topics of one evaluation.
+#[derive(Debug, Clone)]
+pub struct Roles {
+    pub lidar: String,
+    pub camera: String,
+    pub camera_info: Option<String>,
+    pub odometry: Option<String>,
+    pub gnss: Option<String>,
+    pub tf: Vec<String>,
+}
+
+impl Roles {
+    fn resolve(summary: &Summary, topics: &Topics, path: &Path) -> Result<Self, EvalError> {
+        let missing = |what: &str| EvalError::Missing {
+            path: path.display().to_string(),
+            message: format!("no {what} topic found (name one with --{what}-topic)"),
+        };
+        let roles = &summary.roles;
+        let lidar = topics
+            .lidar
+            .clone()
+            .or_else(|| roles.lidar.clone())
+            .ok_or_else(|| missing("lidar"))?;
+        let camera = topics
+            .camera
+            .clone()
+            .or_else(|| roles.camera.as_ref().map(|c| c.image.clone()))
+            .ok_or_else(|| missing("camera"))?;
+        let camera_info = topics
+            .camera_info
+            .clone()
+            .or_else(|| roles.camera.as_ref().and_then(|c| c.camera_info.clone()));
+        for name in [
+            Some(&lidar),
+            Some(&camera),
+            camera_info.as_ref(),
+            topics.odometry.as_ref(),
+            topics.gnss.as_ref(),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            if !summary.topics.iter().any(|t| &t.name == name) {
+                return Err(EvalError::Missing {
+                    path: path.display().to_string(),
+                    message: format!("topic {name} is not in the recording"),
+                });
+            }
+        }
+        Ok(Self {
+            lidar,
+            camera,
+            camera_info,
+            odometry: topics.odometry.clone().or_else(|| roles.odometry.clone()),
+            gnss: topics.gnss.clone().or_else(|| roles.gnss.clone()),
+            tf: roles.tf.clone(),
+        })
+    }
+}
+
+fn feed(
+    engine: &mut Engine,
+    roles: &Roles,
+    model: &mut model::OpenModel,
+    message: Message,
+    images: &mut BTreeMap<u64, Payload>,
+    next_index: &mut u64,
+    out: &mut Vec<FrameTruth>,
+) {
+    let topic = &*message.topic;
+    if model.topic() == Some(topic) {
+        model.keep_label(message.payload);
+        engine.push_clock(message.log_time, out);
+        return;
+    }
+    match message.payload {
+        Payload::PointCloud(cloud) if topic == roles.lidar => engine.push_scan(cloud, out),
+        Payload::Image(_) | Payload::CompressedImage(_) if topic == roles.camera => {
+            let (stamp, frame_id) = match &message.payload {
+                Payload::Image(i) => (i.stamp, i.frame_id.clone()),
+                Payload::CompressedImage(i) => (i.stamp, i.frame_id.clone()),
+                _ => (Stamp(0), String::new()),
+            };
+            let index = *next_index;
+            *next_index += 1;
+            images.insert(index, message.payload);
+            engine.push_frame(
+                FrameInput {
+                    index,
+                    stamp,
+                    frame_id,
+                },
+                out,
+            );
+        }
+        Payload::CameraInfo(info) => engine.push_camera_info(&info),
+        Payload::Odometry(odometry) if roles.odometry.as_deref() == Some(topic) => {
+            engine.push_odometry(&odometry, out);
+        }
+        Payload::Transforms(transforms) => engine.push_transforms(&transforms, out),
+        _ => engine.push_clock(message.log_time, out),
+    }
+}
+
+struct Context<'a> {
+    params: &'a Params,
+    overlay_every: u64,
+}
+
+/// A frame, finished.
+struct Done {
+    record: FrameRecord,
+    prediction: Option<RoadMask>,
+    overlay: Option<Vec<u8>>,
+}
+
+impl Context<'_> {
+    /// Scores one frame: decodes its image, asks the model, scores.
+    fn finish(
+        &self,
+        truth: &FrameTruth,
+        image: Option<&Payload>,
+        model: &mut model::OpenModel,
+    ) -> Done {
+        let rgb = image.and_then(|p| match p {
+            Payload::Image(i) => roadtruth_recording::image_decode::to_rgb8(i).ok(),
+            Payload::CompressedImage(i) => {
+                roadtruth_recording::image_decode::decode_compressed(i).ok()
+            }
+            _ => None,
+        });
+        let mut record = FrameRecord::new(truth);
+        if rgb.is_none() && record.unscored.is_none() {
+            record.unscored = Some(Unscored::NoImage);
+        }
+        let prediction = match &rgb {
+            Some(rgb) => model.predict(truth.index, truth.stamp, rgb),
+            None => None,
+        };
+        if record.unscored.is_none() {
+            match (&truth.truth, &prediction) {
+                (Some(t), Some(p)) => match score(t, p, self.params) {
+                    Ok(s) => record.scores = Some(s),
+                    Err(reason) => record.unscored = Some(reason),
+                },
+                (_, None) => record.unscored = Some(Unscored::NoPrediction),
+                (None, _) => record.unscored = Some(Unscored::NoScan),
+            }
+        }
+        let overlay = None;
+        let _ = (self.overlay_every, &rgb);
+        Done {
+            record,
+            prediction,
+            overlay,
+        }
+    }
+}

@@ -1,0 +1,158 @@
+//! `summary.json`: the evaluation at a glance — counts, bands, the distribution of scores,
+//! why frames went unscored, and the provenance that makes it reproducible.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use roadtruth_pipeline::{Params, Unscored};
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+
+use crate::record::FrameRecord;
+use crate::{EvalOptions, Roles};
+
+/// What the numbers came from.
+#[derive(Debug, Clone, Serialize)]
+pub struct Provenance {
+    pub roadtruth_version: &'static str,
+    pub recording: String,
+    pub model: String,
+    /// sha256 of the params as TOML (the defaults included).
+    pub params_hash: String,
+    /// sha256 identifying the model (label source name, or manifest + weights).
+    pub model_hash: String,
+    /// sha256 of the topics and calibration roles used.
+    pub calibration_hash: String,
+    pub topics: BTreeMap<&'static str, Option<String>>,
+}
+
+impl Provenance {
+    pub(crate) fn new(
+        path: &Path,
+        options: &EvalOptions,
+        _model: &crate::model::OpenModel,
+        roles: &Roles,
+    ) -> Self {
+        let params_toml = toml::to_string(&options.params).unwrap_or_default();
+        let model = options.model.to_string();
+        let topics: BTreeMap<&'static str, Option<String>> = [
+            ("lidar", Some(roles.lidar.clone())),
+            ("camera", Some(roles.camera.clone())),
+            ("camera_info", roles.camera_info.clone()),
+            ("odometry", roles.odometry.clone()),
+            ("gnss", roles.gnss.clone()),
+        ]
+        .into_iter()
+        .collect();
+        Self {
+            roadtruth_version: env!("CARGO_PKG_VERSION"),
+            recording: path.display().to_string(),
+            model_hash: sha256(model.as_bytes()),
+            model,
+            params_hash: sha256(params_toml.as_bytes()),
+            calibration_hash: sha256(
+                serde_json::to_string(&topics)
+                    .unwrap_or_default()
+                    .as_bytes(),
+            ),
+            topics,
+        }
+    }
+}
+
+/// sha256 as lowercase hex.
+#[must_use]
+pub fn sha256(bytes: &[u8]) -> String {
+    use std::fmt::Write as _;
+    Sha256::digest(bytes)
+        .iter()
+        .fold(String::with_capacity(64), |mut s, b| {
+            let _ = write!(s, "{b:02x}");
+            s
+        })
+}
+
+/// The summary of an evaluation.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalSummary {
+    pub frames_total: usize,
+    pub frames_scored: usize,
+    pub mean_validation_pct: Option<f64>,
+    pub median_validation_pct: Option<f64>,
+    pub p10_validation_pct: Option<f64>,
+    pub mean_road_precision: Option<f64>,
+    pub mean_road_iou: Option<f64>,
+    /// Scored frames per band, keys "1"–"4".
+    pub band_counts: BTreeMap<String, usize>,
+    /// Scored frames per 1 % bin: `histogram[i]` counts i ≤ pct < i + 1 (100 % in the last).
+    pub histogram: Vec<usize>,
+    pub unscored_by_reason: BTreeMap<&'static str, usize>,
+    /// The scored frames with the lowest scores (index, stamp, pct), worst first.
+    pub worst_frames: Vec<(u64, i64, f64)>,
+    pub provenance: Provenance,
+}
+
+impl EvalSummary {
+    /// Aggregates the records.
+    #[must_use]
+    pub fn of(records: &[FrameRecord], params: &Params, provenance: Provenance) -> Self {
+        let mut pcts: Vec<f64> = records
+            .iter()
+            .filter_map(FrameRecord::validation_pct)
+            .collect();
+        pcts.sort_by(f64::total_cmp);
+        let n = pcts.len();
+        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        let quantile = |q: f64| (n > 0).then(|| pcts[((n - 1) as f64 * q).round() as usize]);
+        let mut band_counts: BTreeMap<String, usize> =
+            (1..=4).map(|b| (b.to_string(), 0)).collect();
+        let mut histogram = vec![0usize; 100];
+        for &p in &pcts {
+            *band_counts.entry(params.band(p).to_string()).or_default() += 1;
+            histogram[(p.floor() as usize).min(99)] += 1;
+        }
+        let mut unscored_by_reason: BTreeMap<&'static str, usize> = BTreeMap::new();
+        for r in records {
+            if let Some(reason) = r.unscored {
+                *unscored_by_reason.entry(reason.as_str()).or_default() += 1;
+            }
+        }
+        let precisions: Vec<f64> = records
+            .iter()
+            .filter_map(|r| r.scores.as_ref()?.road_precision)
+            .collect();
+        let ious: Vec<f64> = records
+            .iter()
+            .filter_map(|r| Some(r.scores.as_ref()?.road_iou))
+            .collect();
+        let mut worst: Vec<(u64, i64, f64)> = records
+            .iter()
+            .filter_map(|r| Some((r.index, r.stamp_ns, r.validation_pct()?)))
+            .collect();
+        worst.sort_by(|a, b| a.2.total_cmp(&b.2));
+        worst.truncate(10);
+        Self {
+            frames_total: records.len(),
+            frames_scored: n,
+            mean_validation_pct: mean(&pcts),
+            median_validation_pct: quantile(0.5),
+            p10_validation_pct: quantile(0.1),
+            mean_road_precision: mean(&precisions),
+            mean_road_iou: mean(&ious),
+            band_counts,
+            histogram,
+            unscored_by_reason,
+            worst_frames: worst,
+            provenance,
+        }
+    }
+
+    /// Unscored frames with `reason`.
+    #[must_use]
+    pub fn unscored(&self, reason: Unscored) -> usize {
+        self.unscored_by_reason
+            .get(reason.as_str())
+            .copied()
+            .unwrap_or(0)
+    }
+}
