@@ -4,6 +4,7 @@
 //! Pure: it takes typed values from `roadtruth-types` and returns typed values; no files, no
 //! network, no database, so it can be fed from a recording, the simulator or a live vehicle.
 
+pub mod conditions;
 pub mod truth;
 
 pub use truth::TruthImage;
