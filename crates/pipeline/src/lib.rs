@@ -5,6 +5,7 @@
 //! network, no database, so it can be fed from a recording, the simulator or a live vehicle.
 
 pub mod conditions;
+pub mod geolocate;
 pub mod truth;
 
 pub use truth::TruthImage;
