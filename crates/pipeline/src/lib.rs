@@ -5,7 +5,9 @@
 //! network, no database, so it can be fed from a recording, the simulator or a live vehicle.
 
 pub mod conditions;
+mod font;
 pub mod geolocate;
+pub mod overlay;
 pub mod truth;
 
 pub use truth::TruthImage;
