@@ -20,7 +20,8 @@
 //! and the blend removes odometry drift at both ends. When B is more than
 //! `max_interpolation_gap_s` after A this is dead reckoning; when only one anchor lies within
 //! `max_dead_reckoning_s`, that one alone is used. Without odometry, fixes ≤ the gap apart are
-//! interpolated linearly. The GNSS antenna's lever arm is ignored (the fix is taken as the
+//! interpolated linearly. Heading is the odometry's yaw turned by θ; without an alignment it
+//! is the direction of the GNSS track around t. The GNSS antenna's lever arm is ignored (the fix is taken as the
 //! position of the vehicle's base frame).
 //!
 //! Results use the data pushed so far: a frame located before the fix after an outage arrives
@@ -49,7 +50,8 @@ pub struct GeolocateParams {
     pub min_alignment_spread_m: f64,
     /// Odometry samples further apart than this are not interpolated across. Default 0.5 s.
     pub max_odometry_gap_s: f64,
-    /// Heading from the GNSS track needs the two fixes at least this far apart. Default 0.5 m.
+    /// Without odometry, heading comes from the GNSS track: the first and last fix within
+    /// `max_interpolation_gap_s` of the time, if at least this far apart. Default 0.5 m.
     pub min_track_distance_m: f64,
     /// Data older than this before the newest pushed stamp is dropped even if
     /// [`Geolocator::prune_before`] is never called. Default 600 s.
@@ -406,6 +408,23 @@ impl Geolocator {
         }
     }
 
+    /// Heading of the GNSS track: from the first to the last fix within the interpolation gap
+    /// of `t`, when they lie far enough apart.
+    fn track_heading(&self, plane: &TangentPlane, t: i64) -> Option<f64> {
+        let reach = ns(self.params.max_interpolation_gap_s);
+        let start = self
+            .fixes
+            .partition_point(|f| f.t < t.saturating_sub(reach));
+        let end = self
+            .fixes
+            .partition_point(|f| f.t <= t.saturating_add(reach));
+        let (first, last) = (self.fixes.get(start)?, self.fixes.get(end.checked_sub(1)?)?);
+        let d = plane.to_enu(last.latitude_deg, last.longitude_deg, last.altitude_m)
+            - plane.to_enu(first.latitude_deg, first.longitude_deg, first.altitude_m);
+        (d.xy().norm() >= self.params.min_track_distance_m)
+            .then(|| heading_from_enu_yaw(d.y.atan2(d.x)))
+    }
+
     /// Position and heading at `t` (see the module docs for the method).
     #[must_use]
     pub fn locate(&self, t: Stamp) -> Located {
@@ -464,12 +483,9 @@ impl Geolocator {
             }
             _ => return Located::NOWHERE,
         };
-        let heading_deg = odom_yaw.map(heading_from_enu_yaw).or_else(|| {
-            let (a, b) = (a.as_ref()?, b.as_ref()?);
-            let d = b.enu - a.enu;
-            (gap_ok && d.xy().norm() >= p.min_track_distance_m)
-                .then(|| heading_from_enu_yaw(d.y.atan2(d.x)))
-        });
+        let heading_deg = odom_yaw
+            .map(heading_from_enu_yaw)
+            .or_else(|| self.track_heading(&plane, t));
         let (latitude_deg, longitude_deg, altitude_m) = plane.to_geodetic(&enu);
         Located {
             latitude_deg,

@@ -313,3 +313,98 @@ fn params_and_sources_serialise_as_documented() {
     let text = toml::to_string(&row).expect("serialisable");
     assert_eq!(text, "a = \"gnss\"\nb = \"dead_reckoning\"\nc = \"none\"\n");
 }
+
+fn shared_data() -> Option<std::path::PathBuf> {
+    let dir = std::env::var_os("ROADTRUTH_SHARED_DATA").map_or_else(
+        || std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
+        std::path::PathBuf::from,
+    );
+    dir.join("README.md").is_file().then_some(dir)
+}
+
+/// The KITTI raw excerpt read through `roadtruth-recording`: `/kitti/oxts/gps/fix` and the
+/// devkit's `/odom` (relative to frame 0's pose, so rotated about 90° from ENU: the car drives
+/// south), 9 frames at 10 Hz over 2 m.
+#[test]
+#[allow(clippy::print_stderr)] // a skip says why
+fn the_real_kitti_oxts_track_is_reproduced_through_a_held_out_fix() {
+    use roadtruth_recording::{Payload, Recording};
+    let Some(data) = shared_data() else {
+        eprintln!("SKIP: ../shared/data not found (set ROADTRUTH_SHARED_DATA)");
+        return;
+    };
+    let drive = data.join("kitti/raw/2011_09_26_drive_0052_sync");
+    let rec = Recording::open(&drive).expect("the KITTI drive opens");
+    let select = rec.select(&["/kitti/oxts/gps/fix", "/odom"]);
+    let (mut fixes, mut odometry) = (Vec::new(), Vec::new());
+    for m in rec.messages(&select) {
+        match m.expect("decodes").payload {
+            Payload::Gnss(f) => fixes.push(f),
+            Payload::Odometry(o) => odometry.push((o.stamp, o.pose)),
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!((fixes.len(), odometry.len()), (9, 9));
+    // Heading truth: the oxts yaw (field 6, radians from east, counter-clockwise).
+    let yaw: Vec<f64> = (0..9)
+        .map(|i| {
+            let text = std::fs::read_to_string(drive.join(format!("oxts/data/{i:010}.txt")))
+                .expect("oxts packet");
+            text.split_whitespace()
+                .nth(5)
+                .and_then(|s| s.parse().ok())
+                .expect("a yaw field")
+        })
+        .collect();
+
+    // Fix 4 held out; 0.2 s around it counts as an outage, bridged by the odometry, with
+    // each side's alignment fitted over its 4 fixes.
+    let params = GeolocateParams {
+        max_interpolation_gap_s: 0.15,
+        min_fixes_for_alignment: 4,
+        min_alignment_spread_m: 0.2,
+        ..GeolocateParams::default()
+    };
+    let mut g = Geolocator::new(params);
+    for (i, (f, (t, pose))) in fixes.iter().zip(&odometry).enumerate() {
+        if i != 4 {
+            g.push_fix(f);
+        }
+        g.push_odometry_sample(*t, pose);
+    }
+    let held_out = &fixes[4];
+    let l = g.locate(held_out.stamp);
+    assert_eq!(l.source, PositionSource::DeadReckoning);
+    let plane = TangentPlane::new(held_out.latitude_deg, held_out.longitude_deg, 0.0);
+    let e = plane
+        .to_enu(l.latitude_deg, l.longitude_deg, 0.0)
+        .xy()
+        .norm();
+    assert!(e < 0.02, "held-out fix missed by {e:.4} m");
+    for (i, f) in fixes.iter().enumerate() {
+        let h = g
+            .locate(f.stamp)
+            .heading_deg
+            .expect("heading from odometry");
+        let d = (h - heading_deg(yaw[i])).rem_euclid(360.0);
+        assert!(
+            d.min(360.0 - d) < 0.2,
+            "frame {i}: {h:.3}° vs oxts yaw {:.4}",
+            yaw[i]
+        );
+    }
+
+    // With the defaults 2 m of track is too short to align, so heading comes from the fixes.
+    let mut g = Geolocator::new(GeolocateParams::default());
+    for (f, (t, pose)) in fixes.iter().zip(&odometry) {
+        g.push_fix(f);
+        g.push_odometry_sample(*t, pose);
+    }
+    let mid = Stamp::from_ns(i64::midpoint(fixes[2].stamp.ns(), fixes[3].stamp.ns()));
+    let l = g.locate(mid);
+    assert_eq!(l.source, PositionSource::Gnss);
+    let track = l.heading_deg.expect("heading from the GNSS track");
+    let d = (track - heading_deg(f64::midpoint(yaw[2], yaw[3]))).rem_euclid(360.0);
+    // Course over ground, not body yaw: here they differ by 0.9°.
+    assert!(d.min(360.0 - d) < 1.5, "track heading {track:.3}°");
+}
