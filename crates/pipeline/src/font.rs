@@ -73,7 +73,9 @@ fn glyph(c: char) -> [u8; 7] {
 #[must_use]
 pub fn text_width(text: &str, scale: u32) -> u32 {
     let n = text.chars().count() as u32;
-    (n * ADVANCE).saturating_sub(1) * scale
+    n.saturating_mul(ADVANCE)
+        .saturating_sub(1)
+        .saturating_mul(scale)
 }
 
 /// Draws `text` with its top-left corner at (x, y), each font pixel a `scale`×`scale` square;

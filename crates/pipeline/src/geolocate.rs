@@ -246,6 +246,15 @@ fn insert_sorted<T>(items: &mut VecDeque<T>, item: T, key: impl Fn(&T) -> i64) {
     }
 }
 
+/// Where `t` lies between `from` and `to`, 0–1 (stamps far apart must not overflow).
+fn fraction(from: i64, t: i64, to: i64) -> f64 {
+    let span = to.abs_diff(from) as f64;
+    if span == 0.0 {
+        return 0.0;
+    }
+    (t.abs_diff(from) as f64 / span).clamp(0.0, 1.0)
+}
+
 fn rotate(theta: f64, v: &Vector3<f64>) -> Vector3<f64> {
     let (s, c) = theta.sin_cos();
     Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
@@ -351,10 +360,10 @@ impl Geolocator {
             return Some(*after);
         }
         let before = self.odometry.get(i.checked_sub(1)?)?;
-        if after.t - before.t > ns(self.params.max_odometry_gap_s) {
+        if after.t.saturating_sub(before.t) > ns(self.params.max_odometry_gap_s) {
             return None;
         }
-        let w = (t - before.t) as f64 / (after.t - before.t) as f64;
+        let w = fraction(before.t, t, after.t);
         let dyaw = (after.yaw - before.yaw + std::f64::consts::PI)
             .rem_euclid(std::f64::consts::TAU)
             - std::f64::consts::PI;
@@ -445,7 +454,7 @@ impl Geolocator {
         let a = before.map(|f| self.anchor(&plane, f, (f.t.saturating_sub(window), f.t)));
         let b = after.map(|f| self.anchor(&plane, f, (f.t, f.t.saturating_add(window))));
         let gap_ok = matches!((&a, &b),
-            (Some(a), Some(b)) if b.t - a.t <= ns(p.max_interpolation_gap_s));
+            (Some(a), Some(b)) if b.t.saturating_sub(a.t) <= ns(p.max_interpolation_gap_s));
         let source = if gap_ok {
             PositionSource::Gnss
         } else {
@@ -457,7 +466,7 @@ impl Geolocator {
         let odom_t = self.odom_at(t);
         let reckon = |anchor: &Anchor, other: Option<&Anchor>| -> Option<(Vector3<f64>, f64)> {
             let (o_t, o_anchor) = (odom_t?, anchor.odom?);
-            if (t - anchor.t).abs() > ns(p.max_dead_reckoning_s) {
+            if t.abs_diff(anchor.t) > ns(p.max_dead_reckoning_s).unsigned_abs() {
                 return None;
             }
             let theta = anchor.theta.or_else(|| other?.theta)?;
@@ -470,7 +479,7 @@ impl Geolocator {
         let (enu, odom_yaw, source) = match (&a, &b, forward, backward) {
             (Some(a), _, _, _) if a.t == t => (a.enu, forward.map(|f| f.1), PositionSource::Gnss),
             (Some(a), Some(b), Some((pf, yf)), Some((pb, yb))) => {
-                let w = (t - a.t) as f64 / (b.t - a.t) as f64;
+                let w = fraction(a.t, t, b.t);
                 let yaw = if w < 0.5 { yf } else { yb };
                 (pf * (1.0 - w) + pb * w, Some(yaw), source)
             }
@@ -478,7 +487,7 @@ impl Geolocator {
                 (pos, Some(yaw), source)
             }
             (Some(a), Some(b), None, None) if gap_ok => {
-                let w = (t - a.t) as f64 / (b.t - a.t) as f64;
+                let w = fraction(a.t, t, b.t);
                 (a.enu * (1.0 - w) + b.enu * w, None, PositionSource::Gnss)
             }
             _ => return Located::NOWHERE,
@@ -531,6 +540,30 @@ mod tests {
         assert!((back.x - 50.0).abs() < 1e-3, "{back}");
         assert!((wrap_longitude(180.5) + 179.5).abs() < 1e-9);
         assert!((wrap_longitude(-180.0) - 180.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn extreme_stamps_do_not_overflow() {
+        let mut g = Geolocator::new(GeolocateParams::default());
+        let fix = |t: i64| GnssFix {
+            stamp: Stamp::from_ns(t),
+            frame_id: String::new(),
+            status: roadtruth_types::FixStatus::Fix,
+            latitude_deg: 1.0,
+            longitude_deg: 2.0,
+            altitude_m: 3.0,
+            position_covariance: [0.0; 9],
+            covariance_type: 0,
+        };
+        g.push_fix(&fix(i64::MIN));
+        g.push_fix(&fix(i64::MAX));
+        g.push_odometry_sample(Stamp::from_ns(i64::MIN), &Isometry3::identity());
+        g.push_odometry_sample(Stamp::from_ns(i64::MAX), &Isometry3::identity());
+        for t in [i64::MIN, -1, 0, i64::MAX] {
+            let _ = g.locate(Stamp::from_ns(t));
+        }
+        g.prune_before(Stamp::from_ns(i64::MIN));
+        g.prune_before(Stamp::from_ns(i64::MAX));
     }
 
     #[test]
