@@ -10,8 +10,12 @@
 
 pub mod camera;
 pub mod clean;
+pub mod conditions;
 pub mod engine;
+mod font;
 pub mod frame;
+pub mod geolocate;
+pub mod overlay;
 pub mod params;
 pub mod poses;
 pub mod scan;
