@@ -48,9 +48,9 @@ def kitti_parameters(pypatchworkpp, package_defaults: bool):
     is visible here and a future default change cannot alter the reference silently, with one
     exception unless `package_defaults`: reflected-noise removal (RNR) drops every point on a
     downward ray more than 0.8 m below the ground whatever its intensity. Drive 0052 has
-    mirror reflections off the car ahead at z = -4.9 m with reflectance 0.3-0.8 (above the
-    default 0.2 cut); as plane-fit seeds they tilt the patch 8-13 m ahead and its ~1000 road
-    points per scan become "not ground". A point 0.8 m below the road cannot be ground.
+    multipath reflections at z = -4.9 m with reflectance 0.3-0.8 (above the default 0.2 cut);
+    as plane-fit seeds they tilt the patch 8-13 m ahead and its ~1000 road points per scan
+    become "not ground". A point 0.8 m below the road cannot be ground.
     """
     p = pypatchworkpp.Parameters()
     p.verbose = False
