@@ -353,12 +353,47 @@ impl Context<'_> {
                 (None, _) => record.unscored = Some(Unscored::NoScan),
             }
         }
-        let overlay = None;
-        let _ = (self.overlay_every, &rgb);
+        let overlay = match (&rgb, &truth.truth) {
+            (Some(rgb), Some(t))
+                if self.overlay_every > 0 && truth.index % self.overlay_every == 0 =>
+            {
+                overlay_jpeg(rgb, t, prediction.as_ref(), &record)
+            }
+            _ => None,
+        };
         Done {
             record,
             prediction,
             overlay,
+        }
+    }
+}
+
+/// The paper's figure for one frame: image, lidar truth, prediction with its score.
+fn overlay_jpeg(
+    rgb: &image::RgbImage,
+    truth: &roadtruth_pipeline::TruthImage,
+    prediction: Option<&RoadMask>,
+    record: &FrameRecord,
+) -> Option<Vec<u8>> {
+    use roadtruth_pipeline::overlay::{OverlayParams, encode_jpeg, triptych};
+    let headline = match (record.validation_pct(), record.unscored) {
+        (Some(p), _) => format!("{p:.1} %"),
+        (None, Some(reason)) => format!("unscored: {}", reason.as_str().replace('_', " ")),
+        (None, None) => "unscored".to_owned(),
+    };
+    let caption = format!(
+        "frame {}  t {:.3} s",
+        record.index,
+        record.stamp_ns as f64 * 1e-9
+    );
+    let params = OverlayParams::default();
+    let image = triptych(rgb, truth, prediction, &headline, &caption, &params);
+    match encode_jpeg(&image, params.jpeg_quality) {
+        Ok(jpeg) => Some(jpeg),
+        Err(e) => {
+            tracing::warn!("overlay of frame {}: {e}", record.index);
+            None
         }
     }
 }

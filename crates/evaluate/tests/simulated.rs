@@ -16,7 +16,10 @@ fn drive(seconds: f64) -> &'static Path {
     let (_, path) = DRIVE.get_or_init(|| {
         let dir = tempfile::tempdir().expect("temp dir");
         let path = dir.path().join("drive.mcap");
-        let params = SimParams { seconds, ..SimParams::default() };
+        let params = SimParams {
+            seconds,
+            ..SimParams::default()
+        };
         write_drive(&params, &path, Format::Mcap, &mut |_| {}).expect("simulated");
         (dir, path)
     });
@@ -39,15 +42,24 @@ fn run(model: &str, params: Params) -> Tally {
     let options = EvalOptions {
         params,
         model: model.parse::<Model>().expect("model"),
-        topics: Topics::default(),
-        out_dir: None,
-        overlay_every: 0,
+        topics: Topics {
+            odometry: std::env::var("ROADTRUTH_TEST_ODOM").ok(),
+            ..Topics::default()
+        },
+        // Set ROADTRUTH_EVAL_OUT to keep the results (and every 10th overlay) for a look.
+        out_dir: std::env::var_os("ROADTRUTH_EVAL_OUT").map(PathBuf::from),
+        overlay_every: 10,
         velodyne_calibration: None,
     };
     // The exact truth comes through a second evaluation's predictions: /segmentation/truth.
     let mut tally = Tally::default();
     evaluate(drive(20.0), &options, &mut |e| {
-        if let Event::Frame { truth, record, prediction } = e {
+        if let Event::Frame {
+            truth,
+            record,
+            prediction,
+        } = e
+        {
             tally.frames += 1;
             if let Some(p) = record.validation_pct() {
                 tally.scored += 1;
@@ -89,7 +101,11 @@ fn the_lidar_labels_agree_with_the_simulators_exact_labels() {
     );
     let mut sorted = t.pcts.clone();
     sorted.sort_by(f64::total_cmp);
-    println!("validation pct min {:?} p10 {:?}", sorted.first(), sorted.get(sorted.len() / 10));
+    println!(
+        "validation pct min {:?} p10 {:?}",
+        sorted.first(),
+        sorted.get(sorted.len() / 10)
+    );
     assert!(road >= 0.99, "{road}");
     assert!(non_road >= 0.95, "{non_road}");
 }

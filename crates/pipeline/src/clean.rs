@@ -173,9 +173,15 @@ mod tests {
             points[10][2] * 0.9,
         ];
         let valid = vec![true; points.len()];
-        let neighbours: Vec<f32> = (8..13).filter(|&i| i != 10).map(|i| norm(points[i])).collect();
+        let neighbours: Vec<f32> = (8..13)
+            .filter(|&i| i != 10)
+            .map(|i| norm(points[i]))
+            .collect();
         median_filter(&mut points, &rings, &valid, 5);
         let r = norm(points[10]);
-        assert!(neighbours.iter().any(|&n| (n - r).abs() < 1e-5), "{r} not one of {neighbours:?}");
+        assert!(
+            neighbours.iter().any(|&n| (n - r).abs() < 1e-5),
+            "{r} not one of {neighbours:?}"
+        );
     }
 }

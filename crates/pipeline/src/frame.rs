@@ -178,7 +178,8 @@ impl DepthBuffer {
                 continue;
             }
             // Without a road plane (nothing walked) every point may occlude.
-            if scan.height_above_road(*p).is_some_and(|h| h < min_height) {
+            let height = scan.height_above_road(*p);
+            if height.is_some_and(|h| h < min_height) {
                 continue;
             }
             let pc = to_camera * Point3::new(p[0], p[1], p[2]);
@@ -196,7 +197,18 @@ impl DepthBuffer {
                 (u / f64::from(cell)).floor() as i64,
                 (v / f64::from(cell)).floor() as i64,
             );
-            for y in (cv - r).max(0)..=(cv + r).min(i64::from(rows) - 1) {
+            // Cars, pillars and walls stand on the road: a low return also hides what is
+            // behind the strip between it and the ground, which no ring may have hit.
+            let foot_v = height
+                .filter(|&h| h <= params.project.occluder_foot_max_m)
+                .and_then(|h| {
+                    let foot = to_camera * Point3::new(p[0], p[1], p[2] - h as f32);
+                    cam.project_f([f64::from(foot.x), f64::from(foot.y), f64::from(foot.z)])
+                })
+                .map_or(cv, |(_, fv)| {
+                    ((fv / f64::from(cell)).floor() as i64).max(cv)
+                });
+            for y in (cv - r).max(0)..=(foot_v + r).min(i64::from(rows) - 1) {
                 for x in (cu - r).max(0)..=(cu + r).min(i64::from(cols) - 1) {
                     let k = (y * i64::from(cols) + x) as usize;
                     if pc.z < depth[k] {

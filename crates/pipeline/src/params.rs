@@ -127,8 +127,11 @@ pub struct WalkParams {
     pub non_road_extent_m: f64,
     /// The walk gives up after this much road on one side (m of arc).
     pub max_walk_m: f64,
-    /// A ring's start point more than this off the height of the other rings' starts is not
-    /// on the road (something stands in the path), and that ring is not walked (m).
+    /// … or this far round from its start (°): what lies behind the vehicle never reaches a
+    /// forward camera, and the walk there only adds risk.
+    pub max_azimuth_deg: f64,
+    /// A ring's start point more than this above the lowest ring start is not on the road
+    /// (something stands in the path), and that ring is not walked (m).
     pub start_height_tolerance_m: f64,
 }
 
@@ -144,6 +147,7 @@ impl Default for WalkParams {
             max_gap_m: 0.6,
             non_road_extent_m: 4.0,
             max_walk_m: 25.0,
+            max_azimuth_deg: 110.0,
             start_height_tolerance_m: 0.2,
         }
     }
@@ -197,6 +201,9 @@ pub struct ProjectParams {
     pub occlusion_margin_rel: f64,
     /// Points this far above the road (m) are surfaces that can hide what is behind them.
     pub occluder_height_m: f64,
+    /// Returns up to this high above the road also hide the strip below them, down to the
+    /// road (m).
+    pub occluder_foot_max_m: f64,
     /// Physical size a lidar return covers in the depth buffer (m).
     pub occluder_size_m: f64,
     /// Cell size of the depth buffer (px).
@@ -213,7 +220,8 @@ impl Default for ProjectParams {
             occlusion: true,
             occlusion_margin_m: 0.5,
             occlusion_margin_rel: 0.05,
-            occluder_height_m: 0.3,
+            occluder_height_m: 0.15,
+            occluder_foot_max_m: 1.5,
             occluder_size_m: 0.35,
             depth_cell_px: 4,
             max_scan_offset_s: 0.06,

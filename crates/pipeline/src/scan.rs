@@ -171,7 +171,7 @@ fn path_in_lidar(
         straight(Point3::origin(), Vector3::x(), &mut path);
         return path;
     };
-    let base_from_odom = (reference * lidar_from_base.inverse()).inverse();
+    let base_from_odom = (reference * lidar_from_base).inverse();
     match params.walk.path {
         PathModel::RecordedFuture => {
             let end = Stamp(stamp.ns() + (params.walk.lookahead_s * 1e9) as i64);

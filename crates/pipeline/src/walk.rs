@@ -24,6 +24,8 @@ pub struct WalkSummary {
     pub rings_walked: usize,
     /// Ground rings whose start point was rejected (something stands in the path).
     pub rings_blocked: usize,
+    /// Why the walks stopped: angle, curb, gap, length, met (one count per side).
+    pub stops: [usize; 5],
 }
 
 /// Why a walk stopped (kept for tests and diagnostics).
@@ -68,8 +70,10 @@ pub fn walk(
     if offsets.is_empty() {
         return summary;
     }
+    // The road is the lowest surface the path meets: something standing in the path (a car
+    // ahead) lifts the start of the rings it covers, never lowers it.
     offsets.sort_by(f64::total_cmp);
-    let reference = offsets[offsets.len() / 2];
+    let reference = offsets[0];
     for (ring, start) in members.iter().zip(&starts) {
         let Some((j0, offset)) = *start else { continue };
         if (offset - reference).abs() > params.start_height_tolerance_m {
@@ -77,7 +81,7 @@ pub fn walk(
             continue;
         }
         summary.rings_walked += 1;
-        walk_ring(points, ring, j0, params, labels);
+        walk_ring(points, ring, j0, params, labels, &mut summary.stops);
     }
     summary
 }
@@ -117,14 +121,32 @@ fn crossing(points: &[[f32; 3]], ring: &[u32], path: &[[f64; 3]]) -> Option<(usi
     None
 }
 
-fn walk_ring(points: &[[f32; 3]], ring: &[u32], j0: usize, params: &WalkParams, labels: &mut [u8]) {
+fn walk_ring(
+    points: &[[f32; 3]],
+    ring: &[u32],
+    j0: usize,
+    params: &WalkParams,
+    labels: &mut [u8],
+    stops: &mut [usize; 5],
+) {
     let n = ring.len();
     labels[ring[j0] as usize] = label::ROAD;
     let mut walked = 1usize;
     for dir in [1isize, -1] {
         let stop = walk_side(points, ring, j0, dir, params, labels, &mut walked);
+        if let Some((_, why)) = stop {
+            stops[why as usize] += 1;
+        }
         if let Some((j_stop, Stop::Angle | Stop::Curb)) = stop {
-            mark_beyond(points, ring, j_stop, dir, params.non_road_extent_m, labels);
+            mark_beyond(
+                points,
+                ring,
+                j_stop,
+                dir,
+                params.non_road_extent_m,
+                params.max_gap_m,
+                labels,
+            );
         }
         if walked >= n {
             break;
@@ -150,7 +172,10 @@ fn walk_side(
     };
     let max_cos = params.max_angle_change_deg.to_radians().cos();
     // Heights and arc positions of the road walked on this side, newest last.
-    let mut heights: Vec<f64> = vec![p(j0 as isize)[2]];
+    let start = p(j0 as isize);
+    let start_azimuth = start[1].atan2(start[0]);
+    let max_turn = params.max_azimuth_deg.to_radians();
+    let mut heights: Vec<f64> = vec![start[2]];
     let mut trail: Vec<isize> = vec![j0 as isize];
     let mut arc = 0.0;
     let mut j = j0 as isize;
@@ -177,11 +202,26 @@ fn walk_side(
             let v2 = sub(c, b);
             let cos = dot(v1, v2) / (dot(v1, v1).sqrt() * dot(v2, v2).sqrt()).max(1e-12);
             if cos < max_cos {
-                return Some((next.rem_euclid(n) as usize, Stop::Angle));
+                // The segments span a few decimetres, so the bend is first seen up to a
+                // segment before the corner. Stop at the sharpest point within that segment;
+                // the points before it are still road.
+                let corner = sharpest(next, dir, n, &p, params.segment_m);
+                let mut k = next;
+                while k != corner {
+                    let q = p(k);
+                    if (q[2] - road_z).abs() >= params.curb_height_m {
+                        return Some((k.rem_euclid(n) as usize, Stop::Curb));
+                    }
+                    labels[at(k)] = label::ROAD;
+                    *walked += 1;
+                    k += dir;
+                }
+                return Some((corner.rem_euclid(n) as usize, Stop::Angle));
             }
         }
         arc += step;
-        if arc > params.max_walk_m {
+        let turned = crate::sensor::wrap_pi((b[1].atan2(b[0]) - start_azimuth) as f32).abs();
+        if arc > params.max_walk_m || f64::from(turned) > max_turn {
             return Some((next.rem_euclid(n) as usize, Stop::Length));
         }
         labels[at(next)] = label::ROAD;
@@ -190,6 +230,29 @@ fn walk_side(
         trail.push(next);
         j = next;
     }
+}
+
+/// The point within `len` ahead of `from` where the ring bends most (smallest cosine between
+/// the segments before and after it).
+fn sharpest(from: isize, dir: isize, n: isize, p: &impl Fn(isize) -> [f64; 3], len: f64) -> isize {
+    let start = p(from);
+    let mut best = (from, f64::INFINITY);
+    let mut k = from;
+    for _ in 0..n.min(4096) {
+        if horizontal(p(k), start) > len {
+            break;
+        }
+        if let (Some(a), Some(c)) = (ahead_by(k, -dir, n, p, len), ahead_by(k, dir, n, p, len)) {
+            let b = p(k);
+            let (v1, v2) = (sub(b, a), sub(c, b));
+            let cos = dot(v1, v2) / (dot(v1, v1).sqrt() * dot(v2, v2).sqrt()).max(1e-12);
+            if cos < best.1 {
+                best = (k, cos);
+            }
+        }
+        k += dir;
+    }
+    best.0
 }
 
 /// The walked point at least `len` metres (horizontally) behind the trail's end.
@@ -229,10 +292,12 @@ fn mark_beyond(
     j_stop: usize,
     dir: isize,
     extent: f64,
+    max_gap: f64,
     labels: &mut [u8],
 ) {
     let n = ring.len() as isize;
     let stop = points[ring[j_stop] as usize];
+    let mut prev = stop;
     let mut j = j_stop as isize;
     for _ in 0..n {
         let i = ring[j.rem_euclid(n) as usize] as usize;
@@ -241,9 +306,13 @@ fn mark_beyond(
         }
         let q = points[i];
         let d = f64::from(q[0] - stop[0]).hypot(f64::from(q[1] - stop[1]));
-        if d > extent {
+        // A jump in range means the ring left the obstacle for whatever lies behind it (often
+        // road again, behind a parked car): unknown, not non-road.
+        let step = f64::from(q[0] - prev[0]).hypot(f64::from(q[1] - prev[1]));
+        if d > extent || step > max_gap {
             break;
         }
+        prev = q;
         labels[i] = label::NOT_ROAD;
         j += dir;
     }
