@@ -22,5 +22,6 @@ pub use error::SegError;
 pub use label::{LabelDir, LabelRule, label_image_to_mask, label_png_to_mask};
 pub use manifest::Manifest;
 pub use onnx::{ClassMap, GraphInfo, OnnxSegmenter, Probe, Timings, class_map_to_mask};
+pub use roadtruth_types::RoadMask;
 pub use runtime::RuntimeOptions;
 pub use spec::ModelSpec;
