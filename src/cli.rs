@@ -23,6 +23,8 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Generate a synthetic drive with exact ground truth (MCAP or ROS1 bag).
     Simulate(SimulateArgs),
+    /// Segmentation models: check an ONNX model's manifest against the graph and golden values.
+    Model(ModelArgs),
 }
 
 /// `roadtruth inspect`.
@@ -98,6 +100,56 @@ pub struct SimulateArgs {
     pub no_moving_car: bool,
 
     /// Print a JSON summary on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `roadtruth model`.
+#[derive(Debug, Args)]
+pub struct ModelArgs {
+    #[command(subcommand)]
+    pub command: ModelCommand,
+}
+
+/// The `model` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum ModelCommand {
+    /// Validate a manifest against its ONNX graph, compare the golden values, run one image and
+    /// write the road overlay; prints the road fraction and timings.
+    Check(ModelCheckArgs),
+}
+
+/// `roadtruth model check`.
+#[derive(Debug, Args)]
+pub struct ModelCheckArgs {
+    /// The model manifest (TOML; see models/README.md).
+    pub manifest: PathBuf,
+
+    /// An image (PNG/JPEG) to run; without it, the first golden case's constant image.
+    #[arg(long)]
+    pub image: Option<PathBuf>,
+
+    /// Where to write the road overlay PNG (default: `<manifest stem>.check.png` here).
+    #[arg(long)]
+    pub overlay: Option<PathBuf>,
+
+    /// Use this ONNX file instead of the manifest's `onnx`.
+    #[arg(long)]
+    pub onnx: Option<PathBuf>,
+
+    /// The ONNX Runtime library (libonnxruntime.so); by default `ORT_DYLIB_PATH`, then `.venv`.
+    #[arg(long, env = "ROADTRUTH_ORT_LIBRARY")]
+    pub ort_library: Option<PathBuf>,
+
+    /// Intra-op threads of the session (0: one per core).
+    #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 2)]
+    pub threads: usize,
+
+    /// Timed runs of the image (the median is reported).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=100))]
+    pub runs: u32,
+
+    /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
 }

@@ -23,6 +23,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Inspect(args) => commands::inspect::run(&args),
         Command::Simulate(args) => commands::simulate::run(&args),
+        Command::Model(args) => commands::model::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -32,6 +32,23 @@ pub struct GoldenReport {
     pub findings: Vec<GoldenFinding>,
 }
 
+/// Road fractions below this on a real image mean the model sees garbage: the signature of a
+/// scale error (a missing `divide = 255`, or no mean/std), per the ESPNet MANIFEST.md.
+pub const NEAR_ZERO_ROAD_FRACTION: f64 = 0.005;
+
+/// A warning when a real road image gives almost no road, which points at the value steps.
+#[must_use]
+pub fn road_fraction_warning(road_fraction: f64) -> Option<String> {
+    (road_fraction < NEAR_ZERO_ROAD_FRACTION).then(|| {
+        format!(
+            "the road fraction is {:.2} % on this image: near zero is the signature of a wrong value scale \
+             (a missing `{{ divide = 255 }}` in input.normalize, or a missing mean/std); a wrong channel order \
+             does not show here, the golden values catch it",
+            100.0 * road_fraction
+        )
+    })
+}
+
 /// The tensor value per channel the steps make of a constant colour.
 fn channel_values(order: ChannelOrder, steps: &[Step], fill_rgb: [u8; 3]) -> [f32; 3] {
     std::array::from_fn(|c| apply_steps(steps, c, f32::from(fill_rgb[order.source_channel(c)])))

@@ -86,6 +86,7 @@ pub struct OnnxSegmenter {
     graph: GraphInfo,
     buffer: Vec<f32>,
     last: Timings,
+    last_output_shape: Vec<i64>,
 }
 
 fn dims(shape: &[i64]) -> String {
@@ -144,6 +145,7 @@ impl OnnxSegmenter {
             graph,
             buffer: Vec::new(),
             last: Timings::default(),
+            last_output_shape: Vec::new(),
         })
     }
 
@@ -163,6 +165,12 @@ impl OnnxSegmenter {
     #[must_use]
     pub fn last_timings(&self) -> Timings {
         self.last
+    }
+
+    /// The output tensor's shape in the most recent run (empty before the first).
+    #[must_use]
+    pub fn last_output_shape(&self) -> &[i64] {
+        &self.last_output_shape
     }
 
     /// Road mask at the image's own resolution (the output mapped back per the manifest).
@@ -283,6 +291,9 @@ impl OnnxSegmenter {
                 format!("no output named `{}`", output.name),
             )
         })?;
+        if let Some(shape) = value.dtype().tensor_shape() {
+            self.last_output_shape = shape.to_vec();
+        }
         let (maps, scores) = match output.kind {
             OutputKind::Logits => {
                 let (shape, data) = value
