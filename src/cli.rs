@@ -25,6 +25,8 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// Segmentation models: check an ONNX model's manifest against the graph and golden values.
     Model(ModelArgs),
+    /// Score a segmentation model on one recording against the lidar road, offline.
+    Eval(EvalArgs),
 }
 
 /// `roadtruth inspect`.
@@ -150,6 +152,74 @@ pub struct ModelCheckArgs {
     pub runs: u32,
 
     /// Print the report as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `roadtruth eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// A ROS1 bag, MCAP file, rosbag2 folder or .db3, or a KITTI raw folder.
+    #[arg(required_unless_present = "print_default_params")]
+    pub recording: Option<PathBuf>,
+
+    /// The segmentation source: `label-topic:NAME`, `label-dir:PATH` or `onnx:MANIFEST`.
+    #[arg(long, required_unless_present = "print_default_params")]
+    pub model: Option<String>,
+
+    /// Pipeline parameters (TOML); unset keys keep their defaults.
+    #[arg(long, env = "ROADTRUTH_PARAMS")]
+    pub params: Option<PathBuf>,
+
+    /// Write every default parameter as TOML on stdout and exit.
+    #[arg(long)]
+    pub print_default_params: bool,
+
+    /// Folder for frames.csv, frames.geojson, summary.json and overlays/.
+    #[arg(long, required_unless_present = "print_default_params")]
+    pub out: Option<PathBuf>,
+
+    /// Exit 1 when the mean validation percentage is below this.
+    #[arg(long)]
+    pub fail_under: Option<f64>,
+
+    /// Threads for decoding, inference and overlays (0: one per core).
+    #[arg(long, env = "ROADTRUTH_JOBS", default_value_t = 0)]
+    pub jobs: usize,
+
+    /// An overlay JPEG for every n-th frame (0: none).
+    #[arg(long, default_value_t = 1)]
+    pub overlay_every: u64,
+
+    /// The lidar topic (default: discovered).
+    #[arg(long)]
+    pub lidar_topic: Option<String>,
+
+    /// The camera image topic (default: discovered).
+    #[arg(long)]
+    pub camera_topic: Option<String>,
+
+    /// The odometry topic (default: discovered).
+    #[arg(long)]
+    pub odometry_topic: Option<String>,
+
+    /// The GNSS topic (default: discovered).
+    #[arg(long)]
+    pub gnss_topic: Option<String>,
+
+    /// Velodyne laser calibration (YAML) for raw VelodyneScan packets.
+    #[arg(long, env = "ROADTRUTH_VELODYNE_CALIBRATION")]
+    pub velodyne_calibration: Option<PathBuf>,
+
+    /// The ONNX Runtime library (libonnxruntime.so); by default `ORT_DYLIB_PATH`, then `.venv`.
+    #[arg(long, env = "ROADTRUTH_ORT_LIBRARY")]
+    pub ort_library: Option<PathBuf>,
+
+    /// Intra-op threads of an ONNX session (0: one per core).
+    #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 2)]
+    pub threads: usize,
+
+    /// Print the summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
 }

@@ -3,6 +3,8 @@
 //!
 //! `cargo run -p roadtruth-evaluate --example walk_debug -- drive.mcap [every]`
 
+#![allow(clippy::print_stdout, reason = "reports its measurements")]
+
 use std::collections::BTreeMap;
 
 use roadtruth_pipeline::params::Params;

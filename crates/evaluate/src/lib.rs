@@ -20,8 +20,9 @@ use roadtruth_pipeline::{Unscored, score};
 use roadtruth_recording::{Message, OpenOptions, Payload, Recording, RecordingError, Summary};
 use roadtruth_types::{RoadMask, Stamp};
 
-pub use model::{Model, ModelError};
+pub use model::{Model, ModelError, OpenModel};
 pub use record::FrameRecord;
+pub use roadtruth_segmentation::RuntimeOptions;
 pub use summary::EvalSummary;
 
 /// Which topics play which role; `None` takes the one the recording's summary discovered.
@@ -46,6 +47,8 @@ pub struct EvalOptions {
     pub overlay_every: u64,
     /// Laser calibration for raw Velodyne packets.
     pub velodyne_calibration: Option<PathBuf>,
+    /// How ONNX models run.
+    pub runtime: RuntimeOptions,
 }
 
 /// Why an evaluation could not run.
@@ -104,7 +107,7 @@ pub fn evaluate(
         summary: &summary,
     });
 
-    let mut model = options.model.open(path)?;
+    let mut model = OpenModel::open(&options.model, &options.runtime)?;
     let kitti = matches!(
         recording.format(),
         roadtruth_recording::Format::KittiRaw | roadtruth_recording::Format::KittiOdometry
@@ -300,6 +303,7 @@ fn feed(
             );
         }
         Payload::CameraInfo(info) => engine.push_camera_info(&info),
+        Payload::Gnss(fix) if roles.gnss.as_deref() == Some(topic) => engine.push_gnss(&fix, out),
         Payload::Odometry(odometry) if roles.odometry.as_deref() == Some(topic) => {
             engine.push_odometry(&odometry, out);
         }
@@ -336,6 +340,7 @@ impl Context<'_> {
             _ => None,
         });
         let mut record = FrameRecord::new(truth);
+        record.locate(&truth.location);
         if rgb.is_none() && record.unscored.is_none() {
             record.unscored = Some(Unscored::NoImage);
         }
@@ -353,9 +358,14 @@ impl Context<'_> {
                 (None, _) => record.unscored = Some(Unscored::NoScan),
             }
         }
+        if let Some(rgb) = &rgb {
+            record.conditions = conditions_fields(rgb, truth, self.params);
+        } else {
+            record.conditions = conditions_fields(&image::RgbImage::new(0, 0), truth, self.params);
+        }
         let overlay = match (&rgb, &truth.truth) {
             (Some(rgb), Some(t))
-                if self.overlay_every > 0 && truth.index % self.overlay_every == 0 =>
+                if self.overlay_every > 0 && truth.index.is_multiple_of(self.overlay_every) =>
             {
                 overlay_jpeg(rgb, t, prediction.as_ref(), &record)
             }
@@ -394,6 +404,103 @@ fn overlay_jpeg(
         Err(e) => {
             tracing::warn!("overlay of frame {}: {e}", record.index);
             None
+        }
+    }
+}
+
+/// Step 10 for one frame, as record fields (always the same names, null when unknown).
+fn conditions_fields(
+    rgb: &image::RgbImage,
+    truth: &FrameTruth,
+    params: &Params,
+) -> Vec<(&'static str, serde_json::Value)> {
+    use roadtruth_pipeline::conditions::{CameraView, conditions};
+    use serde_json::json;
+    let road_pixels: Vec<(u32, u32)> = truth.truth.as_ref().map_or_else(Vec::new, |t| {
+        t.data
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b == roadtruth_pipeline::TruthImage::ROAD)
+            .map(|(i, _)| (i as u32 % t.width, i as u32 / t.width))
+            .collect()
+    });
+    let place = truth.location.position();
+    let camera = match (truth.camera, truth.location.heading_deg) {
+        (Some(c), Some(heading)) => Some(CameraView {
+            heading_deg: (heading + c.yaw_from_heading_deg).rem_euclid(360.0),
+            pitch_deg: -c.pitch_down_deg,
+            hfov_deg: c.hfov_deg,
+            vfov_deg: c.vfov_deg,
+        }),
+        _ => None,
+    };
+    let empty = rgb.width() == 0;
+    let c = conditions(
+        rgb,
+        &road_pixels,
+        truth.stamp,
+        place,
+        camera,
+        &params.conditions,
+    );
+    let value = |v: &dyn erased::Ser| v.json();
+    vec![
+        (
+            "mean_luma",
+            if empty {
+                json!(null)
+            } else {
+                json!(c.exposure.mean_luma)
+            },
+        ),
+        (
+            "over_exposed_fraction",
+            if empty {
+                json!(null)
+            } else {
+                json!(c.exposure.over_exposed_fraction)
+            },
+        ),
+        (
+            "under_exposed_fraction",
+            if empty {
+                json!(null)
+            } else {
+                json!(c.exposure.under_exposed_fraction)
+            },
+        ),
+        ("shadow_spread", json!(c.shadow.as_ref().map(|s| s.spread))),
+        (
+            "shadow_bimodality",
+            json!(c.shadow.as_ref().map(|s| s.bimodality)),
+        ),
+        ("shadow_class", value(&c.shadow_class)),
+        ("sun_elevation_deg", json!(c.sun.map(|s| s.elevation_deg))),
+        ("sun_azimuth_deg", json!(c.sun.map(|s| s.azimuth_deg))),
+        (
+            "sun_azimuth_relative_deg",
+            json!(c.sun_azimuth_relative_deg),
+        ),
+        ("sun_in_view", json!(c.sun_in_view)),
+        (
+            "suggested_condition",
+            if empty {
+                json!(null)
+            } else {
+                value(&c.suggested)
+            },
+        ),
+    ]
+}
+
+mod erased {
+    /// A serializable value as JSON (enums come out as their snake_case names).
+    pub trait Ser {
+        fn json(&self) -> serde_json::Value;
+    }
+    impl<T: serde::Serialize> Ser for T {
+        fn json(&self) -> serde_json::Value {
+            serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
         }
     }
 }

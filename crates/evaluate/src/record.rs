@@ -46,6 +46,24 @@ impl FrameRecord {
         }
     }
 
+    /// Takes the frame's position (step 11).
+    pub fn locate(&mut self, located: &roadtruth_pipeline::geolocate::Located) {
+        use roadtruth_pipeline::geolocate::PositionSource;
+        self.position_source = match located.source {
+            PositionSource::Gnss => "gnss",
+            PositionSource::DeadReckoning => "dead_reckoning",
+            PositionSource::None => "none",
+        };
+        self.position = located
+            .position()
+            .map(|(latitude_deg, longitude_deg, altitude_m)| Position {
+                latitude_deg,
+                longitude_deg,
+                altitude_m,
+                heading_deg: located.heading_deg,
+            });
+    }
+
     /// Validation percentage when scored.
     #[must_use]
     pub fn validation_pct(&self) -> Option<f64> {

@@ -30,11 +30,14 @@ impl Provenance {
     pub(crate) fn new(
         path: &Path,
         options: &EvalOptions,
-        _model: &crate::model::OpenModel,
+        model: &crate::model::OpenModel,
         roles: &Roles,
     ) -> Self {
         let params_toml = toml::to_string(&options.params).unwrap_or_default();
-        let model = options.model.to_string();
+        let name = options.model.to_string();
+        let model_hash = model
+            .identity()
+            .map_or_else(|| sha256(name.as_bytes()), str::to_owned);
         let topics: BTreeMap<&'static str, Option<String>> = [
             ("lidar", Some(roles.lidar.clone())),
             ("camera", Some(roles.camera.clone())),
@@ -47,8 +50,8 @@ impl Provenance {
         Self {
             roadtruth_version: env!("CARGO_PKG_VERSION"),
             recording: path.display().to_string(),
-            model_hash: sha256(model.as_bytes()),
-            model,
+            model_hash,
+            model: name,
             params_hash: sha256(params_toml.as_bytes()),
             calibration_hash: sha256(
                 serde_json::to_string(&topics)
@@ -89,7 +92,47 @@ pub struct EvalSummary {
     pub unscored_by_reason: BTreeMap<&'static str, usize>,
     /// The scored frames with the lowest scores (index, stamp, pct), worst first.
     pub worst_frames: Vec<(u64, i64, f64)>,
+    /// Geolocated scored frames in cells of about 100 m (0.001°), lowest mean first (10 at most).
+    pub worst_regions: Vec<Region>,
     pub provenance: Provenance,
+}
+
+/// A cell of the map and the frames scored in it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Region {
+    /// Centre of the cell.
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+    pub frames: usize,
+    pub mean_validation_pct: f64,
+}
+
+fn worst_regions(records: &[FrameRecord]) -> Vec<Region> {
+    const CELL_DEG: f64 = 0.001;
+    let mut cells: BTreeMap<(i64, i64), (usize, f64)> = BTreeMap::new();
+    for r in records {
+        if let (Some(p), Some(pct)) = (&r.position, r.validation_pct()) {
+            let key = (
+                (p.latitude_deg / CELL_DEG).floor() as i64,
+                (p.longitude_deg / CELL_DEG).floor() as i64,
+            );
+            let cell = cells.entry(key).or_default();
+            cell.0 += 1;
+            cell.1 += pct;
+        }
+    }
+    let mut regions: Vec<Region> = cells
+        .into_iter()
+        .map(|((la, lo), (n, sum))| Region {
+            latitude_deg: (la as f64 + 0.5) * CELL_DEG,
+            longitude_deg: (lo as f64 + 0.5) * CELL_DEG,
+            frames: n,
+            mean_validation_pct: sum / n as f64,
+        })
+        .collect();
+    regions.sort_by(|a, b| a.mean_validation_pct.total_cmp(&b.mean_validation_pct));
+    regions.truncate(10);
+    regions
 }
 
 impl EvalSummary {
@@ -143,6 +186,7 @@ impl EvalSummary {
             histogram,
             unscored_by_reason,
             worst_frames: worst,
+            worst_regions: worst_regions(records),
             provenance,
         }
     }

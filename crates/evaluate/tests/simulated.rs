@@ -1,6 +1,8 @@
 //! Evaluations of simulated drives, where the truth is exact (the simulator labels every
 //! lidar point and every pixel).
 
+#![allow(clippy::print_stdout, reason = "reports its measurements")]
+
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -50,6 +52,7 @@ fn run(model: &str, params: Params) -> Tally {
         out_dir: std::env::var_os("ROADTRUTH_EVAL_OUT").map(PathBuf::from),
         overlay_every: 10,
         velodyne_calibration: None,
+        runtime: roadtruth_evaluate::RuntimeOptions::default(),
     };
     // The exact truth comes through a second evaluation's predictions: /segmentation/truth.
     let mut tally = Tally::default();

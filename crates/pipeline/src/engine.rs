@@ -7,10 +7,11 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Vector3};
-use roadtruth_types::{CameraInfo, Odometry, PointCloud, Stamp, StampedTransform};
+use roadtruth_types::{CameraInfo, GnssFix, Odometry, PointCloud, Stamp, StampedTransform};
 
 use crate::camera::CameraModel;
 use crate::frame::{self, Build, FrameCalibration, Quality};
+use crate::geolocate::{Geolocator, Located};
 use crate::params::{Intrinsics, Params};
 use crate::poses::{PoseSource, PoseTrack, StaticTransforms};
 use crate::scan::{self, ProcessedScan};
@@ -72,6 +73,8 @@ pub struct FrameTruth {
     pub camera: Option<CameraPose>,
     /// Pose of the vehicle in the odometry frame at the image's time.
     pub odom_from_base: Option<Isometry3<f64>>,
+    /// Where the vehicle was (step 11).
+    pub location: Located,
 }
 
 /// The streaming pipeline.
@@ -88,6 +91,7 @@ pub struct Engine {
     frames: VecDeque<FrameInput>,
     clock: Stamp,
     scans_processed: u64,
+    geolocator: Geolocator,
 }
 
 impl Engine {
@@ -99,7 +103,6 @@ impl Engine {
             _ => None,
         };
         Self {
-            config,
             tf: StaticTransforms::new(),
             poses: PoseTrack::new(),
             base_frame,
@@ -110,6 +113,8 @@ impl Engine {
             frames: VecDeque::new(),
             clock: Stamp(i64::MIN),
             scans_processed: 0,
+            geolocator: Geolocator::new(config.params.geolocation.clone()),
+            config,
         }
     }
 
@@ -145,7 +150,10 @@ impl Engine {
                 && t.parent_frame.trim_start_matches('/') == odom_frame
                 && t.child_frame.trim_start_matches('/') == base_frame
             {
-                self.poses.push(t.stamp, t.parent_from_child);
+                if self.poses.push(t.stamp, t.parent_from_child) {
+                    self.geolocator
+                        .push_odometry_sample(t.stamp, &t.parent_from_child);
+                }
             } else {
                 self.tf.insert(t);
             }
@@ -160,9 +168,19 @@ impl Engine {
             if self.base_frame.is_none() {
                 self.base_frame = Some(odometry.child_frame_id.trim_start_matches('/').to_owned());
             }
-            self.poses.push(odometry.stamp, odometry.pose);
+            if self.poses.push(odometry.stamp, odometry.pose) {
+                self.geolocator
+                    .push_odometry_sample(odometry.stamp, &odometry.pose);
+            }
         }
         self.tick(odometry.stamp);
+        self.advance(out, false);
+    }
+
+    /// A GNSS fix.
+    pub fn push_gnss(&mut self, fix: &GnssFix, out: &mut Vec<FrameTruth>) {
+        self.geolocator.push_fix(fix);
+        self.tick(fix.stamp);
         self.advance(out, false);
     }
 
@@ -227,7 +245,8 @@ impl Engine {
             self.process_scan(&cloud);
         }
         let future = self.config.params.accumulate.future_scans;
-        let wait = lookahead + (future as f64 + 2.0) * self.sweep_period_s();
+        let wait = (lookahead + (future as f64 + 2.0) * self.sweep_period_s())
+            .max(self.config.params.geolocation.max_interpolation_gap_s);
         while let Some(frame) = self.frames.front() {
             let later = self
                 .scans
@@ -235,8 +254,12 @@ impl Engine {
                 .rev()
                 .take_while(|s| s.stamp > frame.stamp)
                 .count();
+            let gnss_settled = self.clock.seconds_since(frame.stamp)
+                >= self.config.params.geolocation.max_interpolation_gap_s;
             let ready = finished
-                || (later >= future && self.raw_scans.iter().all(|s| s.stamp > frame.stamp))
+                || (later >= future
+                    && gnss_settled
+                    && self.raw_scans.iter().all(|s| s.stamp > frame.stamp))
                 || self.clock.seconds_since(frame.stamp) > wait;
             if !ready {
                 break;
@@ -282,6 +305,7 @@ impl Engine {
             odom_from_base: self
                 .poses
                 .at(frame.stamp, self.config.params.deskew.max_pose_gap_s),
+            location: self.geolocator.locate(frame.stamp),
         };
         result.quality.pose_source = Some(match self.config.motion {
             Motion::Odometry => PoseSource::Odometry,
@@ -407,5 +431,9 @@ impl Engine {
             let keep = Stamp(first.stamp.ns() - 1_000_000_000);
             self.poses.prune_before(keep.min(oldest));
         }
+        // Dead reckoning looks back over its alignment window.
+        let window = self.config.params.geolocation.alignment_window_s + 1.0;
+        self.geolocator
+            .prune_before(Stamp(oldest.ns().saturating_sub((window * 1e9) as i64)));
     }
 }

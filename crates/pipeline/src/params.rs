@@ -14,6 +14,9 @@ pub struct Params {
     pub accumulate: AccumulateParams,
     pub project: ProjectParams,
     pub score: ScoreParams,
+    pub conditions: crate::conditions::ConditionParams,
+    pub geolocation: crate::geolocate::GeolocateParams,
+    pub overlay: crate::overlay::OverlayParams,
 }
 
 /// How the lidar is interpreted (step 1 and 4). `auto` picks a profile from the ring count.

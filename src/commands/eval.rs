@@ -1,0 +1,189 @@
+//! `roadtruth eval`: scores a segmentation model on one recording against the lidar road,
+//! offline, and writes frames.csv, frames.geojson, summary.json and overlays/. With
+//! `--fail-under` it is a CI gate: exit 1 when the mean score drops below the threshold.
+
+use std::fmt::Write as _;
+use std::io::IsTerminal as _;
+
+use anyhow::Context as _;
+use roadtruth_evaluate::{
+    EvalError, EvalOptions, EvalSummary, Event, Model, RuntimeOptions, Topics, evaluate,
+};
+use roadtruth_pipeline::Params;
+
+use crate::cli::EvalArgs;
+use crate::exit::Failure;
+
+/// Runs the command.
+pub fn run(args: &EvalArgs) -> Result<(), Failure> {
+    if args.print_default_params {
+        #[allow(clippy::print_stdout, reason = "the command's output")]
+        {
+            print!("{}", Params::default_toml());
+        }
+        return Ok(());
+    }
+    let (Some(recording), Some(model), Some(out)) = (&args.recording, &args.model, &args.out)
+    else {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "eval needs a recording, --model and --out"
+        )));
+    };
+    let params = match &args.params {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading params {}", path.display()))
+                .map_err(Failure::BadInput)?;
+            Params::from_toml(&text)
+                .with_context(|| path.display().to_string())
+                .map_err(Failure::BadInput)?
+        }
+        None => Params::default(),
+    };
+    let model: Model = model
+        .parse()
+        .map_err(|e| Failure::BadInput(anyhow::Error::new(e)))?;
+    if args.jobs > 0 {
+        // Chunk decompression and the pipeline's parallel parts run on the global pool.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(args.jobs)
+            .build_global();
+    }
+    let options = EvalOptions {
+        params,
+        model,
+        topics: Topics {
+            lidar: args.lidar_topic.clone(),
+            camera: args.camera_topic.clone(),
+            camera_info: None,
+            odometry: args.odometry_topic.clone(),
+            gnss: args.gnss_topic.clone(),
+        },
+        out_dir: Some(out.clone()),
+        overlay_every: args.overlay_every,
+        velodyne_calibration: args.velodyne_calibration.clone(),
+        runtime: RuntimeOptions {
+            intra_threads: args.threads,
+            ort_library: args.ort_library.clone(),
+        },
+    };
+    let bar = progress_bar();
+    let summary = evaluate(recording, &options, &mut |event| match event {
+        Event::Started { frames, .. } => bar.set_length(frames),
+        Event::Frame { record, .. } => {
+            bar.inc(1);
+            if let Some(p) = record.validation_pct() {
+                bar.set_message(format!("frame {} {p:.1} %", record.index));
+            }
+        }
+    })
+    .map_err(|e| match &e {
+        EvalError::Output { .. } => Failure::Environment(e.into()),
+        EvalError::Model(m) if m.is_environment() => Failure::Environment(e.into()),
+        _ => Failure::BadInput(e.into()),
+    })?;
+    bar.finish_and_clear();
+    report(&summary, args)?;
+    if let Some(threshold) = args.fail_under {
+        let mean = summary.mean_validation_pct.unwrap_or(f64::NAN);
+        if mean.is_nan() || mean < threshold {
+            return Err(Failure::CheckFailed(anyhow::anyhow!(
+                "{}",
+                below(&summary, threshold, out)
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn progress_bar() -> indicatif::ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(0);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{bar:40} {pos}/{len} frames {msg} ({elapsed}, {eta} left)",
+    ) {
+        bar.set_style(style);
+    }
+    bar
+}
+
+fn report(summary: &EvalSummary, args: &EvalArgs) -> Result<(), Failure> {
+    let text = if args.json {
+        serde_json::to_string_pretty(summary).map_err(|e| Failure::Environment(e.into()))?
+    } else {
+        let pct = |v: Option<f64>| v.map_or_else(|| "–".to_owned(), |v| format!("{v:.2} %"));
+        let mut t = format!(
+            "{} frames, {} scored: mean {}, median {}, p10 {}\nbands (1 ≥95, 2 90–95, 3 85–90, 4 <85): {}\n",
+            summary.frames_total,
+            summary.frames_scored,
+            pct(summary.mean_validation_pct),
+            pct(summary.median_validation_pct),
+            pct(summary.p10_validation_pct),
+            summary
+                .band_counts
+                .iter()
+                .map(|(b, n)| format!("{b}: {n}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+        );
+        if !summary.unscored_by_reason.is_empty() {
+            let _ = writeln!(
+                t,
+                "unscored: {}",
+                summary
+                    .unscored_by_reason
+                    .iter()
+                    .map(|(r, n)| format!("{r} {n}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        if let Some(out) = &args.out {
+            let _ = writeln!(t, "results in {}", out.display());
+        }
+        t
+    };
+    #[allow(clippy::print_stdout, reason = "the command's output")]
+    {
+        println!("{}", text.trim_end());
+    }
+    Ok(())
+}
+
+/// Why the gate failed, naming the frames that dragged the mean down and where they were.
+fn below(summary: &EvalSummary, threshold: f64, out: &std::path::Path) -> String {
+    let mut msg = format!(
+        "mean validation {} is below --fail-under {threshold:.2} %",
+        summary
+            .mean_validation_pct
+            .map_or_else(|| "(no scored frame)".to_owned(), |m| format!("{m:.2} %"))
+    );
+    if !summary.worst_frames.is_empty() {
+        msg += "; lowest frames (index, time s, %): ";
+        msg += &summary
+            .worst_frames
+            .iter()
+            .take(5)
+            .map(|(i, t, p)| format!("{i} @ {:.3} s: {p:.1}", *t as f64 * 1e-9))
+            .collect::<Vec<_>>()
+            .join(", ");
+    }
+    if !summary.worst_regions.is_empty() {
+        msg += "; lowest regions (lat, lon, frames, mean %): ";
+        msg += &summary
+            .worst_regions
+            .iter()
+            .take(3)
+            .map(|r| {
+                format!(
+                    "({:.5}, {:.5}) {} frames {:.1}",
+                    r.latitude_deg, r.longitude_deg, r.frames, r.mean_validation_pct
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", ");
+    }
+    msg + &format!(" (see {}/frames.csv)", out.display())
+}
