@@ -19,7 +19,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = args.get(1).ok_or("usage: walk_debug DRIVE [every]")?;
     let every: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(10);
     let recording = Recording::open(path)?;
-    let selected = recording.select(&["/lidar/points", "/lidar/truth", "/odom", "/tf_static"]);
+    let lidar = std::env::var("LIDAR").unwrap_or_else(|_| "/lidar/points".into());
+    let base = std::env::var("BASE").unwrap_or_else(|_| "base_link".into());
+    let selected = recording.select(&[lidar.as_str(), "/lidar/truth", "/odom", "/tf_static"]);
     let mut poses = PoseTrack::new();
     let mut tf = StaticTransforms::new();
     let mut clouds: Vec<PointCloud> = Vec::new();
@@ -27,7 +29,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for m in recording.messages(&selected) {
         let m = m?;
         match (&*m.topic, m.payload) {
-            ("/lidar/points", Payload::PointCloud(c)) => clouds.push(c),
+            (t, Payload::PointCloud(c)) if t == lidar => clouds.push(c),
             ("/lidar/truth", Payload::PointCloud(c)) => {
                 truth.insert(c.stamp.ns(), c);
             }
@@ -41,7 +43,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let params = Params::default();
     let (mut road_ok, mut road_n, mut non_ok, mut non_n) = (0usize, 0usize, 0usize, 0usize);
     for (k, cloud) in clouds.iter().enumerate() {
-        let base_from_lidar = tf.lookup("base_link", &cloud.frame_id).ok_or("no tf")?;
+        let base_from_lidar = tf.lookup(&base, &cloud.frame_id).ok_or("no tf")?;
         let s = scan::process(cloud, &base_from_lidar, Some(&poses), &params)?;
         let Some(t) = truth.get(&cloud.stamp.ns()) else {
             continue;

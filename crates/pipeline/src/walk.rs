@@ -71,12 +71,22 @@ pub fn walk(
         return summary;
     }
     // The road is the lowest surface the path meets: something standing in the path (a car
-    // ahead) lifts the start of the rings it covers, never lowers it.
+    // ahead) lifts the start of the rings it covers, never lowers it. A few rings may start on
+    // returns below the road (multipath reflections off wet or shiny surfaces, which KITTI's
+    // HDL-64E records metres under the street), so the reference is the lowest height that a
+    // quarter of the rings (at least two) agree on.
     offsets.sort_by(f64::total_cmp);
-    let reference = offsets[0];
+    let tolerance = params.start_height_tolerance_m;
+    let quorum = (offsets.len().div_ceil(4)).max(2).min(offsets.len());
+    let reference = (0..offsets.len())
+        .find(|&i| offsets[i..].iter().take_while(|&&o| o - offsets[i] <= tolerance).count() >= quorum)
+        .map_or(offsets[0], |i| offsets[i]);
+    if std::env::var_os("ROADTRUTH_DEBUG_WALK").is_some() {
+        eprintln!("reference {reference} of {offsets:?}");
+    }
     for (ring, start) in members.iter().zip(&starts) {
         let Some((j0, offset)) = *start else { continue };
-        if (offset - reference).abs() > params.start_height_tolerance_m {
+        if offset < reference - tolerance || offset > reference + 2.0 * tolerance {
             summary.rings_blocked += 1;
             continue;
         }
