@@ -191,7 +191,7 @@ impl DepthBuffer {
                 continue;
             };
             // A return stands for a patch about `size` across: its footprint in cells.
-            let radius_px = cam.fx() * size / f64::from(pc.z) / 2.0;
+            let radius_px = cam.fx() * size / f64::from(pc.z);
             let r = (radius_px / f64::from(cell)).ceil().clamp(0.0, 16.0) as i64;
             let (cu, cv) = (
                 (u / f64::from(cell)).floor() as i64,

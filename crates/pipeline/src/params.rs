@@ -126,6 +126,9 @@ pub struct WalkParams {
     pub height_window: usize,
     /// A horizontal gap larger than this between neighbours ends the walk (m).
     pub max_gap_m: f64,
+    /// Road points this close to where a walk stopped are left unlabelled: at a boundary a few
+    /// centimetres of pose or calibration error move a point across it (m).
+    pub edge_margin_m: f64,
     /// Beyond the stop point, this much of the ring is labelled non-road (m of arc).
     pub non_road_extent_m: f64,
     /// The walk gives up after this much road on one side (m of arc).
@@ -148,9 +151,10 @@ impl Default for WalkParams {
             curb_height_m: 0.05,
             height_window: 6,
             max_gap_m: 0.6,
+            edge_margin_m: 0.1,
             non_road_extent_m: 4.0,
             max_walk_m: 25.0,
-            max_azimuth_deg: 110.0,
+            max_azimuth_deg: 75.0,
             start_height_tolerance_m: 0.2,
         }
     }
@@ -207,7 +211,8 @@ pub struct ProjectParams {
     /// Returns up to this high above the road also hide the strip below them, down to the
     /// road (m).
     pub occluder_foot_max_m: f64,
-    /// Physical size a lidar return covers in the depth buffer (m).
+    /// Radius of the patch a lidar return stands for in the depth buffer (m): about the spacing
+    /// of neighbouring rings on a surface a few metres away, so a wall leaves no gaps.
     pub occluder_size_m: f64,
     /// Cell size of the depth buffer (px).
     pub depth_cell_px: u32,

@@ -79,14 +79,20 @@ pub fn walk(
     let tolerance = params.start_height_tolerance_m;
     let quorum = (offsets.len().div_ceil(4)).max(2).min(offsets.len());
     let reference = (0..offsets.len())
-        .find(|&i| offsets[i..].iter().take_while(|&&o| o - offsets[i] <= tolerance).count() >= quorum)
+        .find(|&i| {
+            offsets[i..]
+                .iter()
+                .take_while(|&&o| o - offsets[i] <= tolerance)
+                .count()
+                >= quorum
+        })
         .map_or(offsets[0], |i| offsets[i]);
     if std::env::var_os("ROADTRUTH_DEBUG_WALK").is_some() {
         eprintln!("reference {reference} of {offsets:?}");
     }
     for (ring, start) in members.iter().zip(&starts) {
         let Some((j0, offset)) = *start else { continue };
-        if offset < reference - tolerance || offset > reference + 2.0 * tolerance {
+        if offset < reference - tolerance || offset > reference + tolerance {
             summary.rings_blocked += 1;
             continue;
         }
@@ -148,6 +154,7 @@ fn walk_ring(
             stops[why as usize] += 1;
         }
         if let Some((j_stop, Stop::Angle | Stop::Curb)) = stop {
+            unmark_before(points, ring, j_stop, dir, params.edge_margin_m, labels);
             mark_beyond(
                 points,
                 ring,
@@ -325,6 +332,32 @@ fn mark_beyond(
         prev = q;
         labels[i] = label::NOT_ROAD;
         j += dir;
+    }
+}
+
+/// Takes the road label off the walked points within `margin` of where the walk stopped: at a
+/// boundary a few centimetres of error put a point on either side, so the truth leaves it out.
+fn unmark_before(
+    points: &[[f32; 3]],
+    ring: &[u32],
+    j_stop: usize,
+    dir: isize,
+    margin: f64,
+    labels: &mut [u8],
+) {
+    let n = ring.len() as isize;
+    let stop = points[ring[j_stop] as usize];
+    let mut j = j_stop as isize - dir;
+    for _ in 0..n {
+        let i = ring[j.rem_euclid(n) as usize] as usize;
+        let q = points[i];
+        if labels[i] != label::ROAD
+            || f64::from(q[0] - stop[0]).hypot(f64::from(q[1] - stop[1])) > margin
+        {
+            break;
+        }
+        labels[i] = label::UNKNOWN;
+        j -= dir;
     }
 }
 
