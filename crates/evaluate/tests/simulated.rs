@@ -1,114 +1,206 @@
-//! Evaluations of simulated drives, where the truth is exact (the simulator labels every
-//! lidar point and every pixel).
+//! Evaluations of a 60 s simulated drive (curbs, parked cars, a car cutting in, a car park,
+//! low sun), where the truth is exact: the simulator labels every lidar point and every pixel.
 
 #![allow(clippy::print_stdout, reason = "reports its measurements")]
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use roadtruth_evaluate::{EvalOptions, Event, Model, Topics, evaluate};
-use roadtruth_pipeline::{Params, TruthImage};
+use roadtruth_evaluate::{
+    EvalOptions, EvalSummary, Event, FrameRecord, RuntimeOptions, Topics, evaluate,
+};
+use roadtruth_pipeline::{FrameTruth, Params, TruthImage};
 use roadtruth_simulator::drive::{Params as SimParams, write_drive};
 use roadtruth_simulator::output::Format;
 use roadtruth_types::RoadMask;
 
-/// One drive per test binary, kept in a temp dir for the process's life.
-fn drive(seconds: f64) -> &'static Path {
-    static DRIVE: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+/// One drive per test binary, kept in a temp dir for the process's life
+/// (`ROADTRUTH_TEST_DRIVE` names an existing one instead, to save a minute while iterating).
+fn drive() -> &'static Path {
+    static DRIVE: OnceLock<(Option<tempfile::TempDir>, PathBuf)> = OnceLock::new();
     let (_, path) = DRIVE.get_or_init(|| {
+        if let Some(p) = std::env::var_os("ROADTRUTH_TEST_DRIVE") {
+            return (None, PathBuf::from(p));
+        }
         let dir = tempfile::tempdir().expect("temp dir");
         let path = dir.path().join("drive.mcap");
         let params = SimParams {
-            seconds,
+            seconds: 60.0,
             ..SimParams::default()
         };
         write_drive(&params, &path, Format::Mcap, &mut |_| {}).expect("simulated");
-        (dir, path)
+        (Some(dir), path)
     });
     path
 }
 
-#[derive(Debug, Default)]
-struct Tally {
-    frames: usize,
-    scored: usize,
-    /// Pipeline truth vs the simulator's exact label image.
-    road_as_road: usize,
-    road_labels: usize,
-    non_road_as_non_road: usize,
-    non_road_labels: usize,
-    pcts: Vec<f64>,
-}
-
-fn run(model: &str, params: Params) -> Tally {
+fn run(
+    model: &str,
+    params: Params,
+    on_frame: &mut dyn FnMut(&FrameTruth, &FrameRecord, Option<&RoadMask>),
+) -> EvalSummary {
     let options = EvalOptions {
         params,
-        model: model.parse::<Model>().expect("model"),
-        topics: Topics {
-            odometry: std::env::var("ROADTRUTH_TEST_ODOM").ok(),
-            ..Topics::default()
-        },
-        // Set ROADTRUTH_EVAL_OUT to keep the results (and every 10th overlay) for a look.
-        out_dir: std::env::var_os("ROADTRUTH_EVAL_OUT").map(PathBuf::from),
-        overlay_every: 10,
+        model: model.parse().expect("model"),
+        topics: Topics::default(),
+        out_dir: None,
+        overlay_every: 0,
         velodyne_calibration: None,
-        runtime: roadtruth_evaluate::RuntimeOptions::default(),
+        runtime: RuntimeOptions::default(),
     };
-    // The exact truth comes through a second evaluation's predictions: /segmentation/truth.
-    let mut tally = Tally::default();
-    evaluate(drive(20.0), &options, &mut |e| {
+    evaluate(drive(), &options, &mut |e| {
         if let Event::Frame {
             truth,
             record,
             prediction,
         } = e
         {
-            tally.frames += 1;
-            if let Some(p) = record.validation_pct() {
-                tally.scored += 1;
-                tally.pcts.push(p);
-            }
-            if let (Some(t), Some(m)) = (&truth.truth, prediction) {
-                count_against(&mut tally, t, m);
-            }
+            on_frame(truth, record, prediction);
         }
     })
-    .expect("evaluated");
-    tally
+    .expect("evaluated")
 }
 
-fn count_against(tally: &mut Tally, truth: &TruthImage, exact: &RoadMask) {
-    for (t, m) in truth.data.iter().zip(&exact.data) {
-        match *t {
-            TruthImage::ROAD => {
-                tally.road_labels += 1;
-                tally.road_as_road += usize::from(*m == RoadMask::ROAD);
+/// Per frame: every lidar road pixel and whether the exact label image calls it road.
+type LidarRoad = HashMap<u64, Vec<(usize, bool)>>;
+
+/// Runs the exact label topic as the model and measures the lidar truth against it.
+fn exact_run(params: Params) -> (EvalSummary, LidarRoad, [usize; 4]) {
+    let mut lidar_road: LidarRoad = HashMap::new();
+    // road labels truly road, road labels, non-road labels truly not road, non-road labels
+    let mut tally = [0usize; 4];
+    let summary = run(
+        "label-topic:/segmentation/truth",
+        params,
+        &mut |truth, _, exact| {
+            let (Some(t), Some(m)) = (&truth.truth, exact) else {
+                return;
+            };
+            let mut road = Vec::new();
+            for (i, (l, e)) in t.data.iter().zip(&m.data).enumerate() {
+                match *l {
+                    TruthImage::ROAD => {
+                        tally[0] += usize::from(*e == RoadMask::ROAD);
+                        tally[1] += 1;
+                        road.push((i, *e == RoadMask::ROAD));
+                    }
+                    TruthImage::NOT_ROAD => {
+                        tally[2] += usize::from(*e != RoadMask::ROAD);
+                        tally[3] += 1;
+                    }
+                    _ => {}
+                }
             }
-            TruthImage::NOT_ROAD => {
-                tally.non_road_labels += 1;
-                tally.non_road_as_non_road += usize::from(*m != RoadMask::ROAD);
-            }
-            _ => {}
-        }
-    }
+            lidar_road.insert(truth.index, road);
+        },
+    );
+    (summary, lidar_road, tally)
+}
+
+fn fraction(a: usize, b: usize) -> f64 {
+    a as f64 / b.max(1) as f64
 }
 
 #[test]
-fn the_lidar_labels_agree_with_the_simulators_exact_labels() {
-    let t = run("label-topic:/segmentation/truth", Params::default());
-    let road = t.road_as_road as f64 / t.road_labels as f64;
-    let non_road = t.non_road_as_non_road as f64 / t.non_road_labels as f64;
+fn lidar_labels_are_right_and_the_exact_model_scores_99_percent() {
+    let (summary, _, [road_ok, road, non_ok, non]) = exact_run(Params::default());
+    let (road_precision, non_road_precision) = (fraction(road_ok, road), fraction(non_ok, non));
     println!(
-        "frames {} scored {} | road labels {} truly road {:.4} | non-road labels {} truly not road {:.4}",
-        t.frames, t.scored, t.road_labels, road, t.non_road_labels, non_road
+        "{} frames, {} scored | lidar road pixels {road}: {:.4} truly road | lidar non-road pixels {non}: {:.4} truly not road",
+        summary.frames_total, summary.frames_scored, road_precision, non_road_precision
     );
-    let mut sorted = t.pcts.clone();
-    sorted.sort_by(f64::total_cmp);
+    assert!(road_precision >= 0.99, "{road_precision}");
+    assert!(non_road_precision >= 0.95, "{non_road_precision}");
+    let at_99: usize = summary.histogram[99];
     println!(
-        "validation pct min {:?} p10 {:?}",
-        sorted.first(),
-        sorted.get(sorted.len() / 10)
+        "exact model: mean {:?} p10 {:?}; {at_99} of {} scored frames at ≥ 99 %",
+        summary.mean_validation_pct, summary.p10_validation_pct, summary.frames_scored
     );
-    assert!(road >= 0.99, "{road}");
-    assert!(non_road >= 0.95, "{non_road}");
+    assert!(summary.frames_scored >= 290, "{}", summary.frames_scored);
+    assert!(at_99 as f64 >= 0.95 * summary.frames_scored as f64);
+}
+
+#[test]
+fn a_failure_mode_model_scores_what_the_exact_truth_says_within_a_point() {
+    let (_, lidar_road, _) = exact_run(Params::default());
+    let mut worst: f64 = 0.0;
+    let mut compared = 0;
+    run(
+        "label-topic:/segmentation/shadow_blind",
+        Params::default(),
+        &mut |truth, record, _| {
+            let (Some(pct), Some(road)) = (record.validation_pct(), lidar_road.get(&truth.index))
+            else {
+                return;
+            };
+            let Some(_) = &truth.truth else { return };
+            // The same lidar road pixels, judged by the exact label image instead of the lidar.
+            let truly: Vec<usize> = road.iter().filter(|(_, r)| *r).map(|(i, _)| *i).collect();
+            let Some(model) = shadow_blind_mask(truth) else {
+                return;
+            };
+            let hit = truly
+                .iter()
+                .filter(|&&i| model.data[i] == RoadMask::ROAD)
+                .count();
+            let exact = 100.0 * fraction(hit, truly.len());
+            worst = worst.max((pct - exact).abs());
+            compared += 1;
+        },
+    );
+    println!("{compared} frames compared, largest |pipeline − exact| = {worst:.3} points");
+    assert!(compared >= 200, "{compared}");
+    assert!(worst <= 1.0, "{worst}");
+}
+
+/// The shadow-blind label image of a frame, read from the drive by its stamp.
+fn shadow_blind_mask(truth: &FrameTruth) -> Option<RoadMask> {
+    static MASKS: OnceLock<HashMap<i64, RoadMask>> = OnceLock::new();
+    let masks = MASKS.get_or_init(|| {
+        let rec = roadtruth_recording::Recording::open(drive()).expect("opens");
+        let selected = rec.select(&["/segmentation/shadow_blind"]);
+        rec.messages(&selected)
+            .filter_map(|m| match m.ok()?.payload {
+                roadtruth_recording::Payload::Image(i) => {
+                    let mask = roadtruth_segmentation::label_image_to_mask(
+                        &i,
+                        &roadtruth_segmentation::LabelRule::default(),
+                    )
+                    .ok()?;
+                    Some((i.stamp.ns(), mask))
+                }
+                _ => None,
+            })
+            .collect()
+    });
+    masks.get(&truth.stamp.ns()).cloned()
+}
+
+#[test]
+fn without_deskew_or_the_occlusion_test_the_labels_get_worse() {
+    let (on, _, [ok_on, n_on, _, _]) = exact_run(Params::default());
+    let mut no_deskew = Params::default();
+    no_deskew.deskew.enabled = false;
+    let (off, _, [ok_off, n_off, _, _]) = exact_run(no_deskew);
+    println!(
+        "deskew on: road labels {:.4} truly road, p10 {:?} | off: {:.4}, p10 {:?}",
+        fraction(ok_on, n_on),
+        on.p10_validation_pct,
+        fraction(ok_off, n_off),
+        off.p10_validation_pct
+    );
+    assert!(fraction(ok_off, n_off) < fraction(ok_on, n_on) - 0.005);
+
+    // The car cutting in (8–11 s) and then driving ahead: without the occlusion test, road
+    // points seen behind it land on its pixels.
+    let mut no_occlusion = Params::default();
+    no_occlusion.project.occlusion = false;
+    let (_, _, [ok_occ, n_occ, _, _]) = exact_run(no_occlusion);
+    let wrong_on = n_on - ok_on;
+    let wrong_off = n_occ - ok_occ;
+    println!(
+        "road labels on non-road pixels: {wrong_on} with the occlusion test, {wrong_off} without"
+    );
+    assert!(wrong_off > 3 * wrong_on.max(1), "{wrong_off} vs {wrong_on}");
 }

@@ -87,9 +87,6 @@ pub fn walk(
                 >= quorum
         })
         .map_or(offsets[0], |i| offsets[i]);
-    if std::env::var_os("ROADTRUTH_DEBUG_WALK").is_some() {
-        eprintln!("reference {reference} of {offsets:?}");
-    }
     for (ring, start) in members.iter().zip(&starts) {
         let Some((j0, offset)) = *start else { continue };
         if offset < reference - tolerance || offset > reference + tolerance {
