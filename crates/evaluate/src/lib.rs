@@ -504,3 +504,37 @@ mod erased {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use roadtruth_pipeline::geolocate::{GeolocateParams, Geolocator};
+
+    #[test]
+    fn a_frame_without_its_image_is_unscored_with_that_reason() {
+        let params = Params::default();
+        let context = Context {
+            params: &params,
+            overlay_every: 1,
+        };
+        let truth = FrameTruth {
+            index: 3,
+            stamp: Stamp(1),
+            truth: Some(roadtruth_pipeline::TruthImage::new(8, 8)),
+            quality: roadtruth_pipeline::frame::Quality::default(),
+            unscored: None,
+            camera: None,
+            odom_from_base: None,
+            location: Geolocator::new(GeolocateParams::default()).locate(Stamp(1)),
+        };
+        let mut model = model::OpenModel::LabelTopic {
+            topic: "/labels".into(),
+            rule: roadtruth_segmentation::LabelRule::default(),
+            labels: BTreeMap::new(),
+        };
+        let done = context.finish(&truth, None, &mut model);
+        assert_eq!(done.record.unscored, Some(Unscored::NoImage));
+        assert!(done.record.scores.is_none() && done.overlay.is_none());
+        assert_eq!(done.record.position_source, "none");
+    }
+}

@@ -45,11 +45,7 @@ fn trivial_labels(dir: &Path, frames: usize, width: u32, height: u32) {
             let y = f64::from(v) / f64::from(height);
             let x = f64::from(u) / f64::from(width);
             let half = 0.08 + (y - 0.55).max(0.0) * 0.9;
-            image::Luma([if y > 0.55 && (x - 0.5).abs() < half {
-                0
-            } else {
-                1
-            }])
+            image::Luma([u8::from(!(y > 0.55 && (x - 0.5).abs() < half))])
         });
         img.save(dir.join(format!("{i:010}.png")))
             .expect("label png");

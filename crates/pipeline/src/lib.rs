@@ -26,5 +26,6 @@ pub mod walk;
 
 pub use engine::{Engine, EngineConfig, FrameInput, FrameTruth, Motion};
 pub use params::Params;
+pub use roadtruth_types::RoadMask;
 pub use score::{Scores, Unscored, score};
 pub use truth::TruthImage;
