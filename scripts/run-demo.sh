@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# `make run`: until the full demo exists, show what roadtruth reads: `roadtruth inspect` on the
-# real recordings in ../shared/data, and on a short synthetic drive it simulates itself.
+# `make run`: what roadtruth reads (`roadtruth inspect` on the real recordings in ../shared/data)
+# and what it measures: a short synthetic drive simulated, inspected and evaluated, and ESPNet on KITTI.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=target/release/roadtruth
@@ -23,3 +23,14 @@ printf '\n$ roadtruth simulate --out target/demo/drive.mcap --seconds 10 --seed 
 "$bin" simulate --out target/demo/drive.mcap --seconds 10 --seed 1
 printf '\n$ roadtruth inspect target/demo/drive.mcap\n'
 "$bin" inspect target/demo/drive.mcap
+for model in truth shadow_blind; do
+  printf '\n$ roadtruth eval target/demo/drive.mcap --model label-topic:/segmentation/%s --out target/demo/eval-%s\n' "$model" "$model"
+  "$bin" eval target/demo/drive.mcap --model "label-topic:/segmentation/$model" --out "target/demo/eval-$model"
+done
+if [ -d "$data/kitti/raw/2011_09_26_drive_0052_sync" ]; then
+  printf '\n$ roadtruth eval %s --model onnx:models/espnet_p2_q8.toml --out target/demo/eval-kitti-espnet\n' "$data/kitti/raw/2011_09_26_drive_0052_sync"
+  "$bin" eval "$data/kitti/raw/2011_09_26_drive_0052_sync" --model onnx:models/espnet_p2_q8.toml \
+    --out target/demo/eval-kitti-espnet || echo "(ONNX Runtime missing? run make setup)"
+fi
+echo
+echo "Results (frames.csv, frames.geojson, summary.json, overlays/*.jpg) are in target/demo/eval-*."
