@@ -1,0 +1,212 @@
+//! End-to-end tests of `roadtruth eval`: a simulated drive scored by the binary, its files
+//! read back as a script or QGIS would, and the `--fail-under` gate.
+
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::Value;
+
+fn roadtruth() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_roadtruth"))
+}
+
+fn simulate(dir: &Path) -> std::path::PathBuf {
+    let drive = dir.join("drive.mcap");
+    let out = roadtruth()
+        .args([
+            "simulate",
+            "--seconds",
+            "6",
+            "--width",
+            "480",
+            "--height",
+            "302",
+            "--out",
+        ])
+        .arg(&drive)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    drive
+}
+
+#[test]
+fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let drive = simulate(dir.path());
+    let results = dir.path().join("results");
+    let out = roadtruth()
+        .arg("eval")
+        .arg(&drive)
+        .args([
+            "--model",
+            "label-topic:/segmentation/truth",
+            "--overlay-every",
+            "5",
+            "--json",
+            "--out",
+        ])
+        .arg(&results)
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let printed: Value = serde_json::from_slice(&out.stdout).expect("json summary on stdout");
+
+    let summary: Value = serde_json::from_str(
+        &std::fs::read_to_string(results.join("summary.json")).expect("summary"),
+    )
+    .expect("json");
+    assert_eq!(summary, printed);
+    for key in [
+        "frames_total",
+        "frames_scored",
+        "mean_validation_pct",
+        "median_validation_pct",
+        "p10_validation_pct",
+        "band_counts",
+        "unscored_by_reason",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
+    }
+    let total = summary["frames_total"].as_u64().expect("count");
+    assert_eq!(total, 30, "6 s at 5 Hz");
+    assert!(summary["frames_scored"].as_u64().expect("count") >= 28);
+    assert!(summary["mean_validation_pct"].as_f64().expect("mean") > 99.0);
+    let bands: u64 = (1..=4)
+        .map(|b| {
+            summary["band_counts"][b.to_string()]
+                .as_u64()
+                .expect("band")
+        })
+        .sum();
+    assert_eq!(bands, summary["frames_scored"].as_u64().expect("count"));
+    assert_eq!(summary["histogram"].as_array().expect("bins").len(), 100);
+
+    let csv = std::fs::read_to_string(results.join("frames.csv")).expect("csv");
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    for col in [
+        "frame_index",
+        "stamp_ns",
+        "lat",
+        "lon",
+        "position_source",
+        "validation_pct",
+        "road_precision",
+        "road_iou",
+        "band",
+        "unscored_reason",
+    ] {
+        assert!(header.contains(&col), "frames.csv lacks {col}");
+    }
+    assert_eq!(
+        lines.clone().count() as u64,
+        total,
+        "every frame, scored or not"
+    );
+    let source = header
+        .iter()
+        .position(|c| *c == "position_source")
+        .expect("column");
+    let sources: Vec<&str> = lines.filter_map(|l| l.split(',').nth(source)).collect();
+    // GNSS at 1 Hz: frames after the last fix are dead-reckoned by odometry.
+    let gnss = sources.iter().filter(|s| **s == "gnss").count();
+    assert!(gnss >= 24 && sources.iter().all(|s| *s == "gnss" || *s == "dead_reckoning"), "{sources:?}");
+
+    let geo: Value = serde_json::from_str(
+        &std::fs::read_to_string(results.join("frames.geojson")).expect("geojson"),
+    )
+    .expect("json");
+    assert_eq!(geo["type"], "FeatureCollection");
+    let features = geo["features"].as_array().expect("features");
+    assert_eq!(features.len() as u64, total);
+    let first = &features[0];
+    assert_eq!(first["geometry"]["type"], "Point");
+    let lon = first["geometry"]["coordinates"][0].as_f64().expect("lon");
+    let lat = first["geometry"]["coordinates"][1].as_f64().expect("lat");
+    assert!(
+        (lat + 33.888).abs() < 0.01 && (lon - 151.187).abs() < 0.01,
+        "{lat} {lon}"
+    );
+    assert!(first["properties"]["validation_pct"].is_number());
+
+    let overlays = std::fs::read_dir(results.join("overlays"))
+        .expect("overlays")
+        .count();
+    assert_eq!(overlays, 6, "frames 0, 5, …, 25");
+    assert!(!results.join("frames.csv.partial").exists());
+
+    // The shadow-blind model misses road in shadow: the gate fails and says where.
+    let gate = roadtruth()
+        .arg("eval")
+        .arg(&drive)
+        .args([
+            "--model",
+            "label-topic:/segmentation/shadow_blind",
+            "--overlay-every",
+            "0",
+            "--fail-under",
+            "99",
+            "--out",
+        ])
+        .arg(dir.path().join("gate"))
+        .output()
+        .expect("runs");
+    assert_eq!(
+        gate.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&gate.stderr)
+    );
+    let err = String::from_utf8_lossy(&gate.stderr);
+    assert!(
+        err.contains("below --fail-under 99.00") && err.contains("lowest frames"),
+        "{err}"
+    );
+}
+
+#[test]
+fn default_params_print_as_toml_that_reads_back_and_bad_params_are_named() {
+    let out = roadtruth()
+        .args(["eval", "--print-default-params"])
+        .output()
+        .expect("runs");
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).expect("utf-8");
+    assert!(
+        text.contains("[accumulate]")
+            && text.contains("past_scans = 20")
+            && text.contains("future_scans = 5")
+    );
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[walk]\ncurb_height = 0.05\n").expect("write");
+    let out = roadtruth()
+        .args(["eval", "nowhere.mcap", "--model", "label-topic:/x", "--out"])
+        .arg(dir.path().join("o"))
+        .arg("--params")
+        .arg(&bad)
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("curb_height"));
+    let out = roadtruth()
+        .args(["eval", "nowhere.mcap", "--model", "mystery:thing", "--out"])
+        .arg(dir.path().join("o"))
+        .output()
+        .expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("label-topic"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
