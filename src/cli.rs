@@ -207,6 +207,10 @@ pub struct EvalArgs {
     #[arg(long)]
     pub gnss_topic: Option<String>,
 
+    /// Ignore the odometry: score each frame from its own scan (no deskew, no accumulation).
+    #[arg(long)]
+    pub no_odometry: bool,
+
     /// Velodyne laser calibration (YAML) for raw VelodyneScan packets.
     #[arg(long, env = "ROADTRUTH_VELODYNE_CALIBRATION")]
     pub velodyne_calibration: Option<PathBuf>,

@@ -119,7 +119,13 @@ fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
     let sources: Vec<&str> = lines.filter_map(|l| l.split(',').nth(source)).collect();
     // GNSS at 1 Hz: frames after the last fix are dead-reckoned by odometry.
     let gnss = sources.iter().filter(|s| **s == "gnss").count();
-    assert!(gnss >= 24 && sources.iter().all(|s| *s == "gnss" || *s == "dead_reckoning"), "{sources:?}");
+    assert!(
+        gnss >= 24
+            && sources
+                .iter()
+                .all(|s| *s == "gnss" || *s == "dead_reckoning"),
+        "{sources:?}"
+    );
 
     let geo: Value = serde_json::from_str(
         &std::fs::read_to_string(results.join("frames.geojson")).expect("geojson"),

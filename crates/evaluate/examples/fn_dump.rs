@@ -23,6 +23,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         overlay_every: 0,
         velodyne_calibration: None,
         runtime: RuntimeOptions::default(),
+        use_odometry: true,
     };
     let mut result = Ok(());
     evaluate(drive.as_ref(), &options, &mut |e| {

@@ -49,6 +49,9 @@ pub struct EvalOptions {
     pub velodyne_calibration: Option<PathBuf>,
     /// How ONNX models run.
     pub runtime: RuntimeOptions,
+    /// Use the recording's odometry (deskew, accumulation, the recorded path). Without it each
+    /// frame is scored from its own scan, and its quality says `pose_source: none`.
+    pub use_odometry: bool,
 }
 
 /// Why an evaluation could not run.
@@ -117,7 +120,7 @@ pub fn evaluate(
         Intrinsics::Auto => Intrinsics::Raw,
         other => other,
     };
-    let motion = if roles.odometry.is_some() {
+    let motion = if roles.odometry.is_some() && options.use_odometry {
         Motion::Odometry
     } else {
         Motion::None
@@ -145,8 +148,11 @@ pub fn evaluate(
     let mut images: BTreeMap<u64, Payload> = BTreeMap::new();
     let mut next_index = 0u64;
     let mut ready: Vec<FrameTruth> = Vec::new();
+    // Scoring applies the engine's floor of lidar road pixels (lower for frames scored alone).
+    let mut score_params = options.params.clone();
+    score_params.score.min_lidar_road_pixels = engine.min_road_pixels();
     let context = Context {
-        params: &options.params,
+        params: &score_params,
         overlay_every: options.overlay_every,
     };
     for message in recording.messages(&selected) {

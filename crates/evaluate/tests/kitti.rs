@@ -63,6 +63,7 @@ fn run(recording: &Path, labels: &Path, params: Params) -> (EvalSummary, Vec<Fra
         overlay_every: 0,
         velodyne_calibration: None,
         runtime: RuntimeOptions::default(),
+        use_odometry: true,
     };
     let mut records = Vec::new();
     let summary = evaluate(recording, &options, &mut |e| {

@@ -38,6 +38,7 @@ fn drive() -> &'static Path {
 fn run(
     model: &str,
     params: Params,
+    use_odometry: bool,
     on_frame: &mut dyn FnMut(&FrameTruth, &FrameRecord, Option<&RoadMask>),
 ) -> EvalSummary {
     let options = EvalOptions {
@@ -48,6 +49,7 @@ fn run(
         overlay_every: 0,
         velodyne_calibration: None,
         runtime: RuntimeOptions::default(),
+        use_odometry,
     };
     evaluate(drive(), &options, &mut |e| {
         if let Event::Frame {
@@ -73,6 +75,7 @@ fn exact_run(params: Params) -> (EvalSummary, LidarRoad, [usize; 4]) {
     let summary = run(
         "label-topic:/segmentation/truth",
         params,
+        true,
         &mut |truth, _, exact| {
             let (Some(t), Some(m)) = (&truth.truth, exact) else {
                 return;
@@ -129,6 +132,7 @@ fn a_failure_mode_model_scores_what_the_exact_truth_says_within_a_point() {
     run(
         "label-topic:/segmentation/shadow_blind",
         Params::default(),
+        true,
         &mut |truth, record, _| {
             let (Some(pct), Some(road)) = (record.validation_pct(), lidar_road.get(&truth.index))
             else {
@@ -204,4 +208,34 @@ fn without_the_occlusion_test_road_labels_land_on_the_car_ahead() {
         "road labels on non-road pixels: {wrong_on} with the occlusion test, {wrong_off} without"
     );
     assert!(wrong_off > 3 * wrong_on.max(1), "{wrong_off} vs {wrong_on}");
+}
+
+#[test]
+fn without_odometry_each_frame_is_scored_from_its_own_scan_and_says_so() {
+    let mut frames = 0;
+    let mut alone = 0;
+    let summary = run(
+        "label-topic:/segmentation/truth",
+        Params::default(),
+        false,
+        &mut |_, record, _| {
+            frames += 1;
+            let q = &record.quality;
+            alone += usize::from(
+                q.pose_source == Some(roadtruth_pipeline::poses::PoseSource::None)
+                    && q.scans_accumulated == 1
+                    && !q.deskewed,
+            );
+        },
+    );
+    println!(
+        "without odometry: {} of {} frames scored, mean {:?}, unscored {:?}",
+        summary.frames_scored,
+        summary.frames_total,
+        summary.mean_validation_pct,
+        summary.unscored_by_reason
+    );
+    assert_eq!(alone, frames);
+    assert!(summary.frames_scored as f64 >= 0.9 * frames as f64);
+    assert!(summary.mean_validation_pct.unwrap_or(0.0) > 98.0);
 }

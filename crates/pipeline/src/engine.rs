@@ -214,6 +214,17 @@ impl Engine {
         self.advance(out, true);
     }
 
+    /// The smallest lidar road pixel count a frame is scored with.
+    #[must_use]
+    pub fn min_road_pixels(&self) -> usize {
+        let score = &self.config.params.score;
+        if self.uses_motion() {
+            score.min_lidar_road_pixels
+        } else {
+            score.min_lidar_road_pixels_single_scan
+        }
+    }
+
     fn uses_motion(&self) -> bool {
         self.config.motion != Motion::None
     }
@@ -275,7 +286,13 @@ impl Engine {
     fn base_from_lidar(&self, lidar_frame: &str) -> Option<Isometry3<f64>> {
         match &self.base_frame {
             Some(base) => self.tf.lookup(base, lidar_frame),
-            None => Some(Isometry3::identity()),
+            // Without odometry naming the vehicle frame, the conventional names (REP 105) give
+            // the vehicle's level and heading; a lidar mounted pitched would otherwise look for
+            // the road along its own tilted axis.
+            None => ["base_link", "base_footprint"]
+                .iter()
+                .find_map(|base| self.tf.lookup(base, lidar_frame))
+                .or(Some(Isometry3::identity())),
         }
     }
 
@@ -314,7 +331,7 @@ impl Engine {
         });
         match self.try_frame(frame, &mut result) {
             Ok((truth, quality)) => {
-                if quality.lidar_road_pixels < self.config.params.score.min_lidar_road_pixels {
+                if quality.lidar_road_pixels < self.min_road_pixels() {
                     result.unscored = Some(Unscored::TooFewLidarRoadPixels);
                 }
                 result.quality = Quality {

@@ -243,6 +243,9 @@ impl Default for ProjectParams {
 pub struct ScoreParams {
     /// A frame with fewer lidar road pixels is unscored.
     pub min_lidar_road_pixels: usize,
+    /// The same without odometry, when a frame has only its own scan (a VLP-16 sweep covers a
+    /// few hundred pixels; its quality fields say it was scored alone).
+    pub min_lidar_road_pixels_single_scan: usize,
     /// Lower bounds (%) of bands 1, 2 and 3; below the last is band 4.
     pub band_thresholds_pct: [f64; 3],
 }
@@ -251,6 +254,7 @@ impl Default for ScoreParams {
     fn default() -> Self {
         Self {
             min_lidar_road_pixels: 500,
+            min_lidar_road_pixels_single_scan: 150,
             band_thresholds_pct: [95.0, 90.0, 85.0],
         }
     }
