@@ -110,7 +110,11 @@ pub fn evaluate(
         summary: &summary,
     });
 
-    let mut model = OpenModel::open(&options.model, &options.runtime)?;
+    let mut model = OpenModel::open(
+        &options.model,
+        &options.runtime,
+        rayon::current_num_threads(),
+    )?;
     let kitti = matches!(
         recording.format(),
         roadtruth_recording::Format::KittiRaw | roadtruth_recording::Format::KittiOdometry
@@ -144,8 +148,11 @@ pub fn evaluate(
     topics.extend(model.topic());
     let selected = recording.select(&topics);
 
-    // Images wait here (raw, still compressed if they came so) until their truth is out.
+    // Images wait here (raw, still compressed if they came so) until their truth is out; then
+    // frames are finished (decoded, predicted, scored, drawn) a batch at a time in parallel.
     let mut images: BTreeMap<u64, Payload> = BTreeMap::new();
+    let mut batch: Vec<Pending> = Vec::new();
+    let batch_size = 2 * rayon::current_num_threads();
     let mut next_index = 0u64;
     let mut ready: Vec<FrameTruth> = Vec::new();
     // Scoring applies the engine's floor of lidar road pixels (lower for frames scored alone).
@@ -174,34 +181,24 @@ pub fn evaluate(
             &mut next_index,
             &mut ready,
         );
-        for truth in ready.drain(..) {
-            let image = images.remove(&truth.index);
-            let done = context.finish(&truth, image.as_ref(), &mut model);
-            if let Some(w) = &mut writer {
-                w.frame(&done.record, done.overlay.as_deref())?;
-            }
-            on_event(Event::Frame {
-                truth: &truth,
-                record: &done.record,
-                prediction: done.prediction.as_ref(),
-            });
-            records.push(done.record);
+        queue(&mut ready, &mut images, &mut model, &mut batch);
+        if batch.len() >= batch_size {
+            let mut sink = Sink {
+                writer: writer.as_mut(),
+                records: &mut records,
+                on_event: &mut *on_event,
+            };
+            context.finish_batch(&mut batch, &model, &mut sink)?;
         }
     }
     engine.finish(&mut ready);
-    for truth in ready.drain(..) {
-        let image = images.remove(&truth.index);
-        let done = context.finish(&truth, image.as_ref(), &mut model);
-        if let Some(w) = &mut writer {
-            w.frame(&done.record, done.overlay.as_deref())?;
-        }
-        on_event(Event::Frame {
-            truth: &truth,
-            record: &done.record,
-            prediction: done.prediction.as_ref(),
-        });
-        records.push(done.record);
-    }
+    queue(&mut ready, &mut images, &mut model, &mut batch);
+    let mut sink = Sink {
+        writer: writer.as_mut(),
+        records: &mut records,
+        on_event: &mut *on_event,
+    };
+    context.finish_batch(&mut batch, &model, &mut sink)?;
     let eval_summary = EvalSummary::of(
         &records,
         &options.params,
@@ -323,6 +320,34 @@ struct Context<'a> {
     overlay_every: u64,
 }
 
+/// A frame whose truth is out, waiting to be finished.
+struct Pending {
+    truth: FrameTruth,
+    image: Option<Payload>,
+    job: model::Job,
+}
+
+/// Moves frames whose truth came out into the batch, taking what their prediction needs.
+fn queue(
+    ready: &mut Vec<FrameTruth>,
+    images: &mut BTreeMap<u64, Payload>,
+    model: &mut OpenModel,
+    batch: &mut Vec<Pending>,
+) {
+    for truth in ready.drain(..) {
+        let image = images.remove(&truth.index);
+        let job = model.take(truth.stamp);
+        batch.push(Pending { truth, image, job });
+    }
+}
+
+/// Where finished frames go, in order.
+struct Sink<'a, 'e> {
+    writer: Option<&'a mut output::Writer>,
+    records: &'a mut Vec<FrameRecord>,
+    on_event: &'a mut (dyn FnMut(Event<'_>) + 'e),
+}
+
 /// A frame, finished.
 struct Done {
     record: FrameRecord,
@@ -331,12 +356,43 @@ struct Done {
 }
 
 impl Context<'_> {
+    /// Finishes a batch of frames in parallel, then hands them on in stream order.
+    fn finish_batch(
+        &self,
+        batch: &mut Vec<Pending>,
+        model: &OpenModel,
+        sink: &mut Sink<'_, '_>,
+    ) -> Result<(), EvalError> {
+        use rayon::prelude::*;
+        let pending: Vec<Pending> = std::mem::take(batch);
+        let done: Vec<(FrameTruth, Done)> = pending
+            .into_par_iter()
+            .map(|p| {
+                let done = self.finish(&p.truth, p.image.as_ref(), p.job, model);
+                (p.truth, done)
+            })
+            .collect();
+        for (truth, done) in done {
+            if let Some(w) = sink.writer.as_deref_mut() {
+                w.frame(&done.record, done.overlay.as_deref())?;
+            }
+            (sink.on_event)(Event::Frame {
+                truth: &truth,
+                record: &done.record,
+                prediction: done.prediction.as_ref(),
+            });
+            sink.records.push(done.record);
+        }
+        Ok(())
+    }
+
     /// Scores one frame: decodes its image, asks the model, scores.
     fn finish(
         &self,
         truth: &FrameTruth,
         image: Option<&Payload>,
-        model: &mut model::OpenModel,
+        job: model::Job,
+        model: &model::OpenModel,
     ) -> Done {
         let rgb = image.and_then(|p| match p {
             Payload::Image(i) => roadtruth_recording::image_decode::to_rgb8(i).ok(),
@@ -351,7 +407,7 @@ impl Context<'_> {
             record.unscored = Some(Unscored::NoImage);
         }
         let prediction = match &rgb {
-            Some(rgb) => model.predict(truth.index, truth.stamp, rgb),
+            Some(rgb) => model.run(job, truth.index, truth.stamp, rgb),
             None => None,
         };
         if record.unscored.is_none() {
@@ -533,12 +589,12 @@ mod tests {
             odom_from_base: None,
             location: Geolocator::new(GeolocateParams::default()).locate(Stamp(1)),
         };
-        let mut model = model::OpenModel::LabelTopic {
+        let model = model::OpenModel::LabelTopic {
             topic: "/labels".into(),
             rule: roadtruth_segmentation::LabelRule::default(),
             labels: BTreeMap::new(),
         };
-        let done = context.finish(&truth, None, &mut model);
+        let done = context.finish(&truth, None, model::Job::Label(None), &model);
         assert_eq!(done.record.unscored, Some(Unscored::NoImage));
         assert!(done.record.scores.is_none() && done.overlay.is_none());
         assert_eq!(done.record.position_source, "none");

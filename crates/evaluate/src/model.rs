@@ -3,6 +3,7 @@
 //! work; this keeps the label images until their frame comes out of the pipeline).
 
 use std::collections::BTreeMap;
+use std::sync::Mutex;
 
 use image::RgbImage;
 use roadtruth_recording::Payload;
@@ -29,15 +30,32 @@ pub enum OpenModel {
         dir: LabelDir,
         rule: LabelRule,
     },
+    /// One session per worker thread: a session runs one image at a time.
     Onnx {
-        segmenter: Box<OnnxSegmenter>,
+        sessions: Vec<Mutex<OnnxSegmenter>>,
         hash: String,
     },
 }
 
+/// What a frame's prediction needs, taken from the model in stream order; turned into a mask
+/// later, on any thread ([`OpenModel::run`]).
+#[derive(Debug)]
+pub enum Job {
+    /// The frame's label image, if the topic had one at its stamp.
+    Label(Option<Image>),
+    /// Look the frame up in the label folder.
+    Dir,
+    /// Run the network.
+    Onnx,
+}
+
 impl OpenModel {
-    /// Opens a source; an ONNX model loads its session here, once.
-    pub fn open(spec: &ModelSpec, runtime: &RuntimeOptions) -> Result<Self, SegError> {
+    /// Opens a source; an ONNX model loads `sessions` sessions here, once.
+    pub fn open(
+        spec: &ModelSpec,
+        runtime: &RuntimeOptions,
+        sessions: usize,
+    ) -> Result<Self, SegError> {
         Ok(match spec {
             ModelSpec::LabelTopic(topic) => Self::LabelTopic {
                 topic: topic.clone(),
@@ -51,10 +69,10 @@ impl OpenModel {
             ModelSpec::Onnx(path) => {
                 let manifest = Manifest::load(path)?;
                 let hash = manifest.sha256();
-                Self::Onnx {
-                    segmenter: Box::new(OnnxSegmenter::new(&manifest, runtime)?),
-                    hash,
-                }
+                let sessions = (0..sessions.max(1))
+                    .map(|_| OnnxSegmenter::new(&manifest, runtime).map(Mutex::new))
+                    .collect::<Result<Vec<_>, _>>()?;
+                Self::Onnx { sessions, hash }
             }
         })
     }
@@ -84,17 +102,29 @@ impl OpenModel {
         }
     }
 
-    /// The model's answer for a frame; `None` (with a warning) when it has none.
-    pub fn predict(&mut self, index: u64, stamp: Stamp, rgb: &RgbImage) -> Option<RoadMask> {
-        let result = match self {
-            Self::LabelTopic { labels, rule, .. } => {
-                // This frame's label; older ones no frame will ask for any more.
+    /// Takes what the frame at `stamp` needs (in stream order: older labels are dropped).
+    pub fn take(&mut self, stamp: Stamp) -> Job {
+        match self {
+            Self::LabelTopic { labels, .. } => {
                 let image = labels.remove(&stamp);
                 *labels = labels.split_off(&stamp);
+                Job::Label(image)
+            }
+            Self::LabelDir { .. } => Job::Dir,
+            Self::Onnx { .. } => Job::Onnx,
+        }
+    }
+
+    /// The model's answer for a frame; `None` (with a warning) when it has none. Runs on any
+    /// thread; an ONNX frame takes whichever session is free.
+    pub fn run(&self, job: Job, index: u64, stamp: Stamp, rgb: &RgbImage) -> Option<RoadMask> {
+        let result = match (self, job) {
+            (Self::LabelTopic { rule, .. }, Job::Label(image)) => {
                 image.map(|image| label_image_to_mask(&image, rule))
             }
-            Self::LabelDir { dir, rule } => dir.mask_for(index, stamp, rule).transpose(),
-            Self::Onnx { segmenter, .. } => Some(segmenter.segment(rgb)),
+            (Self::LabelDir { dir, rule }, _) => dir.mask_for(index, stamp, rule).transpose(),
+            (Self::Onnx { sessions, .. }, _) => Some(run_free_session(sessions, rgb)),
+            (Self::LabelTopic { .. }, _) => None,
         };
         match result? {
             Ok(mask) => Some(mask),
@@ -103,5 +133,24 @@ impl OpenModel {
                 None
             }
         }
+    }
+}
+
+fn run_free_session(
+    sessions: &[Mutex<OnnxSegmenter>],
+    rgb: &RgbImage,
+) -> Result<RoadMask, SegError> {
+    // Try each session without waiting; if all are busy, wait for the first.
+    for s in sessions {
+        if let Ok(mut session) = s.try_lock() {
+            return session.segment(rgb);
+        }
+    }
+    match sessions.first().map(Mutex::lock) {
+        Some(Ok(mut session)) => session.segment(rgb),
+        Some(Err(poisoned)) => poisoned.into_inner().segment(rgb),
+        None => Err(SegError::ModelSpec {
+            given: "onnx model without a session".into(),
+        }),
     }
 }
