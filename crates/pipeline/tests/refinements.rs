@@ -13,7 +13,9 @@ use roadtruth_pipeline::walk::label;
 use roadtruth_types::{PointCloud, PointXyzi, Stamp};
 
 const SPEED_M_S: f64 = 10.0;
-const YAW_RATE_RAD_S: f64 = 20.0 * std::f64::consts::PI / 180.0;
+/// Turning right: the sweep (clockwise) meets the rotation, so without deskew the points beside
+/// the seam are drawn outwards, across the curbs.
+const YAW_RATE_RAD_S: f64 = -20.0 * std::f64::consts::PI / 180.0;
 const HALF_WIDTH_M: f64 = 3.5;
 const CURB_M: f64 = 0.12;
 const LIDAR_HEIGHT_M: f64 = 1.9;
@@ -35,7 +37,7 @@ fn base_from_lidar() -> Isometry3<f64> {
 /// vehicle's turn, so the road bends with the path.
 fn on_street(x: f64, y: f64) -> bool {
     let r = SPEED_M_S / YAW_RATE_RAD_S;
-    (x.hypot(y - r) - r).abs() < HALF_WIDTH_M
+    (x.hypot(y - r) - r.abs()).abs() < HALF_WIDTH_M
 }
 
 /// The street (curbs beyond it) swept once around t = 0. Returns the cloud and each point's
