@@ -23,6 +23,7 @@ lint:
 
 bench:
 	scripts/bench.sh
+	scripts/bench_pipeline.sh
 
 fuzz:
 	scripts/fuzz.sh
