@@ -96,8 +96,9 @@ mib = lambda kb: f'{kb / 1024:,.0f}'
 
 lines = [
     '| drive | frames (scored) | scans | runs | frames/s median (min–max, spread) | wall s | '
-    'peak RSS MiB (time -v / VmHWM) | VmRSS MiB first → middle → last (max) | RssAnon max MiB |',
-    '|---|---:|---:|---:|---:|---:|---:|---:|---:|',
+    'frames per CPU s of the evaluating thread (median) | process CPU s | '
+    'peak RSS MiB (time -v / VmHWM) | VmRSS MiB at frame 100 → middle → last (max) | RssAnon max MiB |',
+    '|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|',
 ]
 for name, group in (('short', short), ('long', [long])):
     r = group[0]
@@ -109,12 +110,15 @@ for name, group in (('short', short), ('long', [long])):
     seconds = statistics.median(g['seconds'] for g in group)
     peak = max(g['time_v_max_rss_kb'] for g in group)
     hwm = max(g['vm_hwm_kb'] for g in group)
-    samples = (f"{mib(r['rss_first']['vm_rss_kb'])} → {mib(r['rss_middle']['vm_rss_kb'])} → "
+    series = r['rss_series_kb']
+    samples = (f"{mib(series[1] if len(series) > 2 else series[0])} → {mib(r['rss_middle']['vm_rss_kb'])} → "
                f"{mib(r['rss_last']['vm_rss_kb'])} ({mib(r['rss_max_kb'])})")
     anon = max(g['rss_anon_max_kb'] for g in group)
     lines.append(
         f"| {r['drive']} | {r['frames']:,} ({r['scored']:,}) | {r['scans']:,} | {len(group)} | "
-        f"{rate} | {seconds:.2f} | {mib(peak)} / {mib(hwm)} | {samples} | {mib(anon)} |")
+        f"{rate} | {seconds:.2f} | "
+        f"{statistics.median(g['frames_per_main_thread_cpu_s'] for g in group):,.1f} | "
+        f"{statistics.median(g['process_cpu_s'] for g in group):.2f} | {mib(peak)} / {mib(hwm)} | {samples} | {mib(anon)} |")
 lines.append('')
 p = phases['phases']
 lines.append(

@@ -93,6 +93,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     })?;
     let seconds = began.elapsed().as_secs_f64();
+    let main_cpu_s = cpu_seconds("/proc/thread-self/stat");
+    let process_cpu_s = cpu_seconds("/proc/self/stat");
     samples.push(sample(frames, began.elapsed()));
 
     let rss: Vec<u64> = samples.iter().map(|s| s.vm_rss_kb).collect();
@@ -107,6 +109,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "seconds": seconds,
         "frames_per_s": frames as f64 / seconds,
         "first_frame_s": first_frame_s,
+        "main_thread_cpu_s": main_cpu_s,
+        "process_cpu_s": process_cpu_s,
+        "frames_per_main_thread_cpu_s": main_cpu_s.map(|c| frames as f64 / c),
         "mean_validation_pct": summary.mean_validation_pct,
         "frames_scored_by_summary": summary.frames_scored,
         "vm_hwm_kb": status_kb("VmHWM:"),
@@ -207,6 +212,18 @@ fn sample(frames: u64, elapsed: Duration) -> Sample {
         rss_anon_kb: status_kb("RssAnon:").unwrap_or(0),
         rss_file_kb: status_kb("RssFile:").unwrap_or(0),
     }
+}
+
+/// User + system CPU time of a `/proc/.../stat` (thread or process) in seconds: on a shared
+/// machine, frames per CPU second of the evaluating thread is what survives the load.
+fn cpu_seconds(stat: &str) -> Option<f64> {
+    let text = std::fs::read_to_string(stat).ok()?;
+    // Fields after the parenthesised command name, which may itself hold spaces; utime and
+    // stime are fields 14 and 15 of proc(5), in USER_HZ ticks (100 per second on Linux).
+    let (_, rest) = text.rsplit_once(')')?;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: u64 = fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?;
+    Some(ticks as f64 / 100.0)
 }
 
 /// One `kB` field of `/proc/self/status` (`None` where `/proc` is unavailable).
