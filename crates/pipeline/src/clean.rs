@@ -19,36 +19,63 @@ pub fn remove_outliers(
 ) -> usize {
     let m = params.neighbours_along.max(1);
     let mut score = vec![f32::NAN; points.len()];
+    // Each ring's azimuths and points, contiguous and in azimuth order: the neighbour search
+    // below walks them with cursors instead of searching per point.
+    let azimuths: Vec<Vec<f32>> = rings
+        .rings
+        .iter()
+        .map(|r| r.iter().map(|&i| rings.azimuth[i as usize]).collect())
+        .collect();
+    let positions: Vec<Vec<[f32; 3]>> = rings
+        .rings
+        .iter()
+        .map(|r| r.iter().map(|&i| points[i as usize]).collect())
+        .collect();
     let mut candidates: Vec<f32> = Vec::with_capacity(2 * m + 2);
     for (k, ring) in rings.rings.iter().enumerate() {
         let n = ring.len();
         if n < 2 * m + 1 {
             continue;
         }
+        let pts = &positions[k];
+        let neighbours: Vec<usize> = [k.checked_sub(1), Some(k + 1)]
+            .into_iter()
+            .flatten()
+            .filter(|&o| o < rings.rings.len() && !rings.rings[o].is_empty())
+            .collect();
+        let mut cursors = vec![0usize; neighbours.len()];
         for (j, &i) in ring.iter().enumerate() {
-            let p = points[i as usize];
+            let p = pts[j];
             let range = norm(p);
             if range <= 1e-3 {
                 continue;
             }
             candidates.clear();
             for d in 1..=m {
-                for q in [ring[(j + d) % n], ring[(j + n - d) % n]] {
-                    candidates.push(dist(p, points[q as usize]));
-                }
+                candidates.push(dist(p, pts[(j + d) % n]));
+                candidates.push(dist(p, pts[(j + n - d) % n]));
             }
-            for other in [k.checked_sub(1), Some(k + 1)].into_iter().flatten() {
-                if let Some(q) = rings
-                    .rings
-                    .get(other)
-                    .and_then(|r| nearest_azimuth(r, &rings.azimuth, rings.azimuth[i as usize]))
-                {
-                    candidates.push(dist(p, points[q as usize]));
+            let a = azimuths[k][j];
+            for (slot, &o) in neighbours.iter().enumerate() {
+                let az = &azimuths[o];
+                let c = &mut cursors[slot];
+                while *c < az.len() && az[*c] < a {
+                    *c += 1;
                 }
+                // The nearest in azimuth is just before or at the cursor (the ring is a loop).
+                let after = *c % az.len();
+                let before = (*c + az.len() - 1) % az.len();
+                let gap = |q: usize| crate::sensor::wrap_pi(az[q] - a).abs();
+                let q = if gap(before) < gap(after) {
+                    before
+                } else {
+                    after
+                };
+                candidates.push(dist(p, positions[o][q]));
             }
-            candidates.sort_by(f32::total_cmp);
-            let k = (m + 1).min(candidates.len());
-            score[i as usize] = candidates[..k].iter().sum::<f32>() / k as f32 / range;
+            candidates.sort_unstable_by(f32::total_cmp);
+            let take = (m + 1).min(candidates.len());
+            score[i as usize] = candidates[..take].iter().sum::<f32>() / take as f32 / range;
         }
     }
     let finite: Vec<f64> = score
@@ -101,25 +128,6 @@ pub fn median_filter(points: &mut [[f32; 3]], rings: &Rings, valid: &[bool], win
             }
         }
     }
-}
-
-/// The member of an azimuth-sorted ring nearest in azimuth to `a`.
-#[must_use]
-pub fn nearest_azimuth(ring: &[u32], azimuth: &[f32], a: f32) -> Option<u32> {
-    if ring.is_empty() {
-        return None;
-    }
-    let j = ring.partition_point(|&i| azimuth[i as usize] < a);
-    let candidates = [j.checked_sub(1), Some(j % ring.len())];
-    candidates
-        .into_iter()
-        .flatten()
-        .map(|j| ring[j])
-        .min_by(|&x, &y| {
-            let dx = crate::sensor::wrap_pi(azimuth[x as usize] - a).abs();
-            let dy = crate::sensor::wrap_pi(azimuth[y as usize] - a).abs();
-            dx.total_cmp(&dy)
-        })
 }
 
 fn norm(p: [f32; 3]) -> f32 {

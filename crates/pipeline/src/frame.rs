@@ -101,30 +101,40 @@ pub fn truth_image(
     let mut truth = TruthImage::new(cam.width, cam.height);
     let mut nearest = vec![f32::INFINITY; w * h];
     let voxel = params.accumulate.voxel_m;
-    let mut seen: HashSet<u64, BuildHasherDefault<Fx>> = HashSet::default();
+    let inv_voxel = if voxel > 0.0 { 1.0 / voxel as f32 } else { 0.0 };
+    let mut seen: HashSet<u64, BuildHasherDefault<Fx>> =
+        HashSet::with_capacity_and_hasher(1 << 16, BuildHasherDefault::default());
+    // A cheap test against the pinhole frustum (with room for distortion) before the full
+    // projection: most accumulated points lie outside the camera's view.
+    let (hfov, vfov) = cam.fov_deg();
+    let tan_h = ((hfov / 2.0).min(85.0).to_radians().tan() * 1.3) as f32;
+    let tan_v = ((vfov / 2.0).min(85.0).to_radians().tan() * 1.3) as f32;
+    let min_depth = params.project.min_depth_m as f32;
     for (j, moved) in &order {
         let scan = scans[*j];
         let to_camera: Isometry3<f32> = nalgebra::convert(camera_from_lidar * moved);
-        let to_frame: Isometry3<f32> = nalgebra::convert(*moved);
         for (p, &l) in scan.points.iter().zip(&scan.labels) {
             if l != label::ROAD && l != label::NOT_ROAD {
                 continue;
             }
             let pc = to_camera * Point3::new(p[0], p[1], p[2]);
-            if f64::from(pc.z) < params.project.min_depth_m {
+            if pc.z < min_depth || pc.x.abs() > pc.z * tan_h || pc.y.abs() > pc.z * tan_v {
                 continue;
             }
             let Some((u, v)) = cam.project([f64::from(pc.x), f64::from(pc.y), f64::from(pc.z)])
             else {
                 continue;
             };
-            if voxel > 0.0 {
-                let pf = to_frame * Point3::new(p[0], p[1], p[2]);
-                let inv = 1.0 / voxel as f32;
-                let key = voxel_key(pf.x * inv, pf.y * inv, pf.z * inv);
-                if !seen.insert(key) {
-                    continue;
-                }
+            // Voxels in the camera frame: it moves with the reference frame, so the grid is
+            // as fixed as the scene for this frame.
+            if voxel > 0.0
+                && !seen.insert(voxel_key(
+                    pc.x * inv_voxel,
+                    pc.y * inv_voxel,
+                    pc.z * inv_voxel,
+                ))
+            {
+                continue;
             }
             if let Some(d) = &depth
                 && d.hides(u, v, pc.z, params)

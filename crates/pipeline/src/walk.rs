@@ -414,7 +414,8 @@ mod tests {
             if *l == label::ROAD {
                 assert!(on_road, "road label at {p:?}");
             }
-            if on_road {
+            // The last 10 cm before a curb are left unlabelled (`edge_margin_m`).
+            if on_road && p[1].abs() < 3.5 - 0.12 {
                 assert_eq!(*l, label::ROAD, "missed road at {p:?}");
             }
         }
