@@ -60,6 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         overlay_every: 0,
         velodyne_calibration: None,
         runtime: RuntimeOptions::default(),
+        use_odometry: true,
     };
     let mut frames = 0u64;
     let mut scored = 0u64;
