@@ -70,7 +70,7 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
     };
     let bar = progress_bar();
     let summary = evaluate(recording, &options, &mut |event| match event {
-        Event::Started { frames, .. } => bar.set_length(frames),
+        Event::Started { .. } => {}
         Event::Frame { record, .. } => {
             bar.inc(1);
             if let Some(p) = record.validation_pct() {
@@ -101,9 +101,9 @@ fn progress_bar() -> indicatif::ProgressBar {
     if !std::io::stderr().is_terminal() {
         return indicatif::ProgressBar::hidden();
     }
-    let bar = indicatif::ProgressBar::new(0);
+    let bar = indicatif::ProgressBar::new_spinner();
     if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "{bar:40} {pos}/{len} frames {msg} ({elapsed}, {eta} left)",
+        "{spinner} {pos} frames {msg} ({elapsed}, {per_sec})",
     ) {
         bar.set_style(style);
     }

@@ -71,8 +71,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let began = Instant::now();
     samples.push(sample(0, began.elapsed()));
     let summary = evaluate(path, &options, &mut |event| match event {
-        Event::Started { frames, summary } => {
-            expected = frames;
+        Event::Started { summary } => {
+            // Counts of the first seconds only (the roles are discovered from a sample).
+            expected = summary
+                .roles
+                .camera
+                .as_ref()
+                .and_then(|c| summary.topics.iter().find(|t| t.name == c.image))
+                .map_or(0, |t| t.count);
             scans = summary
                 .roles
                 .lidar

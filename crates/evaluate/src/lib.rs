@@ -25,6 +25,9 @@ pub use record::FrameRecord;
 pub use roadtruth_segmentation::RuntimeOptions;
 pub use summary::EvalSummary;
 
+/// Seconds read from the start of a recording to discover its topics' roles.
+pub const ROLE_SAMPLE_S: f64 = 10.0;
+
 /// Which topics play which role; `None` takes the one the recording's summary discovered.
 #[derive(Debug, Clone, Default)]
 pub struct Topics {
@@ -74,8 +77,8 @@ pub enum EvalError {
 /// What the caller sees as the evaluation goes.
 #[derive(Debug)]
 pub enum Event<'a> {
-    /// The recording was summarised: this many camera frames will come.
-    Started { frames: u64, summary: &'a Summary },
+    /// The roles were discovered, from a summary of the recording's first seconds.
+    Started { summary: &'a Summary },
     /// One frame is done.
     Frame {
         truth: &'a FrameTruth,
@@ -100,15 +103,7 @@ pub fn evaluate(
         roadtruth_recording::summary::SummaryParams::default(),
     )?;
     let roles = Roles::resolve(&summary, &options.topics, path)?;
-    let frames_expected = summary
-        .topics
-        .iter()
-        .find(|t| t.name == roles.camera)
-        .map_or(0, |t| t.count);
-    on_event(Event::Started {
-        frames: frames_expected,
-        summary: &summary,
-    });
+    on_event(Event::Started { summary: &summary });
 
     let mut model = OpenModel::open(
         &options.model,

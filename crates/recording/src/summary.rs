@@ -141,6 +141,10 @@ pub struct SummaryParams {
     pub gap_factor: f64,
     /// A header stamp further than this from the log time is reported, milliseconds.
     pub max_skew_ms: f64,
+    /// Read only this much of the recording from its first message (s): enough to discover
+    /// the roles of a long drive without reading all of it; counts and rates then cover
+    /// that span only.
+    pub max_seconds: Option<f64>,
 }
 
 impl Default for SummaryParams {
@@ -148,6 +152,7 @@ impl Default for SummaryParams {
         Self {
             gap_factor: 3.0,
             max_skew_ms: 100.0,
+            max_seconds: None,
         }
     }
 }
@@ -181,8 +186,14 @@ impl Summary {
         let mut undecodable: BTreeMap<String, String> = BTreeMap::new();
         let all = vec![true; channels.len()];
         let mut read = 0u64;
+        let mut first: Option<i64> = None;
+        let limit_ns = params.max_seconds.map(|s| (s * 1e9) as i64);
         for item in recording.raw_messages(&all) {
             let m = item?;
+            let t0 = *first.get_or_insert(m.log_time.ns());
+            if limit_ns.is_some_and(|l| m.log_time.ns() - t0 > l) {
+                break;
+            }
             read += 1;
             if read.is_multiple_of(1024) {
                 progress(read);
