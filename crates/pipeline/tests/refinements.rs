@@ -40,9 +40,42 @@ fn on_street(x: f64, y: f64) -> bool {
     (x.hypot(y - r) - r.abs()).abs() < HALF_WIDTH_M
 }
 
-/// The street (curbs beyond it) swept once around t = 0. Returns the cloud and each point's
+/// A car standing in the lane ahead, on the path: x, y ranges of its footprint and its height.
+const CAR: ([f64; 2], [f64; 2], f64) = ([9.0, 13.0], [-2.4, -0.4], 1.5);
+
+/// Where a ray from `origin` along `dir` enters the car, if it does (slab test).
+fn hit_car(origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<f64> {
+    let (xs, ys, h) = CAR;
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for (o, d, lo, hi) in [
+        (origin.x, dir.x, xs[0], xs[1]),
+        (origin.y, dir.y, ys[0], ys[1]),
+        (origin.z, dir.z, 0.0, h),
+    ] {
+        if d.abs() < 1e-12 {
+            if o < lo || o > hi {
+                return None;
+            }
+            continue;
+        }
+        let (a, b) = ((lo - o) / d, (hi - o) / d);
+        t0 = t0.max(a.min(b));
+        t1 = t1.min(a.max(b));
+    }
+    (t0 <= t1).then_some(t0)
+}
+
+/// More than 5 cm inside the car's footprint. (A ring grazing the car's rear face a few
+/// centimetres up is walked as road; that is the walk's limit, not deskew's, so the face
+/// itself is left out.)
+fn under_car(x: f64, y: f64) -> bool {
+    let (xs, ys, _) = CAR;
+    (xs[0] + 0.05..=xs[1]).contains(&x) && (ys[0]..=ys[1]).contains(&y)
+}
+
+/// The street (curbs beyond it, and a car ahead when `car`) swept once around t = 0. Returns the cloud and each point's
 /// true position in the world.
-fn sweep(spurious: bool) -> (PointCloud, Vec<Point3<f64>>) {
+fn sweep(spurious: bool, car: bool) -> (PointCloud, Vec<Point3<f64>>) {
     let mut cloud = PointCloud {
         stamp: Stamp(0),
         frame_id: "lidar".into(),
@@ -65,10 +98,14 @@ fn sweep(spurious: bool) -> (PointCloud, Vec<Point3<f64>>) {
             let dir = pose.rotation * dir_l;
             // Hit the road plane, or the curb-top plane when that point lies beyond a curb.
             let hit_road = origin + dir * (-origin.z / dir.z);
-            let hit = if on_street(hit_road.x, hit_road.y) {
+            let ground = if on_street(hit_road.x, hit_road.y) {
                 hit_road
             } else {
                 origin + dir * ((CURB_M - origin.z) / dir.z)
+            };
+            let hit = match hit_car(&origin, &dir) {
+                Some(t) if car && t < (ground - origin).norm() => origin + dir * t,
+                _ => ground,
             };
             if (hit - origin).norm() > 40.0 {
                 continue;
@@ -114,8 +151,8 @@ fn track() -> PoseTrack {
 }
 
 /// Road-labelled points: how many, and the fraction whose position as the pipeline has it
-/// (at the sweep's stamp) lies on the road in the world.
-fn road_labels(params: &Params, spurious: bool) -> (usize, f64) {
+/// (at the sweep's stamp) lies on the road in the world, not under the car.
+fn road_labels(params: &Params, spurious: bool, car: bool) -> (usize, f64) {
     let params = &Params {
         sensor: roadtruth_pipeline::params::SensorParams {
             profile: "vlp16".into(),
@@ -123,7 +160,7 @@ fn road_labels(params: &Params, spurious: bool) -> (usize, f64) {
         },
         ..params.clone()
     };
-    let (cloud, _) = sweep(spurious);
+    let (cloud, _) = sweep(spurious, car);
     let track = track();
     let s = scan::process(&cloud, &base_from_lidar(), Some(&track), params).expect("has rings");
     let world_from_lidar = odom_from_base(0.0) * base_from_lidar();
@@ -139,7 +176,7 @@ fn road_labels(params: &Params, spurious: bool) -> (usize, f64) {
         }
         let w = world_from_lidar * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
         n += 1;
-        inside += usize::from(on_street(w.x, w.y));
+        inside += usize::from(on_street(w.x, w.y) && !under_car(w.x, w.y));
     }
     (n, inside as f64 / n.max(1) as f64)
 }
@@ -147,7 +184,7 @@ fn road_labels(params: &Params, spurious: bool) -> (usize, f64) {
 /// Largest distance between where the pipeline puts a sweep's points (at its stamp) and where
 /// they really are, over the points in front of the vehicle.
 fn position_error(params: &Params) -> f64 {
-    let (cloud, hits) = sweep(false);
+    let (cloud, hits) = sweep(false, false);
     let track = track();
     let mut params = params.clone();
     params.clean.outliers = false;
@@ -166,27 +203,33 @@ fn position_error(params: &Params) -> f64 {
 }
 
 #[test]
-fn deskew_puts_the_points_where_they_were_at_the_stamp() {
+fn without_deskew_road_labels_slide_under_the_car_ahead() {
     let on = position_error(&Params::default());
     let mut params = Params::default();
     params.deskew.enabled = false;
     let off = position_error(&params);
-    let (n_on, precision_on) = road_labels(&Params::default(), false);
-    let (n_off, precision_off) = road_labels(&params, false);
+    // With a car ahead, the road in front of its bumper is what deskew keeps off the car.
+    let (n_on, precision_on) = road_labels(&Params::default(), false, true);
+    let (n_off, precision_off) = road_labels(&params, false, true);
     println!(
         "largest position error in front: {on:.4} m deskewed, {off:.4} m not; road points {n_on} ({precision_on:.4} on the road) vs {n_off} ({precision_off:.4})"
     );
     assert!(on < 0.01, "{on}");
     assert!(off > 0.5, "{off}");
+    assert!(precision_on >= 0.99, "{precision_on}");
+    assert!(
+        precision_off < precision_on - 0.01,
+        "{precision_off} vs {precision_on}"
+    );
 }
 
 #[test]
 fn without_outlier_removal_spurious_returns_break_the_walk() {
-    let clean = road_labels(&Params::default(), false);
-    let with = road_labels(&Params::default(), true);
+    let clean = road_labels(&Params::default(), false, false);
+    let with = road_labels(&Params::default(), true, false);
     let mut params = Params::default();
     params.clean.outliers = false;
-    let without = road_labels(&params, true);
+    let without = road_labels(&params, true, false);
     println!(
         "road points in front: clean sweep {}, with spurious returns {} (outlier removal on), {} (off)",
         clean.0, with.0, without.0
