@@ -18,7 +18,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use roadtruth_evaluate::{EvalOptions, Event, RuntimeOptions, Topics, evaluate};
+use roadtruth_evaluate::{EvalOptions, Event, evaluate};
 use roadtruth_pipeline::Params;
 use roadtruth_recording::summary::SummaryParams;
 use roadtruth_recording::{Recording, Summary};
@@ -54,13 +54,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let options = EvalOptions {
         params: Params::default(),
-        model: model.parse()?,
-        topics: Topics::default(),
-        out_dir: None,
-        overlay_every: 0,
-        velodyne_calibration: None,
-        runtime: RuntimeOptions::default(),
         use_odometry: true,
+        ..EvalOptions::new(model.parse()?)
     };
     let mut frames = 0u64;
     let mut scored = 0u64;

@@ -4,8 +4,8 @@
 //!
 //! `cargo run -p roadtruth-evaluate --example fn_dump -- drive.mcap FRAME out.png [label topic]`
 
-use roadtruth_evaluate::{EvalOptions, Event, RuntimeOptions, Topics, evaluate};
-use roadtruth_pipeline::{Params, TruthImage};
+use roadtruth_evaluate::{EvalOptions, Event, evaluate};
+use roadtruth_pipeline::TruthImage;
 use roadtruth_types::RoadMask;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -15,16 +15,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let frame: u64 = frame.parse()?;
     let topic = args.get(4).map_or("/segmentation/truth", String::as_str);
-    let options = EvalOptions {
-        params: Params::default(),
-        model: format!("label-topic:{topic}").parse()?,
-        topics: Topics::default(),
-        out_dir: None,
-        overlay_every: 0,
-        velodyne_calibration: None,
-        runtime: RuntimeOptions::default(),
-        use_odometry: true,
-    };
+    let options = EvalOptions::new(format!("label-topic:{topic}").parse()?);
     let mut result = Ok(());
     evaluate(drive.as_ref(), &options, &mut |e| {
         if let Event::Frame {

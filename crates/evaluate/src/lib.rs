@@ -57,6 +57,23 @@ pub struct EvalOptions {
     pub use_odometry: bool,
 }
 
+impl EvalOptions {
+    /// Default params, discovered topics, no output folder, no overlays, odometry used.
+    #[must_use]
+    pub fn new(model: Model) -> Self {
+        Self {
+            params: Params::default(),
+            model,
+            topics: Topics::default(),
+            out_dir: None,
+            overlay_every: 0,
+            velodyne_calibration: None,
+            runtime: RuntimeOptions::default(),
+            use_odometry: true,
+        }
+    }
+}
+
 /// Why an evaluation could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {

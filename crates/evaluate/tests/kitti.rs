@@ -53,17 +53,12 @@ fn trivial_labels(dir: &Path, frames: usize, width: u32, height: u32) {
 }
 
 fn run(recording: &Path, labels: &Path, params: Params) -> (EvalSummary, Vec<FrameRecord>) {
+    let model = format!("label-dir:{}", labels.display())
+        .parse()
+        .expect("model");
     let options = EvalOptions {
         params,
-        model: format!("label-dir:{}", labels.display())
-            .parse()
-            .expect("model"),
-        topics: Topics::default(),
-        out_dir: None,
-        overlay_every: 0,
-        velodyne_calibration: None,
-        runtime: RuntimeOptions::default(),
-        use_odometry: true,
+        ..EvalOptions::new(model)
     };
     let mut records = Vec::new();
     let summary = evaluate(recording, &options, &mut |e| {

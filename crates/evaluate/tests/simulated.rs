@@ -7,9 +7,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use roadtruth_evaluate::{
-    EvalOptions, EvalSummary, Event, FrameRecord, RuntimeOptions, Topics, evaluate,
-};
+use roadtruth_evaluate::{EvalOptions, EvalSummary, Event, FrameRecord, evaluate};
 use roadtruth_pipeline::{FrameTruth, Params, TruthImage};
 use roadtruth_simulator::drive::{Params as SimParams, write_drive};
 use roadtruth_simulator::output::Format;
@@ -66,13 +64,8 @@ fn run(
 ) -> EvalSummary {
     let options = EvalOptions {
         params,
-        model: model.parse().expect("model"),
-        topics: Topics::default(),
-        out_dir: None,
-        overlay_every: 0,
-        velodyne_calibration: None,
-        runtime: RuntimeOptions::default(),
         use_odometry,
+        ..EvalOptions::new(model.parse().expect("model"))
     };
     evaluate(drive(), &options, &mut |e| {
         if let Event::Frame {
