@@ -12,9 +12,7 @@ mod patchwork;
 
 use std::path::{Path, PathBuf};
 
-use roadtruth_evaluate::{
-    EvalOptions, EvalSummary, Event, FrameRecord, RuntimeOptions, Topics, evaluate,
-};
+use roadtruth_evaluate::{EvalOptions, EvalSummary, Event, FrameRecord, evaluate};
 use roadtruth_pipeline::Params;
 
 const DRIVE: &str = "kitti/raw/2011_09_26_drive_0052_sync";
