@@ -77,6 +77,11 @@ pub struct FrameTruth {
     pub location: Located,
 }
 
+type ScanResult = (Stamp, Result<ProcessedScan, Unscored>);
+
+/// Scans processed on the pool at most at once; past this the stream waits for the oldest.
+const MAX_IN_FLIGHT: usize = 8;
+
 /// The streaming pipeline.
 #[derive(Debug)]
 pub struct Engine {
@@ -86,6 +91,8 @@ pub struct Engine {
     base_frame: Option<String>,
     camera_info: Option<CameraInfo>,
     raw_scans: VecDeque<PointCloud>,
+    /// Scans being processed on the rayon pool, oldest first.
+    in_flight: VecDeque<(Stamp, std::sync::mpsc::Receiver<ScanResult>)>,
     scans: VecDeque<Arc<ProcessedScan>>,
     scan_failure: Option<(Stamp, Unscored)>,
     frames: VecDeque<FrameInput>,
@@ -108,6 +115,7 @@ impl Engine {
             base_frame,
             camera_info: None,
             raw_scans: VecDeque::new(),
+            in_flight: VecDeque::new(),
             scans: VecDeque::new(),
             scan_failure: None,
             frames: VecDeque::new(),
@@ -128,7 +136,7 @@ impl Engine {
     #[must_use]
     pub fn held(&self) -> (usize, usize, usize) {
         (
-            self.raw_scans.len() + self.scans.len(),
+            self.raw_scans.len() + self.in_flight.len() + self.scans.len(),
             self.frames.len(),
             self.poses.len(),
         )
@@ -253,8 +261,9 @@ impl Engine {
             let Some(cloud) = self.raw_scans.pop_front() else {
                 break;
             };
-            self.process_scan(&cloud);
+            self.dispatch_scan(cloud);
         }
+        self.collect_scans(finished);
         let future = self.config.params.accumulate.future_scans;
         let wait = (lookahead + (future as f64 + 2.0) * self.sweep_period_s())
             .max(self.config.params.geolocation.max_interpolation_gap_s);
@@ -267,13 +276,17 @@ impl Engine {
                 .count();
             let gnss_settled = self.clock.seconds_since(frame.stamp)
                 >= self.config.params.geolocation.max_interpolation_gap_s;
-            let ready = finished
-                || (later >= future
-                    && gnss_settled
-                    && self.raw_scans.iter().all(|s| s.stamp > frame.stamp))
-                || self.clock.seconds_since(frame.stamp) > wait;
+            let nothing_older_pending = self.raw_scans.iter().all(|s| s.stamp > frame.stamp)
+                && self.in_flight.iter().all(|(t, _)| *t > frame.stamp);
+            let timed_out = self.clock.seconds_since(frame.stamp) > wait;
+            let ready =
+                finished || (later >= future && gnss_settled && nothing_older_pending) || timed_out;
             if !ready {
                 break;
+            }
+            if timed_out {
+                // Whatever is still being processed may belong to this frame: wait for it.
+                self.collect_scans(true);
             }
             let Some(frame) = self.frames.pop_front() else {
                 break;
@@ -296,19 +309,66 @@ impl Engine {
         }
     }
 
-    fn process_scan(&mut self, cloud: &PointCloud) {
-        let poses = self.uses_motion().then_some(&self.poses);
-        let Some(base_from_lidar) = self.base_from_lidar(&cloud.frame_id) else {
-            self.scan_failure = Some((cloud.stamp, Unscored::NoCalibration));
-            return;
+    /// Starts processing a scan on the rayon pool, with a copy of the poses it needs.
+    fn dispatch_scan(&mut self, cloud: PointCloud) {
+        let stamp = cloud.stamp;
+        let (tx, rx) = std::sync::mpsc::channel();
+        match self.base_from_lidar(&cloud.frame_id) {
+            None => {
+                let _ = tx.send((stamp, Err(Unscored::NoCalibration)));
+            }
+            Some(base_from_lidar) => {
+                let poses = self.uses_motion().then(|| self.poses.clone());
+                let params = self.config.params.clone();
+                rayon::spawn(move || {
+                    let result = scan::process(&cloud, &base_from_lidar, poses.as_ref(), &params)
+                        .map_err(|_| Unscored::NoRings);
+                    let _ = tx.send((stamp, result));
+                });
+            }
+        }
+        self.in_flight.push_back((stamp, rx));
+        if self.in_flight.len() > MAX_IN_FLIGHT {
+            self.collect_one(true);
+        }
+    }
+
+    /// Moves finished scans, in order, from the pool to the shared window; `block` waits for
+    /// all of them.
+    fn collect_scans(&mut self, block: bool) {
+        while !self.in_flight.is_empty() {
+            if !self.collect_one(block) {
+                break;
+            }
+        }
+    }
+
+    fn collect_one(&mut self, block: bool) -> bool {
+        let Some((_, rx)) = self.in_flight.front() else {
+            return false;
         };
-        match scan::process(cloud, &base_from_lidar, poses, &self.config.params) {
-            Ok(processed) => {
+        let received = if block {
+            rx.recv().ok()
+        } else {
+            match rx.try_recv() {
+                Ok(r) => Some(r),
+                Err(std::sync::mpsc::TryRecvError::Empty) => return false,
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => None,
+            }
+        };
+        let Some((stamp, _)) = self.in_flight.pop_front() else {
+            return false;
+        };
+        match received {
+            Some((_, Ok(processed))) => {
                 self.scans.push_back(Arc::new(processed));
                 self.scans_processed += 1;
             }
-            Err(_) => self.scan_failure = Some((cloud.stamp, Unscored::NoRings)),
+            Some((_, Err(reason))) => self.scan_failure = Some((stamp, reason)),
+            // The worker died (a panic in processing): the scan is lost, not the drive.
+            None => self.scan_failure = Some((stamp, Unscored::NoRings)),
         }
+        true
     }
 
     fn frame_truth(&self, frame: &FrameInput) -> FrameTruth {
