@@ -380,7 +380,7 @@ impl Context<'_> {
         let done: Vec<(FrameTruth, Done)> = pending
             .into_par_iter()
             .map(|p| {
-                let done = self.finish(&p.truth, p.image.as_ref(), p.job, model);
+                let done = self.finish(&p.truth, p.image, p.job, model);
                 (p.truth, done)
             })
             .collect();
@@ -402,14 +402,14 @@ impl Context<'_> {
     fn finish(
         &self,
         truth: &FrameTruth,
-        image: Option<&Payload>,
+        image: Option<Payload>,
         job: model::Job,
         model: &model::OpenModel,
     ) -> Done {
         let rgb = image.and_then(|p| match p {
-            Payload::Image(i) => roadtruth_recording::image_decode::to_rgb8(i).ok(),
+            Payload::Image(i) => roadtruth_recording::image_decode::into_rgb8(i).ok(),
             Payload::CompressedImage(i) => {
-                roadtruth_recording::image_decode::decode_compressed(i).ok()
+                roadtruth_recording::image_decode::decode_compressed(&i).ok()
             }
             _ => None,
         });

@@ -25,6 +25,25 @@ pub enum ImageDecodeError {
     Decode { format: &'static str, why: String },
 }
 
+/// [`to_rgb8`], taking the image: a packed rgb8 image becomes the RGB buffer without a copy.
+pub fn into_rgb8(image: Image) -> Result<RgbImage, ImageDecodeError> {
+    let packed = image.encoding == PixelEncoding::Rgb8
+        && image.width <= MAX_IMAGE_DIMENSION
+        && image.height <= MAX_IMAGE_DIMENSION
+        && image.step as usize == image.width as usize * 3
+        && image.data.len() == image.step as usize * image.height as usize;
+    if packed {
+        let (w, h) = (image.width, image.height);
+        if let Some(rgb) = RgbImage::from_raw(w, h, image.data) {
+            return Ok(rgb);
+        }
+        return Err(ImageDecodeError::Geometry(format!(
+            "{w}×{h} rgb8 buffer does not fit"
+        )));
+    }
+    to_rgb8(&image)
+}
+
 /// Converts a raw image to RGB8: BGR swapped, alpha dropped, grey replicated, 16-bit shifted
 /// to 8 bits (honouring `is_bigendian`), Bayer mosaics demosaiced bilinearly.
 pub fn to_rgb8(image: &Image) -> Result<RgbImage, ImageDecodeError> {
