@@ -79,7 +79,7 @@ impl EvalOptions {
 pub enum EvalError {
     #[error(transparent)]
     Recording(#[from] RecordingError),
-    #[error("{0}")]
+    #[error(transparent)]
     Model(#[from] ModelError),
     #[error("{path}: {message}")]
     Missing { path: String, message: String },
