@@ -10,26 +10,32 @@ fn roadtruth() -> Command {
     Command::new(env!("CARGO_BIN_EXE_roadtruth"))
 }
 
-fn simulate(dir: &Path) -> std::path::PathBuf {
-    let drive = dir.join("drive.mcap");
-    let out = roadtruth()
-        .args([
-            "simulate",
-            "--seconds",
-            "6",
-            "--width",
-            "480",
-            "--height",
-            "302",
-            "--out",
-        ])
-        .arg(&drive)
-        .output()
-        .expect("runs");
+/// Runs a command that must succeed; its stderr is the failure message.
+fn succeed(command: &mut Command) -> std::process::Output {
+    let out = command.output().expect("runs");
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn simulate(dir: &Path) -> std::path::PathBuf {
+    let drive = dir.join("drive.mcap");
+    succeed(
+        roadtruth()
+            .args([
+                "simulate",
+                "--seconds",
+                "6",
+                "--width",
+                "480",
+                "--height",
+                "302",
+                "--out",
+            ])
+            .arg(&drive),
     );
     drive
 }
@@ -39,24 +45,19 @@ fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
     let dir = tempfile::tempdir().expect("tempdir");
     let drive = simulate(dir.path());
     let results = dir.path().join("results");
-    let out = roadtruth()
-        .arg("eval")
-        .arg(&drive)
-        .args([
-            "--model",
-            "label-topic:/segmentation/truth",
-            "--overlay-every",
-            "5",
-            "--json",
-            "--out",
-        ])
-        .arg(&results)
-        .output()
-        .expect("runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = succeed(
+        roadtruth()
+            .arg("eval")
+            .arg(&drive)
+            .args([
+                "--model",
+                "label-topic:/segmentation/truth",
+                "--overlay-every",
+                "5",
+                "--json",
+                "--out",
+            ])
+            .arg(&results),
     );
     let printed: Value = serde_json::from_slice(&out.stdout).expect("json summary on stdout");
 

@@ -214,7 +214,7 @@ pub fn evaluate(
     let eval_summary = EvalSummary::of(
         &records,
         &options.params,
-        summary::Provenance::new(path, options, &model, &roles),
+        summary::Provenance::new(path, options, &model, &roles, &engine.calibration_text()),
     );
     if let Some(w) = writer {
         w.finish(&eval_summary)?;

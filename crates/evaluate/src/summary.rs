@@ -21,7 +21,8 @@ pub struct Provenance {
     pub params_hash: String,
     /// sha256 identifying the model (label source name, or manifest + weights).
     pub model_hash: String,
-    /// sha256 of the topics and calibration roles used.
+    /// sha256 of the camera calibration (CameraInfo) and the fixed transforms the frames were
+    /// projected with.
     pub calibration_hash: String,
     pub topics: BTreeMap<&'static str, Option<String>>,
 }
@@ -32,6 +33,7 @@ impl Provenance {
         options: &EvalOptions,
         model: &crate::model::OpenModel,
         roles: &Roles,
+        calibration: &str,
     ) -> Self {
         let params_toml = toml::to_string(&options.params).unwrap_or_default();
         let name = options.model.to_string();
@@ -53,11 +55,7 @@ impl Provenance {
             model_hash,
             model: name,
             params_hash: sha256(params_toml.as_bytes()),
-            calibration_hash: sha256(
-                serde_json::to_string(&topics)
-                    .unwrap_or_default()
-                    .as_bytes(),
-            ),
+            calibration_hash: sha256(calibration.as_bytes()),
             topics,
         }
     }

@@ -132,6 +132,24 @@ impl Engine {
         self.scans_processed
     }
 
+    /// The calibration the frames were projected with, as stable text: the camera's size,
+    /// distortion model and K, D, R, P, and every fixed transform (for provenance hashes).
+    #[must_use]
+    pub fn calibration_text(&self) -> String {
+        let mut text = match &self.camera_info {
+            Some(c) => format!(
+                "camera {} {}x{} {:?} D {:?} K {:?} R {:?} P {:?}\n",
+                c.frame_id, c.width, c.height, c.distortion_model, c.d, c.k, c.r, c.p
+            ),
+            None => "camera none\n".to_owned(),
+        };
+        for line in self.tf.describe() {
+            text.push_str(&line);
+            text.push('\n');
+        }
+        text
+    }
+
     /// Scans and frames held right now (for memory checks).
     #[must_use]
     pub fn held(&self) -> (usize, usize, usize) {

@@ -184,6 +184,24 @@ impl StaticTransforms {
         }
     }
 
+    /// Every edge as text, sorted (`parent child x y z qx qy qz qw`), for fingerprints.
+    #[must_use]
+    pub fn describe(&self) -> Vec<String> {
+        let mut lines: Vec<String> = self
+            .edges
+            .iter()
+            .map(|(p, c, t)| {
+                let (v, q) = (t.translation.vector, t.rotation.coords);
+                format!(
+                    "{p} {c} {} {} {} {} {} {} {}",
+                    v.x, v.y, v.z, q.x, q.y, q.z, q.w
+                )
+            })
+            .collect();
+        lines.sort();
+        lines
+    }
+
     /// Number of edges.
     #[must_use]
     pub fn len(&self) -> usize {

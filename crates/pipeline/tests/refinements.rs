@@ -111,19 +111,7 @@ fn sweep(spurious: bool, car: bool) -> (PointCloud, Vec<Point3<f64>>) {
                 continue;
             }
             let p = pose.inverse() * Point3::from(hit);
-            cloud.points.push(PointXyzi {
-                x: p.x as f32,
-                y: p.y as f32,
-                z: p.z as f32,
-                intensity: 0.0,
-            });
-            rings.push(ring);
-            times.push(t as f32);
-            on_road.push(Point3::from(hit));
-            // Spurious returns (leaves, spray) in front on the lowest rings: three at a time,
-            // a metre up, in the middle of the lane.
-            if spurious && ring < 3 && k % 60 < 3 && (az.sin().abs() < 0.5) && az.cos() > 0.0 {
-                let q = p.coords * 0.6 + Vector3::new(0.0, 0.0, 0.6);
+            let mut push = |q: &Point3<f64>, world: Point3<f64>| {
                 cloud.points.push(PointXyzi {
                     x: q.x as f32,
                     y: q.y as f32,
@@ -132,7 +120,14 @@ fn sweep(spurious: bool, car: bool) -> (PointCloud, Vec<Point3<f64>>) {
                 });
                 rings.push(ring);
                 times.push(t as f32);
-                on_road.push(pose * Point3::from(q));
+                on_road.push(world);
+            };
+            push(&p, Point3::from(hit));
+            // Spurious returns (leaves, spray) in front on the lowest rings: three at a time,
+            // a metre up, in the middle of the lane.
+            if spurious && ring < 3 && k % 60 < 3 && (az.sin().abs() < 0.5) && az.cos() > 0.0 {
+                let q = Point3::from(p.coords * 0.6 + Vector3::new(0.0, 0.0, 0.6));
+                push(&q, pose * q);
             }
         }
     }

@@ -133,3 +133,21 @@ fn each_unscoreable_frame_names_its_reason() {
         Err(Unscored::TooFewLidarRoadPixels)
     );
 }
+
+#[test]
+fn the_calibration_text_changes_with_the_intrinsics_and_the_transforms() {
+    let mut out = Vec::new();
+    let mut e = engine(Motion::None);
+    assert!(e.calibration_text().starts_with("camera none"));
+    e.push_camera_info(&info());
+    e.push_transforms(&calibration(), &mut out);
+    let first = e.calibration_text();
+    assert!(
+        first.contains("500.0") && first.contains("lidar camera 0 0 0"),
+        "{first}"
+    );
+    let mut other = info();
+    other.k[0] = 51.0;
+    e.push_camera_info(&other);
+    assert_ne!(e.calibration_text(), first);
+}
