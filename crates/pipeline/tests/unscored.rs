@@ -143,7 +143,7 @@ fn the_calibration_text_changes_with_the_intrinsics_and_the_transforms() {
     e.push_transforms(&calibration(), &mut out);
     let first = e.calibration_text();
     assert!(
-        first.contains("500.0") && first.contains("lidar camera 0 0 0"),
+        first.contains("K [50.0,") && first.contains("lidar camera 0 0 0"),
         "{first}"
     );
     let mut other = info();
