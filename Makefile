@@ -12,10 +12,11 @@ run:
 
 demo: run
 
-# nextest runs every unit, integration and end-to-end test (there are no doctests; a doctest
+# nextest runs every unit, integration and end-to-end test against a throwaway PostgreSQL +
+# PostGIS cluster on 127.0.0.1 (scripts/with-test-db.sh) (there are no doctests; a doctest
 # run's "0 passed" line would be the last word CI reads).
 test:
-	$(CARGO) nextest run --workspace --locked --no-fail-fast
+	scripts/with-test-db.sh $(CARGO) nextest run --workspace --locked --no-fail-fast
 
 lint:
 	$(CARGO) fmt --all -- --check

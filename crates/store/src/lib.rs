@@ -1,0 +1,115 @@
+//! The PostgreSQL/PostGIS store of the roadtruth service, and the only place with SQL
+//! (SPEC §5, §6): recordings, models, evaluations, their frames, API tokens, and the job queue.
+//!
+//! Start from [`Store`] (a pool and the migrations), then [`queue`] (claim, heartbeat, finish,
+//! retry) and [`frames`] (batched, idempotent writes of frame rows). Every statement is a
+//! `&'static str` with bound parameters; nothing a client sends is spliced into SQL.
+//!
+//! Not here: what a job does (`roadtruth-worker`) and HTTP (`roadtruth-server`).
+
+pub mod error;
+pub mod evaluations;
+pub mod frames;
+pub mod models;
+pub mod queue;
+pub mod recordings;
+pub mod tokens;
+
+use std::time::Duration;
+
+use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
+
+pub use error::{Result, StoreError};
+pub use evaluations::{Evaluation, EvaluationFilter, NewEvaluation};
+pub use frames::FrameRow;
+pub use models::{Model, ModelKind, NewModel};
+pub use queue::{ClaimedJob, Heartbeat, JobKind, JobStatus, QueueConfig};
+pub use recordings::{NewRecording, Recording};
+
+/// The migrations of `migrations/`, embedded in the binary.
+pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
+
+/// A pool of connections to one roadtruth database.
+#[derive(Debug, Clone)]
+pub struct Store {
+    pool: PgPool,
+}
+
+/// Whether the store can serve (SPEC §7 `/readyz`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Readiness {
+    pub database: bool,
+    pub migrations_applied: bool,
+    pub postgis_version: Option<String>,
+}
+
+impl Store {
+    /// Connects to `url` (`postgres://…`). The pool reconnects by itself after the server
+    /// restarts: a dropped connection is replaced on the next acquire.
+    pub async fn connect(url: &str, max_connections: u32) -> Result<Self> {
+        let options: PgConnectOptions = url.parse()?;
+        let pool = PgPoolOptions::new()
+            .max_connections(max_connections.max(1))
+            .acquire_timeout(Duration::from_secs(10))
+            .test_before_acquire(true)
+            .connect_with(options.application_name("roadtruth"))
+            .await?;
+        Ok(Self { pool })
+    }
+
+    /// A store over an existing pool (tests get theirs from `#[sqlx::test]`).
+    #[must_use]
+    pub fn from_pool(pool: PgPool) -> Self {
+        Self { pool }
+    }
+
+    /// The underlying pool.
+    #[must_use]
+    pub fn pool(&self) -> &PgPool {
+        &self.pool
+    }
+
+    /// Applies every migration not yet applied (idempotent).
+    pub async fn migrate(&self) -> Result<()> {
+        MIGRATOR.run(&self.pool).await?;
+        Ok(())
+    }
+
+    /// Reachable, migrated, PostGIS present.
+    pub async fn readiness(&self) -> Readiness {
+        let postgis: Option<String> = sqlx::query_scalar("SELECT postgis_lib_version()")
+            .fetch_one(&self.pool)
+            .await
+            .ok();
+        let database = postgis.is_some()
+            || sqlx::query_scalar::<_, i32>("SELECT 1")
+                .fetch_one(&self.pool)
+                .await
+                .is_ok();
+        let latest = MIGRATOR.iter().map(|m| m.version).max().unwrap_or(0);
+        let applied: Option<i64> =
+            sqlx::query_scalar("SELECT max(version) FROM _sqlx_migrations WHERE success")
+                .fetch_one(&self.pool)
+                .await
+                .ok()
+                .flatten();
+        Readiness {
+            database,
+            migrations_applied: applied.is_some_and(|v| v >= latest),
+            postgis_version: postgis,
+        }
+    }
+}
+
+/// A hex sha256 of `bytes`.
+#[must_use]
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    let digest = sha2::Sha256::digest(bytes);
+    let mut s = String::with_capacity(64);
+    for b in digest {
+        use std::fmt::Write;
+        let _ = write!(s, "{b:02x}");
+    }
+    s
+}

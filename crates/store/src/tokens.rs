@@ -1,0 +1,106 @@
+//! API tokens (SPEC §7, §11): random, shown once, stored as their sha256 only.
+
+use serde::{Deserialize, Serialize};
+use uuid::Uuid;
+
+use crate::{Result, Store, StoreError};
+
+/// What a token may do; each role may do what the ones before it may.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Reads.
+    Viewer,
+    /// Reads, uploads, evaluations.
+    Uploader,
+    /// Everything, tokens and deletion included.
+    Admin,
+}
+
+impl Role {
+    /// The stored name.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Viewer => "viewer",
+            Role::Uploader => "uploader",
+            Role::Admin => "admin",
+        }
+    }
+
+    /// Parses `viewer`, `uploader` or `admin`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "viewer" => Ok(Role::Viewer),
+            "uploader" => Ok(Role::Uploader),
+            "admin" => Ok(Role::Admin),
+            other => Err(StoreError::Invalid(format!(
+                "unknown role {other:?} (viewer, uploader or admin)"
+            ))),
+        }
+    }
+}
+
+/// The prefix of every token, so a leaked one is recognisable in logs and scanners.
+pub const TOKEN_PREFIX: &str = "rt_";
+
+impl Store {
+    /// Creates a token with `role`; the token itself is returned once and never stored.
+    pub async fn create_token(&self, role: Role, name: &str) -> Result<(Uuid, String)> {
+        // Two v4 UUIDs: 244 random bits from the OS generator.
+        let token = format!(
+            "{TOKEN_PREFIX}{}{}",
+            Uuid::new_v4().simple(),
+            Uuid::new_v4().simple()
+        );
+        let id = Uuid::now_v7();
+        sqlx::query(
+            "INSERT INTO api_tokens (id, token_sha256, role, name) VALUES ($1, $2, $3, $4)",
+        )
+        .bind(id)
+        .bind(crate::sha256_hex(token.as_bytes()))
+        .bind(role.as_str())
+        .bind(name)
+        .execute(&self.pool)
+        .await?;
+        Ok((id, token))
+    }
+
+    /// The role of a valid, unrevoked token (and notes its use), or `None`.
+    pub async fn authenticate(&self, token: &str) -> Result<Option<Role>> {
+        if !token.starts_with(TOKEN_PREFIX) || token.len() > 128 {
+            return Ok(None);
+        }
+        let role: Option<String> = sqlx::query_scalar(
+            "UPDATE api_tokens SET last_used_at = now()
+             WHERE token_sha256 = $1 AND revoked_at IS NULL RETURNING role",
+        )
+        .bind(crate::sha256_hex(token.as_bytes()))
+        .fetch_optional(&self.pool)
+        .await?;
+        role.as_deref().map(Role::parse).transpose()
+    }
+
+    /// Revokes a token by id; `false` when there was none to revoke.
+    pub async fn revoke_token(&self, id: Uuid) -> Result<bool> {
+        let done = sqlx::query(
+            "UPDATE api_tokens SET revoked_at = now() WHERE id = $1 AND revoked_at IS NULL",
+        )
+        .bind(id)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() == 1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn roles_are_ordered_by_what_they_may_do() {
+        assert!(Role::Viewer < Role::Uploader && Role::Uploader < Role::Admin);
+        assert_eq!(Role::parse("uploader").ok(), Some(Role::Uploader));
+        assert!(Role::parse("root").is_err());
+    }
+}
