@@ -27,6 +27,194 @@ pub enum Command {
     Model(ModelArgs),
     /// Score a segmentation model on one recording against the lidar road, offline.
     Eval(EvalArgs),
+    /// Apply the database migrations (serve, work and demo also do it at start).
+    Migrate(MigrateArgs),
+    /// Run jobs from the queue: index new recordings, run evaluations.
+    Work(WorkArgs),
+    /// Serve the HTTP API and the map (with in-process workers if asked).
+    Serve(ServeArgs),
+    /// Everything in one process on this machine: database, server, workers, a simulated drive
+    /// evaluated with two models; prints the URL and a token.
+    Demo(DemoArgs),
+    /// Store a recording in the service, and queue evaluations of it.
+    Add(AddArgs),
+    /// API tokens.
+    Token(TokenArgs),
+}
+
+/// Where the service keeps its data: shared by `serve`, `work`, `demo`, `add`, `token`.
+#[derive(Debug, Clone, Args)]
+pub struct ServiceArgs {
+    /// PostgreSQL + PostGIS to use. Without it, a private cluster in the data directory is
+    /// created and run with the system's PostgreSQL binaries.
+    #[arg(long, env = "DATABASE_URL", hide_env_values = true)]
+    pub database_url: Option<String>,
+
+    /// The service's data directory (embedded database, local objects, scratch space).
+    #[arg(long, env = "ROADTRUTH_DATA_DIR", default_value = "roadtruth-data")]
+    pub data_dir: PathBuf,
+
+    /// The object store: a directory, `file:///dir`, or `s3://bucket/prefix` (credentials and
+    /// endpoint from the AWS_* variables). Default: `<data-dir>/objects`.
+    #[arg(long, env = "ROADTRUTH_OBJECT_STORE")]
+    pub object_store: Option<String>,
+
+    /// Database connections of this process.
+    #[arg(long, env = "ROADTRUTH_DB_CONNECTIONS", default_value_t = 8)]
+    pub db_connections: u32,
+}
+
+/// `roadtruth migrate`.
+#[derive(Debug, Args)]
+pub struct MigrateArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+}
+
+/// How workers run jobs (`work`, and the in-process workers of `serve` and `demo`).
+#[derive(Debug, Clone, Args)]
+pub struct WorkerArgs {
+    /// Seconds a claimed job's lease lasts without a heartbeat (heartbeats come every third).
+    #[arg(long, env = "ROADTRUTH_LEASE_S", default_value_t = 30.0)]
+    pub lease_s: f64,
+
+    /// First retry delay of a failed job, seconds (doubling per attempt).
+    #[arg(long, env = "ROADTRUTH_RETRY_BACKOFF_S", default_value_t = 5.0)]
+    pub retry_backoff_s: f64,
+
+    /// Idle workers look for due jobs at least this often, seconds (NOTIFY wakes them sooner).
+    #[arg(long, env = "ROADTRUTH_POLL_S", default_value_t = 5.0)]
+    pub poll_s: f64,
+
+    /// Pipeline threads of this process, shared by its jobs (default: one per core).
+    #[arg(long, env = "ROADTRUTH_PIPELINE_THREADS")]
+    pub threads: Option<usize>,
+
+    /// An overlay JPEG for every n-th frame (0: none).
+    #[arg(long, env = "ROADTRUTH_OVERLAY_EVERY", default_value_t = 1)]
+    pub overlay_every: u64,
+
+    /// The ONNX Runtime library (libonnxruntime.so); by default `ORT_DYLIB_PATH`, then `.venv`.
+    #[arg(long, env = "ROADTRUTH_ORT_LIBRARY")]
+    pub ort_library: Option<PathBuf>,
+
+    /// Intra-op threads of an ONNX session.
+    #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 2)]
+    pub intra_threads: usize,
+}
+
+/// `roadtruth work`.
+#[derive(Debug, Args)]
+pub struct WorkArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+
+    #[command(flatten)]
+    pub worker: WorkerArgs,
+
+    /// Jobs run at once by this process.
+    #[arg(long, env = "ROADTRUTH_CONCURRENCY", default_value_t = 1)]
+    pub concurrency: usize,
+}
+
+/// `roadtruth serve`.
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+
+    #[command(flatten)]
+    pub worker: WorkerArgs,
+
+    /// Address to listen on.
+    #[arg(long, env = "ROADTRUTH_LISTEN", default_value = "127.0.0.1:8080")]
+    pub listen: String,
+
+    /// Workers run inside the server process (0: none; run `roadtruth work` elsewhere).
+    #[arg(long, env = "ROADTRUTH_WORKERS", default_value_t = 0)]
+    pub workers: usize,
+}
+
+/// `roadtruth demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+
+    #[command(flatten)]
+    pub worker: WorkerArgs,
+
+    /// Address to listen on (port 0: any free port).
+    #[arg(long, env = "ROADTRUTH_LISTEN", default_value = "127.0.0.1:8080")]
+    pub listen: String,
+
+    /// Workers inside the demo process.
+    #[arg(long, env = "ROADTRUTH_WORKERS", default_value_t = 2)]
+    pub workers: usize,
+
+    /// Length of the simulated drive, seconds.
+    #[arg(long, default_value_t = 30.0)]
+    pub seconds: f64,
+}
+
+/// `roadtruth add`.
+#[derive(Debug, Args)]
+pub struct AddArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+
+    /// The recording: a ROS1 bag, MCAP file, rosbag2 folder or .db3, or a KITTI folder.
+    pub recording: PathBuf,
+
+    /// Its name in the service (default: the file name).
+    #[arg(long)]
+    pub name: Option<String>,
+
+    /// Tags, e.g. `week:12` (repeatable).
+    #[arg(long = "tag")]
+    pub tags: Vec<String>,
+
+    /// Queue an evaluation with this model (`label-topic:NAME`, `label-dir:PATH`,
+    /// `onnx:MANIFEST`; repeatable).
+    #[arg(long = "evaluate")]
+    pub models: Vec<String>,
+
+    /// Pipeline parameters of the evaluations (TOML; default: the defaults).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+
+    /// Print the stored ids as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `roadtruth token`.
+#[derive(Debug, Args)]
+pub struct TokenArgs {
+    #[command(subcommand)]
+    pub command: TokenCommand,
+}
+
+/// The `token` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum TokenCommand {
+    /// Create a token and print it (it is shown only once).
+    Create(TokenCreateArgs),
+}
+
+/// `roadtruth token create`.
+#[derive(Debug, Args)]
+pub struct TokenCreateArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+
+    /// viewer (reads), uploader (reads, uploads, evaluations) or admin (everything).
+    #[arg(long, default_value = "viewer")]
+    pub role: String,
+
+    /// A name to remember it by.
+    #[arg(long, default_value = "")]
+    pub name: String,
 }
 
 /// `roadtruth inspect`.

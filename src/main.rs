@@ -25,6 +25,12 @@ fn main() -> std::process::ExitCode {
         Command::Simulate(args) => commands::simulate::run(&args),
         Command::Model(args) => commands::model::run(&args),
         Command::Eval(args) => commands::eval::run(&args),
+        Command::Migrate(args) => commands::migrate::run(&args),
+        Command::Work(args) => commands::work::run(&args),
+        Command::Serve(args) => commands::serve::run(&args),
+        Command::Demo(args) => commands::demo::run(&args),
+        Command::Add(args) => commands::add::run(&args),
+        Command::Token(args) => commands::token::run(&args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -13,6 +13,8 @@ pub mod summary;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use roadtruth_pipeline::engine::{Engine, EngineConfig, FrameInput, FrameTruth, Motion};
 use roadtruth_pipeline::params::{Intrinsics, Params};
@@ -55,6 +57,9 @@ pub struct EvalOptions {
     /// Use the recording's odometry (deskew, accumulation, the recorded path). Without it each
     /// frame is scored from its own scan, and its quality says `pose_source: none`.
     pub use_odometry: bool,
+    /// Set from another thread to stop the evaluation at the next message
+    /// ([`EvalError::Cancelled`]).
+    pub cancel: Option<Arc<AtomicBool>>,
 }
 
 impl EvalOptions {
@@ -70,6 +75,7 @@ impl EvalOptions {
             velodyne_calibration: None,
             runtime: RuntimeOptions::default(),
             use_odometry: true,
+            cancel: None,
         }
     }
 }
@@ -89,6 +95,8 @@ pub enum EvalError {
         #[source]
         source: std::io::Error,
     },
+    #[error("the evaluation was cancelled")]
+    Cancelled,
 }
 
 /// What the caller sees as the evaluation goes.
@@ -101,6 +109,8 @@ pub enum Event<'a> {
         truth: &'a FrameTruth,
         record: &'a FrameRecord,
         prediction: Option<&'a RoadMask>,
+        /// The overlay triptych (JPEG) when this frame got one (`overlay_every`).
+        overlay: Option<&'a [u8]>,
     },
 }
 
@@ -174,12 +184,21 @@ pub fn evaluate(
         params: &score_params,
         overlay_every: options.overlay_every,
     };
+    let mut messages_skipped = 0usize;
     for message in recording.messages(&selected) {
+        if options
+            .cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::Relaxed))
+        {
+            return Err(EvalError::Cancelled);
+        }
         let message = match message {
             Ok(m) => m,
             // One bad message costs its frame, not the evaluation.
             Err(e @ RecordingError::Message { .. }) => {
                 tracing::warn!("{e}");
+                messages_skipped += 1;
                 continue;
             }
             Err(e) => return Err(e.into()),
@@ -211,11 +230,12 @@ pub fn evaluate(
         on_event: &mut *on_event,
     };
     context.finish_batch(&mut batch, &model, &mut sink)?;
-    let eval_summary = EvalSummary::of(
+    let mut eval_summary = EvalSummary::of(
         &records,
         &options.params,
         summary::Provenance::new(path, options, &model, &roles, &engine.calibration_text()),
     );
+    eval_summary.messages_skipped = messages_skipped;
     if let Some(w) = writer {
         w.finish(&eval_summary)?;
     }
@@ -392,6 +412,7 @@ impl Context<'_> {
                 truth: &truth,
                 record: &done.record,
                 prediction: done.prediction.as_ref(),
+                overlay: done.overlay.as_deref(),
             });
             sink.records.push(done.record);
         }

@@ -35,7 +35,6 @@ impl Provenance {
         roles: &Roles,
         calibration: &str,
     ) -> Self {
-        let params_toml = toml::to_string(&options.params).unwrap_or_default();
         let name = options.model.to_string();
         let model_hash = model
             .identity()
@@ -54,11 +53,18 @@ impl Provenance {
             recording: path.display().to_string(),
             model_hash,
             model: name,
-            params_hash: sha256(params_toml.as_bytes()),
+            params_hash: params_hash(&options.params),
             calibration_hash: sha256(calibration.as_bytes()),
             topics,
         }
     }
+}
+
+/// The params hash of `summary.json` (sha256 of the params as TOML, defaults included), so
+/// the service names an evaluation's params the same way.
+#[must_use]
+pub fn params_hash(params: &Params) -> String {
+    sha256(toml::to_string(params).unwrap_or_default().as_bytes())
 }
 
 /// sha256 as lowercase hex.
@@ -92,6 +98,8 @@ pub struct EvalSummary {
     pub worst_frames: Vec<(u64, i64, f64)>,
     /// Geolocated scored frames in cells of about 100 m (0.001°), lowest mean first (10 at most).
     pub worst_regions: Vec<Region>,
+    /// Messages of the recording that could not be decoded and were skipped.
+    pub messages_skipped: usize,
     pub provenance: Provenance,
 }
 
@@ -185,6 +193,7 @@ impl EvalSummary {
             unscored_by_reason,
             worst_frames: worst,
             worst_regions: worst_regions(records),
+            messages_skipped: 0,
             provenance,
         }
     }

@@ -72,6 +72,7 @@ fn run(
             truth,
             record,
             prediction,
+            ..
         } = e
         {
             on_frame(truth, record, prediction);

@@ -264,17 +264,27 @@ impl Objects {
         tokio::fs::create_dir_all(staging)
             .await
             .map_err(|e| self.local_error("create", staging, prefix, e))?;
-        let sizes: Vec<u64> = futures::stream::iter(objects.iter().map(|(key, _)| async move {
-            let relative = key
-                .strip_prefix(prefix)
-                .expect("list returns keys below the prefix");
-            let target = staging.join(relative);
-            if let Some(parent) = target.parent() {
-                tokio::fs::create_dir_all(parent)
-                    .await
-                    .map_err(|e| self.local_error("create", parent, key, e))?;
+        // Owned per-file work: futures borrowing the list trip rustc's higher-ranked `Send`
+        // check when a caller spawns the download.
+        let files: Vec<(ObjectKey, std::path::PathBuf)> = objects
+            .iter()
+            .map(|(key, _)| {
+                let relative = key
+                    .strip_prefix(prefix)
+                    .expect("list returns keys below the prefix");
+                (key.clone(), staging.join(relative))
+            })
+            .collect();
+        let sizes: Vec<u64> = futures::stream::iter(files.into_iter().map(|(key, target)| {
+            let this = self.clone();
+            async move {
+                if let Some(parent) = target.parent() {
+                    tokio::fs::create_dir_all(parent)
+                        .await
+                        .map_err(|e| this.local_error("create", parent, &key, e))?;
+                }
+                this.fetch(&key, &target).await
             }
-            self.fetch(key, &target).await
         }))
         .buffer_unordered(FILES_IN_FLIGHT)
         .try_collect()

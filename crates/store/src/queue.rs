@@ -421,6 +421,29 @@ impl Store {
         Ok(Some(JobStatus::parse(&status)?))
     }
 
+    /// Gives a held job back untouched (this worker is shutting down): queued again at once,
+    /// the attempt not counted. `false` when the lease was lost.
+    pub async fn release(&self, job: &ClaimedJob) -> Result<bool> {
+        let done = sqlx::query(
+            "UPDATE jobs SET status = 'queued', attempts = greatest(attempts - 1, 0),
+                 run_after = now(), lease_owner = NULL, lease_token = NULL, lease_expires_at = NULL
+             WHERE id = $1 AND lease_token = $2 AND status = 'running'",
+        )
+        .bind(job.id)
+        .bind(job.lease_token)
+        .execute(&self.pool)
+        .await?;
+        if let Some(id) = job.evaluation_id {
+            sqlx::query(
+                "UPDATE evaluations SET status = 'queued' WHERE id = $1 AND status = 'running'",
+            )
+            .bind(id)
+            .execute(&self.pool)
+            .await?;
+        }
+        Ok(done.rows_affected() == 1)
+    }
+
     /// A held job stopped because it was asked to: it and its evaluation are `cancelled`.
     pub async fn cancelled(&self, job: &ClaimedJob) -> Result<bool> {
         let mut tx = self.pool.begin().await?;
