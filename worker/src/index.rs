@@ -132,9 +132,9 @@ mod tests {
 
     #[test]
     fn a_track_keeps_points_two_metres_apart_and_its_last_point() {
-        // 1 m steps north (≈ 8.99e-6° of latitude).
+        // Steps of 1.0008 m north (9e-6° of latitude).
         let points: Vec<(f64, f64)> = (0..=10)
-            .map(|i| (151.0, -33.0 + f64::from(i) * 8.993e-6))
+            .map(|i| (151.0, -33.0 + f64::from(i) * 9.0e-6))
             .collect();
         let kept = thin(&points);
         assert_eq!(kept.len(), 6, "{kept:?}");

@@ -1,0 +1,504 @@
+//! The service under faults, with real processes (SPEC §6, §9): `roadtruth work` processes
+//! against PostgreSQL, killed, outnumbered, and left without their database for a while; and
+//! `roadtruth demo` from start to a served result.
+//!
+//! The database comes from `DATABASE_URL` (`make test` starts a throwaway cluster); each test
+//! makes a database of its own in it. The demo test runs the embedded cluster instead.
+
+use std::io::{BufRead as _, Read as _, Write as _};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use sqlx::{Connection as _, PgConnection};
+
+const TRUTH: &str = "label-topic:/segmentation/truth";
+const SHADOW_BLIND: &str = "label-topic:/segmentation/shadow_blind";
+
+fn roadtruth() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_roadtruth"));
+    c.env("RUST_LOG", "info").env_remove("ROADTRUTH_DATA_DIR");
+    c
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
+/// A fresh database on the test cluster, or `None` (SKIP) without one.
+fn fresh_database(name: &str) -> Option<String> {
+    let Ok(base) = std::env::var("DATABASE_URL") else {
+        eprintln!("SKIP: DATABASE_URL is not set (run through `make test`)");
+        return None;
+    };
+    let db = format!("e2e_{name}_{}", std::process::id());
+    rt().block_on(async {
+        let mut c = PgConnection::connect(&base).await.expect("test cluster");
+        let drop = format!("DROP DATABASE IF EXISTS \"{db}\" WITH (FORCE)");
+        sqlx::raw_sql(sqlx::AssertSqlSafe(drop))
+            .execute(&mut c)
+            .await
+            .expect("drop");
+        let create = format!("CREATE DATABASE \"{db}\"");
+        sqlx::raw_sql(sqlx::AssertSqlSafe(create))
+            .execute(&mut c)
+            .await
+            .expect("create");
+    });
+    let (prefix, _) = base.rsplit_once('/').expect("a URL with a database");
+    Some(format!("{prefix}/{db}"))
+}
+
+/// One SQL query's rows as JSON objects.
+fn query(url: &str, sql: &'static str) -> Vec<serde_json::Value> {
+    rt().block_on(async {
+        let mut c = PgConnection::connect(url).await.expect("connect");
+        let rows: Vec<sqlx::types::Json<serde_json::Value>> = sqlx::query_scalar(sql)
+            .fetch_all(&mut c)
+            .await
+            .expect("query");
+        rows.into_iter().map(|r| r.0).collect()
+    })
+}
+
+fn evaluations(url: &str) -> Vec<serde_json::Value> {
+    query(
+        url,
+        "SELECT to_jsonb(e) - 'params' - 'summary' - 'provenance' FROM evaluations e ORDER BY created_at",
+    )
+}
+
+fn simulate(dir: &Path, seconds: f64, seed: u64) -> PathBuf {
+    let out = dir.join(format!("drive-{seed}.mcap"));
+    let status = roadtruth()
+        .args([
+            "simulate",
+            "--seconds",
+            &seconds.to_string(),
+            "--seed",
+            &seed.to_string(),
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .status()
+        .expect("simulate runs");
+    assert!(status.success());
+    out
+}
+
+fn add(url: &str, data: &Path, drive: &Path, models: &[&str], params: Option<&Path>) {
+    let mut c = roadtruth();
+    c.args(["add", "--json", "--database-url", url, "--data-dir"])
+        .arg(data)
+        .arg(drive);
+    for m in models {
+        c.args(["--evaluate", m]);
+    }
+    if let Some(p) = params {
+        c.arg("--params").arg(p);
+    }
+    let out = c.output().expect("add runs");
+    assert!(
+        out.status.success(),
+        "add: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A `roadtruth work` process, its log in `log`.
+fn worker(url: &str, data: &Path, log: &Path, lease_s: f64) -> Child {
+    roadtruth()
+        .args([
+            "work",
+            "--concurrency",
+            "1",
+            "--poll-s",
+            "0.5",
+            "--retry-backoff-s",
+            "0.2",
+        ])
+        .args([
+            "--lease-s",
+            &lease_s.to_string(),
+            "--database-url",
+            url,
+            "--data-dir",
+        ])
+        .arg(data)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).expect("log"))
+        .spawn()
+        .expect("worker starts")
+}
+
+fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(250));
+    }
+}
+
+fn stop(mut child: Child) {
+    let _ = Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status();
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(20) {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// `frames.csv` of an offline evaluation, as (header, rows).
+fn offline_frames(drive: &Path, out: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let status = roadtruth()
+        .args(["eval", "--model", TRUTH, "--overlay-every", "0", "--out"])
+        .arg(out)
+        .arg(drive)
+        .stdout(Stdio::null())
+        .status()
+        .expect("eval runs");
+    assert!(status.success());
+    let text = std::fs::read_to_string(out.join("frames.csv")).expect("frames.csv");
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    // No field of this drive holds a comma or a quote.
+    let rows = lines
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect();
+    (header, rows)
+}
+
+/// Every frame row in the database equals the offline evaluation's, field by field.
+fn assert_frames_match_offline(url: &str, drive: &Path, tmp: &Path) {
+    let (header, rows) = offline_frames(drive, &tmp.join("offline"));
+    let stored = query(url, "SELECT to_jsonb(f) FROM frames f ORDER BY frame_index");
+    assert_eq!(stored.len(), rows.len(), "one row per frame, each once");
+    for (db, csv) in stored.iter().zip(&rows) {
+        for (name, text) in header.iter().zip(csv) {
+            let v = &db[name.as_str()];
+            let same = match v {
+                serde_json::Value::Null => text.is_empty(),
+                serde_json::Value::String(s) => s == text,
+                serde_json::Value::Bool(b) => b.to_string() == *text,
+                serde_json::Value::Number(n) => text.parse::<f64>().is_ok_and(|t| {
+                    (n.as_f64().unwrap_or(f64::NAN) - t).abs() <= 1e-12 * t.abs().max(1.0)
+                }),
+                _ => false,
+            };
+            assert!(
+                same,
+                "frame {} {name}: stored {v}, offline {text:?}",
+                csv[0]
+            );
+        }
+    }
+}
+
+#[test]
+fn four_workers_do_forty_jobs_each_exactly_once() {
+    let Some(url) = fresh_database("forty") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let data = tmp.path().join("data");
+    let params = tmp.path().join("params.toml");
+    let defaults = roadtruth()
+        .args(["eval", "--print-default-params"])
+        .output()
+        .expect("params");
+    let text = String::from_utf8(defaults.stdout).expect("utf8");
+    assert!(text.contains("max_walk_m = 25.0"));
+    std::fs::write(
+        &params,
+        text.replace("max_walk_m = 25.0", "max_walk_m = 24.0"),
+    )
+    .expect("params");
+    // 10 drives × (index + truth + shadow_blind + truth with other params) = 40 jobs.
+    for seed in 1..=10 {
+        let drive = simulate(tmp.path(), 3.0, seed);
+        add(&url, &data, &drive, &[TRUTH, SHADOW_BLIND], None);
+        add(&url, &data, &drive, &[TRUTH], Some(&params));
+    }
+    let jobs = query(&url, "SELECT to_jsonb(j) FROM jobs j");
+    assert_eq!(jobs.len(), 40);
+    let logs: Vec<PathBuf> = (0..4)
+        .map(|i| tmp.path().join(format!("worker-{i}.log")))
+        .collect();
+    let workers: Vec<Child> = logs
+        .iter()
+        .map(|log| worker(&url, &data, log, 10.0))
+        .collect();
+    wait_for("40 jobs to finish", Duration::from_secs(600), || {
+        query(
+            &url,
+            "SELECT to_jsonb(count(*)) FROM jobs WHERE status IN ('queued', 'running')",
+        )[0] == 0
+    });
+    for w in workers {
+        stop(w);
+    }
+    let jobs = query(&url, "SELECT to_jsonb(j) FROM jobs j ORDER BY id");
+    for j in &jobs {
+        assert_eq!(j["status"], "succeeded", "{j}");
+        assert_eq!(j["attempts"], 1, "{j}");
+    }
+    // Every job was claimed by exactly one worker, once.
+    let mut claims: Vec<i64> = Vec::new();
+    let mut busy = 0;
+    for log in &logs {
+        let text = std::fs::read_to_string(log).expect("log");
+        let mine: Vec<i64> = text
+            .lines()
+            .filter(|l| l.contains(" claimed"))
+            .filter_map(|l| {
+                l.split("job=")
+                    .nth(1)?
+                    .split_whitespace()
+                    .next()?
+                    .trim_matches(|c: char| !c.is_ascii_digit())
+                    .parse()
+                    .ok()
+            })
+            .collect();
+        busy += usize::from(!mine.is_empty());
+        claims.extend(mine);
+    }
+    claims.sort_unstable();
+    let ids: Vec<i64> = jobs.iter().filter_map(|j| j["id"].as_i64()).collect();
+    assert_eq!(claims, ids, "each job claimed exactly once");
+    assert!(busy >= 2, "the work was shared ({busy} workers did jobs)");
+    for e in evaluations(&url) {
+        assert_eq!(e["status"], "succeeded");
+        assert_eq!(e["frames_done"], e["frames_total"], "{e}");
+    }
+    let counts = query(
+        &url,
+        "SELECT to_jsonb(bool_and(n = e.frames_total)) FROM evaluations e
+         JOIN (SELECT evaluation_id, count(*) AS n FROM frames GROUP BY evaluation_id) f
+           ON f.evaluation_id = e.id",
+    );
+    assert_eq!(counts[0], true, "every evaluation has one row per frame");
+}
+
+#[test]
+fn a_worker_killed_mid_evaluation_is_replaced_and_every_frame_is_written_once_as_offline() {
+    let Some(url) = fresh_database("killed") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let data = tmp.path().join("data");
+    let drive = simulate(tmp.path(), 30.0, 7);
+    add(&url, &data, &drive, &[TRUTH], None);
+    let mut first = worker(&url, &data, &tmp.path().join("a.log"), 2.0);
+    wait_for(
+        "the evaluation to be half-way",
+        Duration::from_secs(300),
+        || {
+            let e = &evaluations(&url)[0];
+            e["frames_done"].as_i64().unwrap_or(0) >= 20
+        },
+    );
+    first.kill().expect("SIGKILL");
+    let _ = first.wait();
+    let done_at_kill = evaluations(&url)[0]["frames_done"].as_i64().unwrap_or(0);
+    let total = evaluations(&url)[0]["frames_total"].as_i64().unwrap_or(0);
+    assert!(
+        done_at_kill < total,
+        "killed mid-way ({done_at_kill} of {total})"
+    );
+    let second = worker(&url, &data, &tmp.path().join("b.log"), 2.0);
+    wait_for(
+        "the evaluation to succeed",
+        Duration::from_secs(300),
+        || evaluations(&url)[0]["status"] == "succeeded",
+    );
+    stop(second);
+    let job = &query(
+        &url,
+        "SELECT to_jsonb(j) FROM jobs j WHERE kind = 'evaluate'",
+    )[0];
+    assert_eq!(job["attempts"], 2, "{job}");
+    assert!(
+        job["last_error"]
+            .as_str()
+            .is_some_and(|e| e.contains("stopped renewing its lease")),
+        "{job}"
+    );
+    assert_frames_match_offline(&url, &drive, tmp.path());
+}
+
+#[test]
+fn workers_carry_on_when_the_database_restarts_mid_run() {
+    if std::env::var_os("DATABASE_URL").is_none() {
+        eprintln!("SKIP: DATABASE_URL is not set (no PostgreSQL here)");
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("tempdir");
+    std::fs::set_permissions(
+        tmp.path(),
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .expect("chmod");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    let mut options = roadtruth_pgcluster::ClusterOptions::new(tmp.path().join("pg"));
+    options.port = Some(port);
+    let cluster = roadtruth_pgcluster::Cluster::start(&options).expect("own cluster");
+    let url = cluster.url().to_owned();
+    let data = tmp.path().join("data");
+    let drive = simulate(tmp.path(), 30.0, 8);
+    add(&url, &data, &drive, &[TRUTH], None);
+    let w = worker(&url, &data, &tmp.path().join("w.log"), 30.0);
+    wait_for("frames to be written", Duration::from_secs(300), || {
+        evaluations(&url)[0]["frames_done"].as_i64().unwrap_or(0) >= 20
+    });
+    cluster.stop().expect("database stopped");
+    std::thread::sleep(Duration::from_secs(3));
+    let cluster = roadtruth_pgcluster::Cluster::start(&options).expect("database restarted");
+    wait_for(
+        "the evaluation to succeed",
+        Duration::from_secs(300),
+        || evaluations(&url)[0]["status"] == "succeeded",
+    );
+    stop(w);
+    let job = &query(
+        &url,
+        "SELECT to_jsonb(j) FROM jobs j WHERE kind = 'evaluate'",
+    )[0];
+    assert_eq!(job["attempts"], 1, "the same attempt carried on: {job}");
+    let log = std::fs::read_to_string(tmp.path().join("w.log")).expect("log");
+    assert!(log.contains("retrying"), "the outage was noticed:\n{log}");
+    assert_frames_match_offline(&url, &drive, tmp.path());
+    drop(cluster);
+}
+
+/// GET over HTTP/1.0 (no chunking), returning (status, body).
+fn get(address: &str, path: &str, token: Option<&str>) -> (u16, String) {
+    let mut s = std::net::TcpStream::connect(address).expect("connect");
+    let auth = token
+        .map(|t| format!("Authorization: Bearer {t}\r\n"))
+        .unwrap_or_default();
+    write!(s, "GET {path} HTTP/1.0\r\nHost: {address}\r\n{auth}\r\n").expect("request");
+    let mut response = String::new();
+    s.read_to_string(&mut response).expect("response");
+    let (head, body) = response.split_once("\r\n\r\n").expect("headers");
+    let status = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .expect("status");
+    (status, body.to_owned())
+}
+
+#[test]
+fn the_demo_serves_two_evaluated_models_within_minutes() {
+    if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
+        eprintln!("SKIP: PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)");
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("tempdir");
+    std::fs::set_permissions(
+        tmp.path(),
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .expect("chmod");
+    let data = tmp.path().join("data");
+    let mut demo = roadtruth()
+        .env_remove("DATABASE_URL")
+        .args([
+            "demo",
+            "--listen",
+            "127.0.0.1:0",
+            "--seconds",
+            "10",
+            "--data-dir",
+        ])
+        .arg(&data)
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(tmp.path().join("demo.log")).expect("log"))
+        .spawn()
+        .expect("demo starts");
+    let mut lines = std::io::BufReader::new(demo.stdout.take().expect("stdout")).lines();
+    let first = lines.next().expect("a line").expect("utf8");
+    let address = first
+        .split("http://")
+        .nth(1)
+        .expect("the URL is printed")
+        .trim()
+        .to_owned();
+    let token_line = lines.next().expect("a line").expect("utf8");
+    let token = token_line
+        .strip_prefix("token: ")
+        .expect("the token is printed")
+        .to_owned();
+    assert_eq!(get(&address, "/healthz", None).0, 200);
+    assert_eq!(get(&address, "/api/v1/evaluations", None).0, 401);
+    let mut body = serde_json::Value::Null;
+    wait_for("both evaluations", Duration::from_secs(600), || {
+        let (status, text) = get(&address, "/api/v1/evaluations", Some(&token));
+        assert_eq!(status, 200, "{text}");
+        body = serde_json::from_str(&text).expect("json");
+        let items = body["items"].as_array().map_or(&[][..], Vec::as_slice);
+        items.len() == 2 && items.iter().all(|e| e["status"] == "succeeded")
+    });
+    let mut means = Vec::new();
+    for e in body["items"].as_array().expect("items") {
+        let id = e["id"].as_str().expect("id");
+        let (_, detail) = get(&address, &format!("/api/v1/evaluations/{id}"), Some(&token));
+        let detail: serde_json::Value = serde_json::from_str(&detail).expect("json");
+        means.push((
+            detail["model_name"].as_str().unwrap_or("").to_owned(),
+            detail["summary"]["mean_validation_pct"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+        ));
+        let (status, geojson) = get(
+            &address,
+            &format!("/api/v1/evaluations/{id}/frames.geojson"),
+            Some(&token),
+        );
+        assert_eq!(status, 200);
+        let geojson: serde_json::Value = serde_json::from_str(&geojson).expect("GeoJSON");
+        assert_eq!(geojson["type"], "FeatureCollection");
+        assert_eq!(
+            geojson["features"].as_array().map(Vec::len),
+            Some(50),
+            "10 s at 5 Hz"
+        );
+    }
+    means.sort_by(|a, b| a.0.cmp(&b.0));
+    assert_eq!(means[1].0, "/segmentation/truth");
+    assert!(means[1].1 > 99.0, "{means:?}");
+    assert!(
+        means[0].1 < means[1].1 - 10.0,
+        "shadow_blind scores lower: {means:?}"
+    );
+    let _ = Command::new("kill")
+        .arg("-TERM")
+        .arg(demo.id().to_string())
+        .status();
+    let status = demo.wait().expect("demo exits");
+    assert!(status.success(), "{status:?}");
+    assert!(
+        !data.join("postgres/data/postmaster.pid").exists(),
+        "the embedded database was stopped"
+    );
+}
