@@ -231,7 +231,7 @@ fn four_workers_do_forty_jobs_each_exactly_once() {
     .expect("params");
     // 10 drives × (index + truth + shadow_blind + truth with other params) = 40 jobs.
     for seed in 1..=10 {
-        let drive = simulate(tmp.path(), 3.0, seed);
+        let drive = simulate(tmp.path(), 2.0, seed);
         add(&url, &data, &drive, &[TRUTH, SHADOW_BLIND], None);
         add(&url, &data, &drive, &[TRUTH], Some(&params));
     }
@@ -303,7 +303,7 @@ fn a_worker_killed_mid_evaluation_is_replaced_and_every_frame_is_written_once_as
     };
     let tmp = tempfile::tempdir().expect("tempdir");
     let data = tmp.path().join("data");
-    let drive = simulate(tmp.path(), 30.0, 7);
+    let drive = simulate(tmp.path(), 20.0, 7);
     add(&url, &data, &drive, &[TRUTH], None);
     let mut first = worker(&url, &data, &tmp.path().join("a.log"), 2.0);
     wait_for(
@@ -364,9 +364,10 @@ fn workers_carry_on_when_the_database_restarts_mid_run() {
     let cluster = roadtruth_pgcluster::Cluster::start(&options).expect("own cluster");
     let url = cluster.url().to_owned();
     let data = tmp.path().join("data");
-    let drive = simulate(tmp.path(), 30.0, 8);
+    let drive = simulate(tmp.path(), 20.0, 8);
     add(&url, &data, &drive, &[TRUTH], None);
-    let w = worker(&url, &data, &tmp.path().join("w.log"), 30.0);
+    // Heartbeats every 2 s: the 3 s outage is noticed, and the 6 s lease outlives it.
+    let w = worker(&url, &data, &tmp.path().join("w.log"), 6.0);
     wait_for("frames to be written", Duration::from_secs(300), || {
         evaluations(&url)[0]["frames_done"].as_i64().unwrap_or(0) >= 20
     });

@@ -286,26 +286,17 @@ impl Engine {
         let wait = (lookahead + (future as f64 + 2.0) * self.sweep_period_s())
             .max(self.config.params.geolocation.max_interpolation_gap_s);
         while let Some(frame) = self.frames.front() {
-            let later = self
-                .scans
-                .iter()
-                .rev()
-                .take_while(|s| s.stamp > frame.stamp)
-                .count();
-            let gnss_settled = self.clock.seconds_since(frame.stamp)
-                >= self.config.params.geolocation.max_interpolation_gap_s;
-            let nothing_older_pending = self.raw_scans.iter().all(|s| s.stamp > frame.stamp)
-                && self.in_flight.iter().all(|(t, _)| *t > frame.stamp);
-            let timed_out = self.clock.seconds_since(frame.stamp) > wait;
-            let ready =
-                finished || (later >= future && gnss_settled && nothing_older_pending) || timed_out;
+            // A frame goes out at a fixed point of the stream — once the recording's clock is
+            // `wait` past its stamp (its future scans, the path look-ahead and the GNSS
+            // interpolation gap are all in by then) — never earlier because the pool happened
+            // to finish its scans sooner: what the geolocator has seen at that point, and so
+            // the frame's position, must not depend on thread timing.
+            let ready = finished || self.clock.seconds_since(frame.stamp) > wait;
             if !ready {
                 break;
             }
-            if timed_out {
-                // Whatever is still being processed may belong to this frame: wait for it.
-                self.collect_scans(true);
-            }
+            // Whatever is still being processed may belong to this frame: wait for it.
+            self.collect_scans(true);
             let Some(frame) = self.frames.pop_front() else {
                 break;
             };
