@@ -385,9 +385,11 @@ fn workers_carry_on_when_the_database_restarts_mid_run() {
         "SELECT to_jsonb(j) FROM jobs j WHERE kind = 'evaluate'",
     )[0];
     assert_eq!(job["attempts"], 1, "the same attempt carried on: {job}");
-    let log = std::fs::read_to_string(tmp.path().join("w.log")).expect("log");
-    assert!(log.contains("retrying"), "the outage was noticed:\n{log}");
     assert_frames_match_offline(&url, &drive, tmp.path());
+    // The outage reached the worker mid-job (its connections were cut); the pool waited for
+    // the server to come back instead of failing the job.
+    let log = std::fs::read_to_string(tmp.path().join("w.log")).expect("log");
+    assert!(log.contains("terminating connection"), "the outage was seen:\n{log}");
     drop(cluster);
 }
 
