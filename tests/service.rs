@@ -4,6 +4,7 @@
 //!
 //! The database comes from `DATABASE_URL` (`make test` starts a throwaway cluster); each test
 //! makes a database of its own in it. The demo test runs the embedded cluster instead.
+#![allow(clippy::print_stderr, reason = "tests print why they skip")]
 
 use std::io::{BufRead as _, Read as _, Write as _};
 use std::path::{Path, PathBuf};
@@ -244,7 +245,7 @@ fn four_workers_do_forty_jobs_each_exactly_once() {
         .iter()
         .map(|log| worker(&url, &data, log, 10.0))
         .collect();
-    wait_for("40 jobs to finish", Duration::from_secs(600), || {
+    wait_for("40 jobs to finish", Duration::from_mins(10), || {
         query(
             &url,
             "SELECT to_jsonb(count(*)) FROM jobs WHERE status IN ('queued', 'running')",
@@ -308,7 +309,7 @@ fn a_worker_killed_mid_evaluation_is_replaced_and_every_frame_is_written_once_as
     let mut first = worker(&url, &data, &tmp.path().join("a.log"), 2.0);
     wait_for(
         "the evaluation to be half-way",
-        Duration::from_secs(300),
+        Duration::from_mins(5),
         || {
             let e = &evaluations(&url)[0];
             e["frames_done"].as_i64().unwrap_or(0) >= 20
@@ -323,11 +324,9 @@ fn a_worker_killed_mid_evaluation_is_replaced_and_every_frame_is_written_once_as
         "killed mid-way ({done_at_kill} of {total})"
     );
     let second = worker(&url, &data, &tmp.path().join("b.log"), 2.0);
-    wait_for(
-        "the evaluation to succeed",
-        Duration::from_secs(300),
-        || evaluations(&url)[0]["status"] == "succeeded",
-    );
+    wait_for("the evaluation to succeed", Duration::from_mins(5), || {
+        evaluations(&url)[0]["status"] == "succeeded"
+    });
     stop(second);
     let job = &query(
         &url,
@@ -368,17 +367,15 @@ fn workers_carry_on_when_the_database_restarts_mid_run() {
     add(&url, &data, &drive, &[TRUTH], None);
     // Heartbeats every 2 s: the 3 s outage is noticed, and the 6 s lease outlives it.
     let w = worker(&url, &data, &tmp.path().join("w.log"), 6.0);
-    wait_for("frames to be written", Duration::from_secs(300), || {
+    wait_for("frames to be written", Duration::from_mins(5), || {
         evaluations(&url)[0]["frames_done"].as_i64().unwrap_or(0) >= 20
     });
     cluster.stop().expect("database stopped");
     std::thread::sleep(Duration::from_secs(3));
     let cluster = roadtruth_pgcluster::Cluster::start(&options).expect("database restarted");
-    wait_for(
-        "the evaluation to succeed",
-        Duration::from_secs(300),
-        || evaluations(&url)[0]["status"] == "succeeded",
-    );
+    wait_for("the evaluation to succeed", Duration::from_mins(5), || {
+        evaluations(&url)[0]["status"] == "succeeded"
+    });
     stop(w);
     let job = &query(
         &url,
@@ -389,7 +386,10 @@ fn workers_carry_on_when_the_database_restarts_mid_run() {
     // The outage reached the worker mid-job (its connections were cut); the pool waited for
     // the server to come back instead of failing the job.
     let log = std::fs::read_to_string(tmp.path().join("w.log")).expect("log");
-    assert!(log.contains("terminating connection"), "the outage was seen:\n{log}");
+    assert!(
+        log.contains("terminating connection"),
+        "the outage was seen:\n{log}"
+    );
     drop(cluster);
 }
 
@@ -455,7 +455,7 @@ fn the_demo_serves_two_evaluated_models_within_minutes() {
     assert_eq!(get(&address, "/healthz", None).0, 200);
     assert_eq!(get(&address, "/api/v1/evaluations", None).0, 401);
     let mut body = serde_json::Value::Null;
-    wait_for("both evaluations", Duration::from_secs(600), || {
+    wait_for("both evaluations", Duration::from_mins(10), || {
         let (status, text) = get(&address, "/api/v1/evaluations", Some(&token));
         assert_eq!(status, 200, "{text}");
         body = serde_json::from_str(&text).expect("json");

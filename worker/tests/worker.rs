@@ -1,6 +1,7 @@
 //! The worker against a real PostgreSQL + PostGIS and real object stores: results equal the
 //! offline evaluation, the local and S3 stores give identical bytes, bad input fails its own
 //! job, and retries end in `failed` with the error kept.
+#![allow(clippy::print_stderr, reason = "tests print why they skip")]
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
