@@ -88,7 +88,7 @@ pub struct WorkerArgs {
 
     /// Pipeline threads of this process, shared by its jobs (default: one per core).
     #[arg(long, env = "ROADTRUTH_PIPELINE_THREADS")]
-    pub threads: Option<usize>,
+    pub pipeline_threads: Option<usize>,
 
     /// An overlay JPEG for every n-th frame (0: none).
     #[arg(long, env = "ROADTRUTH_OVERLAY_EVERY", default_value_t = 1)]

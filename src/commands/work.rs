@@ -44,7 +44,7 @@ pub fn worker(service: &Service, args: &WorkerArgs, concurrency: usize) -> Resul
         ..QueueConfig::default()
     };
     config.poll = seconds("poll-s", args.poll_s)?;
-    if let Some(threads) = args.threads {
+    if let Some(threads) = args.pipeline_threads {
         // The jobs' pipelines share the global pool; size it before anything uses it.
         let _ = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
