@@ -30,6 +30,7 @@ lint:
 bench:
 	scripts/bench.sh
 	scripts/bench_pipeline.sh
+	scripts/bench_service.sh
 
 fuzz:
 	scripts/fuzz.sh
