@@ -122,9 +122,10 @@ EOF
 # until the evaluation succeeded.
 worker_run() {
     local overlay=$1 rep=$2 db="bench_service_o${1}_r${2}" dir="$DATA/service-run"
-    local url="${DATABASE_URL%/*}/$db" load t_add t_work pg0 pid status waited=0 id cpu pgcpu hwm
-    psql "$DATABASE_URL" -qAt -v ON_ERROR_STOP=1 -c "DROP DATABASE IF EXISTS $db WITH (FORCE)" \
-        -c "CREATE DATABASE $db" >/dev/null
+    local url="${DATABASE_URL%/*}/$db" load t_add t_work pg0 pid status index_status waited=0 id cpu pgcpu hwm
+    local cpu_index=""
+    psql "$DATABASE_URL" -qAt -v ON_ERROR_STOP=1 -c "SET client_min_messages = warning" \
+        -c "DROP DATABASE IF EXISTS $db WITH (FORCE)" -c "CREATE DATABASE $db" >/dev/null
     rm -rf "$dir"
     mkdir -p "$dir"
     load=$(loadavg)
@@ -137,8 +138,14 @@ worker_run() {
     "$RT" work --concurrency 1 --poll-s 0.2 --overlay-every "$overlay" --data-dir "$dir" \
         --database-url "$url" >"$dir/work.log" 2>&1 &
     pid=$!
+    # One polling connection (a coprocess), so polling costs a query, not a psql start-up.
+    coproc POLL { psql "$url" -qAt -F ' ' 2>&1; }
     while :; do
-        status=$(psql "$url" -qAt -c "SELECT status FROM evaluations WHERE id = '$id'")
+        echo "SELECT (SELECT status FROM jobs WHERE kind = 'index'), status FROM evaluations WHERE id = '$id';" >&"${POLL[1]}"
+        read -r index_status status <&"${POLL[0]}"
+        if [[ -z "$cpu_index" && "$index_status" == succeeded ]]; then
+            cpu_index=$(cpu_s "$pid")
+        fi
         case "$status" in
             succeeded) break ;;
             failed | cancelled)
@@ -147,12 +154,14 @@ worker_run() {
                 kill -TERM "$pid"; exit 2 ;;
         esac
         kill -0 "$pid" 2>/dev/null || { echo "bench_service: the worker exited" >&2; cat "$dir/work.log" >&2; exit 2; }
-        if ((waited++ > 7200)); then echo "bench_service: no result after 30 min" >&2; kill -TERM "$pid"; exit 2; fi
-        sleep 0.25
+        if ((waited++ > 36000)); then echo "bench_service: no result after 30 min" >&2; kill -TERM "$pid"; exit 2; fi
+        sleep 0.05
     done
     cpu=$(cpu_s "$pid")
     hwm=$(awk '/VmHWM/ {print $2}' "/proc/$pid/status")
     pgcpu=$(cpu_s $(pg_pids))
+    eval "exec ${POLL[1]}>&-"
+    wait "$POLL_PID" || true
     kill -TERM "$pid"
     wait "$pid" || true
     psql "$url" -qAt -v ON_ERROR_STOP=1 -c "
@@ -166,10 +175,10 @@ worker_run() {
                          'frames_scored', frames_scored,
                          'finished', extract(epoch FROM finished_at)) FROM evaluations))" \
         >"$dir/db.json"
-    "$PY" - "$dir/db.json" "$overlay" "$rep" "$t_add" "$t_work" "$load" "$cpu" "$pg0" "$pgcpu" "$hwm" \
+    "$PY" - "$dir/db.json" "$overlay" "$rep" "$t_add" "$t_work" "$load" "$cpu" "$cpu_index" "$pg0" "$pgcpu" "$hwm" \
         >>"$RESULTS" <<'EOF'
 import json, sys
-db, overlay, rep, t_add, t_work, load, cpu, pg0, pg1, hwm = sys.argv[1:]
+db, overlay, rep, t_add, t_work, load, cpu, cpu_index, pg0, pg1, hwm = sys.argv[1:]
 d = json.load(open(db))
 jobs = {j['kind']: j for j in d['jobs']}
 assert all(j['status'] == 'succeeded' for j in d['jobs']), d['jobs']
@@ -182,12 +191,13 @@ print(json.dumps(dict(kind='worker', overlay_every=int(overlay), rep=int(rep),
     gap_between_jobs_s=jobs['evaluate']['started'] - jobs['index']['finished'],
     add_s=float(t_work) - float(t_add),
     frames=e['frames_total'], scored=e['frames_scored'], frame_rows=d['frames'],
-    overlay_keys=d['overlay_keys'], worker_cpu_s=float(cpu), postgres_cpu_s=float(pg1) - float(pg0),
+    overlay_keys=d['overlay_keys'], worker_cpu_s=float(cpu),
+    worker_cpu_index_s=float(cpu_index), worker_cpu_evaluate_s=float(cpu) - float(cpu_index), postgres_cpu_s=float(pg1) - float(pg0),
     worker_vm_hwm_kb=int(hwm), load_average=load)))
 EOF
     echo "  worker overlay-every $overlay rep $rep: $(tail -n1 "$RESULTS")" >&2
     rm -rf "$dir"
-    psql "$DATABASE_URL" -qAt -c "DROP DATABASE IF EXISTS $db WITH (FORCE)" >/dev/null
+    psql "$DATABASE_URL" -qAt -v ON_ERROR_STOP=1 -c "DROP DATABASE $db WITH (FORCE)" >/dev/null
 }
 
 for overlay in $OVERLAYS; do
@@ -207,16 +217,20 @@ import sys
 rows = [json.loads(line) for line in open(sys.argv[1])]
 med = statistics.median
 lines = ['Frames into PostGIS (`Store::write_frames`, one batch after the other, one connection):', '',
-         '| batch | frames | insert s | insert frames/s | rewrite (upsert) s | rewrite frames/s | load average at start |',
-         '|---:|---:|---:|---:|---:|---:|---|']
+         '| batch | frames | insert s | insert frames/s | CPU s client / server | rewrite (upsert) s | '
+         'rewrite frames/s | CPU s client / server | load average at start |',
+         '|---:|---:|---:|---:|---:|---:|---:|---:|---|']
 for r in (r for r in rows if r['kind'] == 'frames'):
     lines.append(f"| {r['batch']:,} | {r['frames']:,} | {r['insert_s']:.2f} | {r['insert_frames_per_s']:,.0f} | "
-                 f"{r['rewrite_s']:.2f} | {r['rewrite_frames_per_s']:,.0f} | {r['load_average']} |")
+                 f"{r['insert_client_cpu_s']:.1f} / {r['insert_server_cpu_s']:.1f} | "
+                 f"{r['rewrite_s']:.2f} | {r['rewrite_frames_per_s']:,.0f} | "
+                 f"{r['rewrite_client_cpu_s']:.1f} / {r['rewrite_server_cpu_s']:.1f} | {r['load_average']} |")
 lines += ['', 'The same drive, `roadtruth eval` vs `roadtruth add` + `roadtruth work` (medians; ranges in brackets):', '',
           '| overlay every | runs | frames | eval s | eval frames/s | evaluate job s | evaluate job frames/s | '
           'overhead of the evaluate job | index job s | worker start → done s | overhead | add → done s | '
-          'eval CPU s | worker CPU s | postgres CPU s | eval / worker peak RSS MiB | load averages at start |',
-          '|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|']
+          'eval CPU s | evaluate job CPU s (overhead) | index job CPU s | postgres CPU s | '
+          'eval / worker peak RSS MiB | load averages at start |',
+          '|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|']
 rng = lambda xs: f"{med(xs):.2f} ({min(xs):.2f}–{max(xs):.2f})"
 for overlay in sorted({r['overlay_every'] for r in rows if r['kind'] == 'eval'}, reverse=True):
     ev = [r for r in rows if r['kind'] == 'eval' and r['overlay_every'] == overlay]
@@ -225,13 +239,16 @@ for overlay in sorted({r['overlay_every'] for r in rows if r['kind'] == 'eval'},
     e_s = med(r['wall_s'] for r in ev)
     j_s = med(r['evaluate_job_s'] for r in wk)
     w_s = med(r['worker_to_done_s'] for r in wk)
+    e_cpu = med(r['cpu_s'] for r in ev)
+    j_cpu = med(r['worker_cpu_evaluate_s'] for r in wk)
     pct = lambda x: f"{(x - e_s) / e_s * 100:+.1f} %"
     lines.append(
         f"| {overlay} | {len(ev)} + {len(wk)} | {frames} | {rng([r['wall_s'] for r in ev])} | {frames / e_s:.1f} | "
         f"{rng([r['evaluate_job_s'] for r in wk])} | {frames / j_s:.1f} | **{pct(j_s)}** | "
         f"{rng([r['index_job_s'] for r in wk])} | {rng([r['worker_to_done_s'] for r in wk])} | {pct(w_s)} | "
-        f"{rng([r['add_to_done_s'] for r in wk])} | {med(r['cpu_s'] for r in ev):.1f} | "
-        f"{med(r['worker_cpu_s'] for r in wk):.1f} | {med(r['postgres_cpu_s'] for r in wk):.1f} | "
+        f"{rng([r['add_to_done_s'] for r in wk])} | {e_cpu:.1f} | "
+        f"{j_cpu:.1f} ({(j_cpu - e_cpu) / e_cpu * 100:+.1f} %) | "
+        f"{med(r['worker_cpu_index_s'] for r in wk):.1f} | {med(r['postgres_cpu_s'] for r in wk):.1f} | "
         f"{max(r['max_rss_kb'] for r in ev) / 1024:.0f} / {max(r['worker_vm_hwm_kb'] for r in wk) / 1024:.0f} | "
         + '; '.join(r['load_average'] for r in sorted(ev + wk, key=lambda r: (r['rep'], r['kind']))) + ' |')
     for r in wk:

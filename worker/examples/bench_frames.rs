@@ -75,10 +75,18 @@ fn parse_args() -> Result<Args, Error> {
 /// One batch size's result.
 struct Run {
     batch: usize,
-    insert_s: f64,
-    rewrite_s: f64,
+    insert: Timed,
+    rewrite: Timed,
     rows: u64,
     load: String,
+}
+
+/// Wall time of one pass, and the CPU it took in this process and in the server's backends.
+#[derive(Debug, Clone, Copy)]
+struct Timed {
+    seconds: f64,
+    client_cpu_s: f64,
+    server_cpu_s: f64,
 }
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
@@ -116,23 +124,23 @@ async fn main() -> Result<(), Error> {
         }
 
         let load = load_average();
-        let insert_s = write_all(&store, evaluation, &rows, batch).await?;
-        let rewrite_s = write_all(&store, evaluation, &rows, batch).await?;
+        let insert = write_all(&store, evaluation, &rows, batch).await?;
+        let rewrite = write_all(&store, evaluation, &rows, batch).await?;
         let stored = store.frame_count(evaluation).await?;
         if u64::try_from(stored).ok() != Some(args.frames) {
             return Err(format!("{stored} frames stored, {} written", args.frames).into());
         }
         let run = Run {
             batch,
-            insert_s,
-            rewrite_s,
+            insert,
+            rewrite,
             rows: args.frames,
             load,
         };
         eprintln!(
             "bench_frames: batch {batch}: insert {:.0} frames/s, rewrite {:.0} frames/s",
-            run.rows as f64 / insert_s,
-            run.rows as f64 / rewrite_s
+            run.rows as f64 / insert.seconds,
+            run.rows as f64 / rewrite.seconds
         );
         if args.json {
             println!(
@@ -140,10 +148,14 @@ async fn main() -> Result<(), Error> {
                 json!({
                     "batch": run.batch,
                     "frames": run.rows,
-                    "insert_s": run.insert_s,
-                    "insert_frames_per_s": run.rows as f64 / run.insert_s,
-                    "rewrite_s": run.rewrite_s,
-                    "rewrite_frames_per_s": run.rows as f64 / run.rewrite_s,
+                    "insert_s": insert.seconds,
+                    "insert_frames_per_s": run.rows as f64 / insert.seconds,
+                    "insert_client_cpu_s": insert.client_cpu_s,
+                    "insert_server_cpu_s": insert.server_cpu_s,
+                    "rewrite_s": rewrite.seconds,
+                    "rewrite_frames_per_s": run.rows as f64 / rewrite.seconds,
+                    "rewrite_client_cpu_s": rewrite.client_cpu_s,
+                    "rewrite_server_cpu_s": rewrite.server_cpu_s,
                     "load_average": run.load,
                 })
             );
@@ -156,41 +168,94 @@ async fn main() -> Result<(), Error> {
         .await?;
 
     println!(
-        "| batch | frames | insert s | insert frames/s | rewrite s | rewrite frames/s | load average at start |"
+        "| batch | frames | insert s | insert frames/s | CPU s client / server | rewrite s | \
+         rewrite frames/s | CPU s client / server | load average at start |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---|");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---|");
     for r in &runs {
         println!(
-            "| {} | {} | {:.2} | {:.0} | {:.2} | {:.0} | {} |",
+            "| {} | {} | {:.2} | {:.0} | {:.1} / {:.1} | {:.2} | {:.0} | {:.1} / {:.1} | {} |",
             r.batch,
             r.rows,
-            r.insert_s,
-            r.rows as f64 / r.insert_s,
-            r.rewrite_s,
-            r.rows as f64 / r.rewrite_s,
+            r.insert.seconds,
+            r.rows as f64 / r.insert.seconds,
+            r.insert.client_cpu_s,
+            r.insert.server_cpu_s,
+            r.rewrite.seconds,
+            r.rows as f64 / r.rewrite.seconds,
+            r.rewrite.client_cpu_s,
+            r.rewrite.server_cpu_s,
             r.load
         );
     }
     Ok(())
 }
 
-/// Writes `rows` in consecutive batches of `batch`; returns the seconds taken.
+/// Writes `rows` in consecutive batches of `batch`; returns the time and CPU taken.
 async fn write_all(
     store: &Store,
     evaluation: Uuid,
     rows: &[FrameRow],
     batch: usize,
-) -> Result<f64, Error> {
+) -> Result<Timed, Error> {
+    // The backends connected now; one the pool opens later counts from zero.
+    let backends_before = server_cpu(store).await?;
+    let client_before = cpu_s("self");
     let start = Instant::now();
     let mut written = 0u64;
     for chunk in rows.chunks(batch) {
         written += store.write_frames(evaluation, chunk).await?;
     }
     let seconds = start.elapsed().as_secs_f64();
+    let client_cpu_s = cpu_s("self") - client_before;
+    let server_cpu_s = server_cpu(store)
+        .await?
+        .iter()
+        .map(|(pid, after)| {
+            after
+                - backends_before
+                    .iter()
+                    .find(|(p, _)| p == pid)
+                    .map_or(0.0, |(_, before)| *before)
+        })
+        .sum();
     if written != rows.len() as u64 {
         return Err(format!("{written} rows affected, {} written", rows.len()).into());
     }
-    Ok(seconds)
+    Ok(Timed {
+        seconds,
+        client_cpu_s,
+        server_cpu_s,
+    })
+}
+
+/// CPU seconds so far of every server backend connected to the benchmark's database, by pid
+/// (read from `/proc`, so the server must run on this machine).
+async fn server_cpu(store: &Store) -> Result<Vec<(i32, f64)>, Error> {
+    let pids: Vec<i32> = sqlx::query_scalar(
+        "SELECT pid FROM pg_stat_activity WHERE datname = current_database() ORDER BY pid",
+    )
+    .fetch_all(store.pool())
+    .await?;
+    Ok(pids
+        .into_iter()
+        .map(|pid| (pid, cpu_s(&pid.to_string())))
+        .collect())
+}
+
+/// User + system CPU seconds of process `pid` (`self` for this one); 0 when it is gone.
+fn cpu_s(pid: &str) -> f64 {
+    // Fields 14 and 15 of /proc/PID/stat, counted after the parenthesised command name.
+    let ticks = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|stat| {
+            let rest = stat.rsplit_once(')')?.1.to_owned();
+            let fields: Vec<&str> = rest.split_whitespace().collect();
+            Some(fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?)
+        })
+        .unwrap_or(0);
+    // USER_HZ is 100 on Linux (sysconf(_SC_CLK_TCK)); the shell script reads it with getconf.
+    ticks as f64 / 100.0
 }
 
 /// A recording, the label-topic model and an evaluation of the one with the other.
