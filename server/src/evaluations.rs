@@ -9,14 +9,15 @@ use uuid::Uuid;
 use crate::AppState;
 use crate::extract::{ApiPath, ApiQuery, empty_as_none};
 use crate::page::{Page, page_size};
-use crate::problem::ApiError;
+use crate::problem::{ApiError, Problem};
 
 /// The statuses an evaluation can have (the `evaluations.status` check constraint).
 pub const STATUSES: &[&str] = &["queued", "running", "succeeded", "failed", "cancelled"];
 
 /// The query of the evaluations list.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 pub struct ListQuery {
     /// Only evaluations of this recording.
     #[serde(default, deserialize_with = "empty_as_none")]
@@ -35,7 +36,7 @@ pub struct ListQuery {
 }
 
 /// How far an evaluation has got.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Progress {
     pub frames_done: i64,
     /// `null` until the job has counted the recording's frames.
@@ -64,7 +65,7 @@ impl Progress {
 }
 
 /// An evaluation in a list.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct EvaluationItem {
     #[serde(flatten)]
     pub evaluation: Evaluation,
@@ -81,6 +82,8 @@ impl From<Evaluation> for EvaluationItem {
 }
 
 /// Evaluations, newest first, filtered.
+#[utoipa::path(get, path = "/api/v1/evaluations", operation_id = "list_evaluations", tag = "evaluations", params(ListQuery),
+    responses((status = 200, body = Page<EvaluationItem>)))]
 pub async fn list(
     State(state): State<AppState>,
     ApiQuery(query): ApiQuery<ListQuery>,
@@ -112,7 +115,7 @@ pub async fn list(
 }
 
 /// An evaluation with its parameters, results and the names of what it evaluated.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct EvaluationDetails {
     #[serde(flatten)]
     pub evaluation: Evaluation,
@@ -120,14 +123,20 @@ pub struct EvaluationDetails {
     pub recording_name: Option<String>,
     pub model_name: Option<String>,
     /// The pipeline parameters.
+    #[schema(value_type = Object)]
     pub params: serde_json::Value,
     /// The run's `summary.json`; `null` until it succeeded.
+    #[schema(value_type = Option<Object>)]
     pub summary: Option<serde_json::Value>,
     /// Versions, hashes and inputs of the run; `null` until it succeeded.
+    #[schema(value_type = Option<Object>)]
     pub provenance: Option<serde_json::Value>,
 }
 
 /// One evaluation.
+#[utoipa::path(get, path = "/api/v1/evaluations/{id}", operation_id = "get_evaluation", tag = "evaluations",
+    params(("id" = Uuid, Path, description = "The evaluation's id")),
+    responses((status = 200, body = EvaluationDetails), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn get(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<Uuid>,

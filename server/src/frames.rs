@@ -14,7 +14,7 @@ use uuid::Uuid;
 use crate::AppState;
 use crate::extract::ApiPath;
 use crate::limits::EXPORT_PAGE_FRAMES;
-use crate::problem::ApiError;
+use crate::problem::{ApiError, Problem};
 
 /// The media type of GeoJSON (RFC 7946 §12).
 pub const GEO_JSON: &str = "application/geo+json";
@@ -23,6 +23,11 @@ const HEAD: &[u8] = br#"{"type":"FeatureCollection","features":["#;
 const TAIL: &[u8] = b"]}\n";
 
 /// The frames of an evaluation, in frame order, each Feature's properties every stored field.
+#[utoipa::path(get, path = "/api/v1/evaluations/{id}/frames.geojson", operation_id = "evaluation_frames_geojson", tag = "evaluations",
+    params(("id" = Uuid, Path, description = "The evaluation's id")),
+    responses(
+        (status = 200, description = "An RFC 7946 FeatureCollection of Points (WGS 84)", content_type = "application/geo+json", body = Object),
+        (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn geojson(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<Uuid>,

@@ -13,6 +13,7 @@ pub mod frames;
 pub mod health;
 pub mod limits;
 pub mod models;
+pub mod openapi;
 pub mod page;
 pub mod problem;
 pub mod recordings;
@@ -23,7 +24,6 @@ use axum::Router;
 use axum::extract::Request;
 use axum::http::{HeaderName, StatusCode};
 use axum::middleware;
-use axum::routing::get;
 use roadtruth_objects::Objects;
 use roadtruth_store::Store;
 use roadtruth_store::tokens::Role;
@@ -34,6 +34,8 @@ use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetReques
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::{DefaultOnResponse, TraceLayer};
 use tracing::Level;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 use crate::auth::RequireRole;
 use crate::limits::{BODY_LIMIT_BYTES, REQUEST_TIMEOUT};
@@ -48,18 +50,97 @@ pub struct AppState {
     pub version: &'static str,
 }
 
-/// The whole application: health, `/api/v1`, and the layers every request passes.
+/// A group of routes that share a gate and layers. [`groups`] lists them all; [`app`] and
+/// [`openapi_document`] both read that one list, so the document and the server agree.
+pub struct Group {
+    /// The least role the routes need; `None` for the public health routes.
+    pub role: Option<Role>,
+    /// Whether [`REQUEST_TIMEOUT`] bounds the response (not for streams that run as long as
+    /// the client reads; the store's acquire timeout bounds their first byte).
+    pub timeout: bool,
+    /// The largest body the routes read.
+    pub body_limit: usize,
+    pub routes: OpenApiRouter<AppState>,
+}
+
+impl std::fmt::Debug for Group {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Group")
+            .field("role", &self.role)
+            .field("timeout", &self.timeout)
+            .field("body_limit", &self.body_limit)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Group {
+    fn new(role: Option<Role>, routes: OpenApiRouter<AppState>) -> Self {
+        Self {
+            role,
+            timeout: true,
+            body_limit: BODY_LIMIT_BYTES,
+            routes,
+        }
+    }
+
+    fn streamed(mut self) -> Self {
+        self.timeout = false;
+        self
+    }
+}
+
+/// Every route of the server, by gate.
+#[must_use]
+pub fn groups() -> Vec<Group> {
+    vec![
+        Group::new(
+            None,
+            OpenApiRouter::new()
+                .routes(routes!(health::healthz))
+                .routes(routes!(health::readyz)),
+        ),
+        Group::new(
+            Some(Role::Viewer),
+            OpenApiRouter::new()
+                .routes(routes!(openapi::openapi_json))
+                .routes(routes!(recordings::list))
+                .routes(routes!(recordings::get))
+                .routes(routes!(evaluations::list))
+                .routes(routes!(evaluations::get))
+                .routes(routes!(models::list)),
+        ),
+        Group::new(
+            Some(Role::Viewer),
+            OpenApiRouter::new().routes(routes!(frames::geojson)),
+        )
+        .streamed(),
+    ]
+}
+
+/// The OpenAPI document of [`groups`] (served by [`openapi::openapi_json`]).
+#[must_use]
+pub fn openapi_document() -> utoipa::openapi::OpenApi {
+    let mut document = openapi::base();
+    for group in groups() {
+        let mut part = group.routes.into_openapi();
+        openapi::mark(&mut part, group.role);
+        document.merge(part);
+    }
+    document
+}
+
+/// The whole application: [`groups`] behind their gates, and the layers every request passes.
 ///
 /// Outermost first: a request id (`x-request-id`, kept when the client sent one), a trace span
 /// carrying it, the id echoed on the response, [`problem::finish_problems`], panics caught as
-/// internal errors. Inside `/api/v1`: a body cap, a timeout (not for streamed exports) and the
-/// token gate.
+/// internal errors. Per group: the token gate, a body cap and (but for streams) a timeout.
 pub fn app(state: AppState) -> Router {
     let request_id = HeaderName::from_static(REQUEST_ID);
-    Router::new()
-        .route("/healthz", get(health::healthz))
-        .route("/readyz", get(health::readyz))
-        .nest("/api/v1", api(&state))
+    let mut router = Router::new();
+    for group in groups() {
+        router = router.merge(layered(group, &state));
+    }
+    router
         .fallback(not_found)
         .layer(
             ServiceBuilder::new()
@@ -79,23 +160,19 @@ pub fn app(state: AppState) -> Router {
         .with_state(state)
 }
 
-/// The `/api/v1` routes.
-fn api(state: &AppState) -> Router<AppState> {
-    let timed = Router::new()
-        .route("/recordings", get(recordings::list))
-        .route("/recordings/{id}", get(recordings::get))
-        .route("/evaluations", get(evaluations::list))
-        .route("/evaluations/{id}", get(evaluations::get))
-        .route("/models", get(models::list))
-        .layer(TimeoutLayer::with_status_code(
+/// The routes of `group` with its layers (innermost first: timeout, gate, body cap).
+fn layered(group: Group, state: &AppState) -> Router<AppState> {
+    let (mut routes, _) = group.routes.split_for_parts();
+    if group.timeout {
+        routes = routes.route_layer(TimeoutLayer::with_status_code(
             StatusCode::GATEWAY_TIMEOUT,
             REQUEST_TIMEOUT,
         ));
-    // Streams run as long as the client reads; the timeout would only bound the first byte,
-    // which the store's own acquire timeout already does.
-    let streamed = Router::new().route("/evaluations/{id}/frames.geojson", get(frames::geojson));
-    let viewer = RequireRole(Role::Viewer).guard(timed.merge(streamed), state);
-    viewer.layer(RequestBodyLimitLayer::new(BODY_LIMIT_BYTES))
+    }
+    if let Some(role) = group.role {
+        routes = RequireRole(role).guard(routes, state);
+    }
+    routes.route_layer(RequestBodyLimitLayer::new(group.body_limit))
 }
 
 async fn not_found(request: Request) -> ApiError {

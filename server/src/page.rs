@@ -6,7 +6,7 @@ use crate::limits::{DEFAULT_PAGE, MAX_PAGE};
 use crate::problem::ApiError;
 
 /// One page of a list. `next` is the `after` value of the following page, `null` on the last.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct Page<T> {
     pub items: Vec<T>,
     pub next: Option<String>,

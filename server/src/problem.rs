@@ -148,8 +148,9 @@ impl ProblemKind {
 const INTERNAL_DETAIL: &str = "internal error, see server log";
 
 /// A problem details object (RFC 9457 §3.1).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct Problem {
+    /// A URI naming the kind of problem, stable across versions.
     #[serde(rename = "type")]
     pub type_uri: String,
     pub title: &'static str,

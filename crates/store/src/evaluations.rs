@@ -19,7 +19,7 @@ pub struct NewEvaluation {
 }
 
 /// A stored evaluation.
-#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Evaluation {
     pub id: Uuid,
     pub recording_id: Uuid,

@@ -36,7 +36,7 @@ pub struct Store {
 }
 
 /// Whether the store can serve (SPEC §7 `/readyz`).
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
 pub struct Readiness {
     pub database: bool,
     pub migrations_applied: bool,

@@ -47,6 +47,7 @@ pub struct NewModel {
     pub kind: ModelKind,
     /// The topic name (label topic) or the content sha256 (label folder, ONNX).
     pub identity: String,
+    /// The ONNX manifest (TOML as JSON); `null` for label sources.
     pub manifest: Option<serde_json::Value>,
     /// Where the model's files are (label folder prefix, or the prefix holding manifest + weights).
     pub object_key: Option<String>,
@@ -54,12 +55,14 @@ pub struct NewModel {
 }
 
 /// A stored model.
-#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Model {
     pub id: Uuid,
     pub name: String,
     pub kind: String,
     pub identity: String,
+    /// The ONNX manifest (TOML as JSON); `null` for label sources.
+    #[schema(value_type = Option<Object>)]
     pub manifest: Option<serde_json::Value>,
     #[serde(skip)]
     pub object_key: Option<String>,

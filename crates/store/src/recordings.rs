@@ -20,7 +20,7 @@ pub struct NewRecording {
 }
 
 /// A stored recording.
-#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Recording {
     pub id: Uuid,
     pub name: String,
@@ -37,6 +37,8 @@ pub struct Recording {
     pub end_time: Option<DateTime<Utc>>,
     pub duration_s: Option<f64>,
     pub tags: Vec<String>,
+    /// Conditions noted by hand (weather, light …), free-form.
+    #[schema(value_type = Object)]
     pub conditions: serde_json::Value,
     pub owner: Option<String>,
     pub created_at: DateTime<Utc>,

@@ -1,0 +1,260 @@
+//! The route table of the OpenAPI document, held against the server: every operation the
+//! document lists answers 401 without a token, 403 to every role below the one its security
+//! names, and 2xx to that role. The list comes from the document (which `groups()` builds from
+//! the handlers), so a new route is tested the moment it exists, and this test fails until
+//! [`request_for`] knows how to call it.
+
+use axum::Router;
+use axum::body::Body;
+use axum::http::{Method, Request, StatusCode, header};
+use http_body_util::BodyExt;
+use roadtruth_objects::Objects;
+use roadtruth_server::{AppState, app, openapi_document};
+use roadtruth_store::tokens::Role;
+use roadtruth_store::{ModelKind, NewEvaluation, NewModel, NewRecording, Store};
+use serde_json::{Value, json};
+use sqlx::PgPool;
+use tower::ServiceExt;
+use uuid::Uuid;
+
+const ROLES: [Role; 3] = [Role::Viewer, Role::Uploader, Role::Admin];
+
+/// What the calls of one operation need, made fresh for each operation (so a `DELETE` finds
+/// its target whatever ran before).
+#[derive(Debug, Clone, Copy)]
+struct Fixture {
+    recording: Uuid,
+    model: Uuid,
+    evaluation: Uuid,
+}
+
+async fn fixture(store: &Store) -> Fixture {
+    let name = Uuid::new_v4().to_string();
+    let (recording, _) = store
+        .add_recording(&NewRecording {
+            name: name.clone(),
+            size_bytes: 1,
+            sha256: roadtruth_store::sha256_hex(name.as_bytes()),
+            object_key: format!("recordings/{name}"),
+            is_folder: false,
+            tags: Vec::new(),
+            owner: None,
+        })
+        .await
+        .expect("recording stored");
+    let model = store
+        .add_model(&NewModel {
+            name: format!("/segmentation/{name}"),
+            kind: ModelKind::LabelTopic,
+            identity: format!("/segmentation/{name}"),
+            manifest: None,
+            object_key: None,
+            sha256: None,
+        })
+        .await
+        .expect("model stored");
+    let (evaluation, _) = store
+        .add_evaluation(&NewEvaluation {
+            recording_id: recording.id,
+            model_id: model.id,
+            params: json!({}),
+            params_hash: name,
+        })
+        .await
+        .expect("evaluation stored");
+    Fixture {
+        recording: recording.id,
+        model: model.id,
+        evaluation: evaluation.id,
+    }
+}
+
+/// How to call `operation` (`"GET /api/v1/…"`, the path as the document writes it) so that
+/// it succeeds for a caller with the right role; `None` for an operation this table does not
+/// know yet.
+fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
+    let (method, uri, body): (Method, String, Option<Value>) = match operation {
+        "GET /healthz" => (Method::GET, "/healthz".into(), None),
+        "GET /readyz" => (Method::GET, "/readyz".into(), None),
+        "GET /api/v1/openapi.json" => (Method::GET, "/api/v1/openapi.json".into(), None),
+        "GET /api/v1/recordings" => (Method::GET, "/api/v1/recordings".into(), None),
+        "GET /api/v1/recordings/{id}" => (
+            Method::GET,
+            format!("/api/v1/recordings/{}", f.recording),
+            None,
+        ),
+        "GET /api/v1/evaluations" => (Method::GET, "/api/v1/evaluations".into(), None),
+        "GET /api/v1/evaluations/{id}" => (
+            Method::GET,
+            format!("/api/v1/evaluations/{}", f.evaluation),
+            None,
+        ),
+        "GET /api/v1/evaluations/{id}/frames.geojson" => (
+            Method::GET,
+            format!("/api/v1/evaluations/{}/frames.geojson", f.evaluation),
+            None,
+        ),
+        "GET /api/v1/models" => (Method::GET, "/api/v1/models".into(), None),
+        _ => return None,
+    };
+    let _ = f.model;
+    let mut builder = Request::builder().method(method).uri(uri);
+    let body = match body {
+        Some(json) => {
+            builder = builder.header(header::CONTENT_TYPE, "application/json");
+            Body::from(json.to_string())
+        }
+        None => Body::empty(),
+    };
+    Some(builder.body(body).expect("request"))
+}
+
+/// Every `(METHOD path, role)` of the document; `None` for a public operation.
+fn operations() -> Vec<(String, Option<Role>)> {
+    let document = serde_json::to_value(openapi_document()).expect("document as JSON");
+    assert_eq!(document["openapi"], json!("3.1.0"));
+    let mut out = Vec::new();
+    let mut ids = std::collections::BTreeSet::new();
+    let paths = document["paths"].as_object().expect("paths");
+    for (path, item) in paths {
+        for (method, operation) in item.as_object().expect("path item") {
+            if !["get", "put", "post", "delete", "patch", "head", "options"]
+                .contains(&method.as_str())
+            {
+                continue;
+            }
+            let security = operation["security"]
+                .as_array()
+                .unwrap_or_else(|| panic!("{method} {path} has no security list"));
+            let role = match security.as_slice() {
+                [] => None,
+                [requirement] => {
+                    let scopes = requirement["bearer"]
+                        .as_array()
+                        .unwrap_or_else(|| panic!("{method} {path}: not the bearer scheme"));
+                    let [scope] = scopes.as_slice() else {
+                        panic!("{method} {path}: one role expected, got {scopes:?}");
+                    };
+                    Some(Role::parse(scope.as_str().unwrap_or("")).expect("a known role"))
+                }
+                more => panic!("{method} {path}: one requirement expected, got {more:?}"),
+            };
+            let id = operation["operationId"].as_str().unwrap_or("");
+            assert!(
+                ids.insert(id.to_owned()),
+                "operationId {id:?} is not unique ({method} {path})"
+            );
+            for (status, response) in operation["responses"].as_object().expect("responses") {
+                assert!(
+                    response["description"]
+                        .as_str()
+                        .is_some_and(|d| !d.is_empty()),
+                    "{method} {path} {status}: a response needs a description"
+                );
+            }
+            out.push((format!("{} {path}", method.to_uppercase()), role));
+        }
+    }
+    out
+}
+
+async fn status(app: &Router, mut request: Request<Body>, token: Option<&str>) -> StatusCode {
+    if let Some(token) = token {
+        request.headers_mut().insert(
+            header::AUTHORIZATION,
+            format!("Bearer {token}").parse().expect("header"),
+        );
+    }
+    let response = app.clone().oneshot(request).await.expect("infallible");
+    let status = response.status();
+    // Read the body, so a streamed answer runs to its end.
+    let _ = response.into_body().collect().await;
+    status
+}
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn every_documented_route_is_401_403_or_2xx_by_the_role_its_document_names(pool: PgPool) {
+    let store = Store::from_pool(pool);
+    let mut tokens = Vec::new();
+    for role in ROLES {
+        let (_, token) = store
+            .create_token(role, role.as_str())
+            .await
+            .expect("token");
+        tokens.push((role, token));
+    }
+    let app = app(AppState {
+        store: store.clone(),
+        objects: Objects::from_url("memory://").expect("memory object store"),
+        version: "test",
+    });
+    let operations = operations();
+    assert!(operations.len() >= 9, "{operations:?}");
+    let unknown: Vec<&String> = operations
+        .iter()
+        .map(|(op, _)| op)
+        .filter(|op| request_for(op, fixture_ids()).is_none())
+        .collect();
+    assert!(
+        unknown.is_empty(),
+        "add a row to request_for for each of {unknown:?}"
+    );
+    for (operation, needed) in &operations {
+        let call = || async { request_for(operation, fixture(&store).await).expect("known") };
+        let Some(needed) = *needed else {
+            let got = status(&app, call().await, None).await;
+            assert!(got.is_success(), "{operation} without a token: {got}");
+            assert!(
+                ["GET /healthz", "GET /readyz"].contains(&operation.as_str()),
+                "{operation} is public; only the health routes may be"
+            );
+            continue;
+        };
+        let got = status(&app, call().await, None).await;
+        assert_eq!(got, StatusCode::UNAUTHORIZED, "{operation} without a token");
+        for (role, token) in &tokens {
+            let got = status(&app, call().await, Some(token)).await;
+            if *role < needed {
+                assert_eq!(got, StatusCode::FORBIDDEN, "{operation} as {role:?}");
+            } else {
+                assert!(got.is_success(), "{operation} as {role:?}: {got}");
+            }
+        }
+    }
+}
+
+/// Ids for checking that [`request_for`] knows an operation (no request is sent with them).
+fn fixture_ids() -> Fixture {
+    Fixture {
+        recording: Uuid::nil(),
+        model: Uuid::nil(),
+        evaluation: Uuid::nil(),
+    }
+}
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn tokens_are_stored_as_hashes_never_in_clear(pool: PgPool) {
+    let store = Store::from_pool(pool.clone());
+    let (_, token) = store
+        .create_token(Role::Admin, "clear-text check")
+        .await
+        .expect("token");
+    // Every column of every row, as text: the token must not appear in any of them.
+    let rows: Vec<(String,)> = sqlx::query_as("SELECT to_jsonb(t)::text FROM api_tokens t")
+        .fetch_all(&pool)
+        .await
+        .expect("api_tokens rows");
+    assert_eq!(rows.len(), 1);
+    let secret = token.trim_start_matches("rt_");
+    assert!(secret.len() >= 43, "a 256-bit token: {token}");
+    for (row,) in &rows {
+        assert!(!row.contains(secret), "the token is stored in clear: {row}");
+    }
+    assert!(
+        rows[0]
+            .0
+            .contains(&roadtruth_store::sha256_hex(token.as_bytes())),
+        "the row holds the token's sha256: {}",
+        rows[0].0
+    );
+}
