@@ -76,11 +76,11 @@ pub(crate) async fn run(worker: &Worker, job: &ClaimedJob, stop: &Stop) -> Resul
     let scratch = Scratch::create(&worker.config.scratch_dir, job)?;
     let path = fetch::recording(&worker.objects, &scratch, &recording).await?;
     let spec = fetch::model(&worker.objects, &scratch, &model).await?;
-    let frames_total = store
+    let stored_summary = store
         .recording_details(recording.id)
         .await?
-        .and_then(|(summary, _)| summary)
-        .and_then(|s| camera_count(&s));
+        .and_then(|(summary, _)| summary);
+    let frames_total = stored_summary.as_ref().and_then(camera_count);
     store.start_evaluation(id, frames_total).await?;
 
     let mut options = EvalOptions::new(spec);
@@ -88,6 +88,10 @@ pub(crate) async fn run(worker: &Worker, job: &ClaimedJob, stop: &Stop) -> Resul
     options.overlay_every = worker.config.overlay_every;
     options.runtime = worker.config.runtime.clone();
     options.cancel = Some(stop.flag());
+    // The index job read the whole recording for its summary; reading it again would cost a
+    // second pass over every chunk. An unreadable stored summary (an older version's) is
+    // recomputed instead.
+    options.summary = stored_summary.and_then(|value| known_summary(value, &recording));
     let (tx, mut rx) = mpsc::channel::<Frame>(CHANNEL_FRAMES);
     let recording_path = path.clone();
     let recording_name = recording.name.clone();
@@ -236,6 +240,24 @@ fn gone(what: &'static str, evaluation: Uuid) -> JobError {
     ))
 }
 
+/// The stored summary as the evaluation needs it, or `None` (recomputed then) when it does not
+/// parse or describes another file than the one fetched.
+fn known_summary(
+    value: serde_json::Value,
+    recording: &roadtruth_store::Recording,
+) -> Option<roadtruth_recording::Summary> {
+    match serde_json::from_value::<roadtruth_recording::Summary>(value) {
+        Ok(summary) if i64::try_from(summary.size_bytes).ok() == Some(recording.size_bytes) => {
+            Some(summary)
+        }
+        Ok(_) => None,
+        Err(e) => {
+            tracing::info!(recording = %recording.id, "the stored summary does not parse ({e}); reading it again");
+            None
+        }
+    }
+}
+
 /// How many camera frames the indexed summary counted.
 fn camera_count(summary: &serde_json::Value) -> Option<i64> {
     let camera = summary["roles"]["camera"]["image"].as_str()?;
@@ -256,5 +278,78 @@ fn eval_error(e: &EvalError, path: &std::path::Path, name: &str) -> JobError {
         EvalError::Model(m) if m.is_environment() => JobError::Transient(message),
         EvalError::Output { .. } => JobError::Transient(message),
         EvalError::Model(_) | EvalError::Missing { .. } => JobError::Permanent(message),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn recording_of(size_bytes: i64) -> roadtruth_store::Recording {
+        roadtruth_store::Recording {
+            id: Uuid::nil(),
+            name: "drive.mcap".into(),
+            format: Some("mcap".into()),
+            size_bytes,
+            sha256: String::new(),
+            object_key: "recordings/x".into(),
+            is_folder: false,
+            status: "indexed".into(),
+            error: None,
+            start_time: None,
+            end_time: None,
+            duration_s: None,
+            tags: Vec::new(),
+            conditions: serde_json::json!({}),
+            owner: None,
+            created_at: chrono::Utc::now(),
+        }
+    }
+
+    #[test]
+    fn the_index_jobs_summary_is_reused_as_the_evaluations_and_its_track_comes_from_the_same_pass()
+    {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("drive.mcap");
+        let params = roadtruth_simulator::drive::Params {
+            seconds: 5.0,
+            ..roadtruth_simulator::drive::Params::default()
+        };
+        roadtruth_simulator::drive::write_drive(
+            &params,
+            &path,
+            roadtruth_simulator::output::Format::Mcap,
+            &mut |_| {},
+        )
+        .expect("drive simulated");
+        let indexed = crate::index::index_file(&path, "drive.mcap").expect("indexed");
+        let size = i64::try_from(std::fs::metadata(&path).expect("size").len()).expect("size");
+
+        // What the evaluation would compute itself, and what it gets from the stored JSON.
+        let recording = roadtruth_recording::Recording::open(&path).expect("open");
+        let own = roadtruth_recording::Summary::of(
+            &recording,
+            roadtruth_recording::summary::SummaryParams::default(),
+        )
+        .expect("summary");
+        let reused = known_summary(indexed.summary.clone(), &recording_of(size))
+            .expect("the stored summary is reused");
+        assert_eq!(reused.topics, own.topics);
+        assert_eq!(reused.roles, own.roles);
+        assert_eq!(reused.message_count, own.message_count);
+        // A summary of another file (another size) is not taken.
+        assert!(known_summary(indexed.summary, &recording_of(size + 1)).is_none());
+
+        // The track: the GNSS role's fixes, read in the summary's own pass.
+        let gnss = own.roles.gnss.as_deref().expect("a GNSS topic");
+        let fixes: Vec<(f64, f64)> = recording
+            .messages(&recording.select(&[gnss]))
+            .filter_map(|m| match m.expect("message").payload {
+                roadtruth_recording::Payload::Gnss(f) => Some((f.longitude_deg, f.latitude_deg)),
+                _ => None,
+            })
+            .collect();
+        assert!(fixes.len() >= 4, "{} fixes", fixes.len());
+        assert_eq!(indexed.track, crate::index::thin(&fixes));
     }
 }

@@ -1,10 +1,11 @@
 //! The `index` job: read a new recording once, store its summary (the same one `roadtruth
 //! inspect` prints) and its GNSS track.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use roadtruth_recording::summary::SummaryParams;
-use roadtruth_recording::{Payload, Recording, RecordingError, Summary};
+use roadtruth_recording::{Recording, RecordingError, Summary};
 use roadtruth_store::ClaimedJob;
 use roadtruth_store::recordings::Indexed;
 
@@ -60,26 +61,27 @@ pub fn index_file(path: &Path, name: &str) -> Result<Indexed, JobError> {
         max_seconds: None,
         ..SummaryParams::default()
     };
-    let summary = Summary::of(&recording, params).map_err(|e| recording_error(&e, path, name))?;
-    let mut track = Vec::new();
-    if let Some(gnss) = summary.roles.gnss.as_deref() {
-        let selected = recording.select(&[gnss]);
-        for message in recording.messages(&selected) {
-            match message {
-                Ok(m) => {
-                    if let Payload::Gnss(fix) = m.payload
-                        && fix.status != roadtruth_types::FixStatus::NoFix
-                        && fix.latitude_deg.is_finite()
-                        && fix.longitude_deg.is_finite()
-                    {
-                        track.push((fix.longitude_deg, fix.latitude_deg));
-                    }
-                }
-                Err(RecordingError::Message { .. }) => {}
-                Err(e) => return Err(recording_error(&e, path, name)),
-            }
+    // One pass: the summary decodes every GNSS fix anyway; keep them by topic, and take the
+    // track from the topic the summary then names as the GNSS role.
+    let mut fixes: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+    let summary = Summary::of_with(&recording, params, &mut |_| {}, &mut |topic, fix| {
+        if fix.status != roadtruth_types::FixStatus::NoFix
+            && fix.latitude_deg.is_finite()
+            && fix.longitude_deg.is_finite()
+        {
+            fixes
+                .entry(topic.to_owned())
+                .or_default()
+                .push((fix.longitude_deg, fix.latitude_deg));
         }
-    }
+    })
+    .map_err(|e| recording_error(&e, path, name))?;
+    let track = summary
+        .roles
+        .gnss
+        .as_deref()
+        .and_then(|gnss| fixes.remove(gnss))
+        .unwrap_or_default();
     let mut value = serde_json::to_value(&summary)
         .map_err(|e| JobError::Permanent(format!("summary of {name}: {e}")))?;
     value["path"] = serde_json::Value::String(name.to_owned());
@@ -94,7 +96,7 @@ pub fn index_file(path: &Path, name: &str) -> Result<Indexed, JobError> {
 }
 
 /// Keeps points at least [`TRACK_SPACING_M`] apart, and at most [`MAX_TRACK_POINTS`].
-fn thin(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+pub(crate) fn thin(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let mut spacing = TRACK_SPACING_M;
     loop {
         let mut kept: Vec<(f64, f64)> = Vec::new();

@@ -60,6 +60,10 @@ pub struct EvalOptions {
     /// Set from another thread to stop the evaluation at the next message
     /// ([`EvalError::Cancelled`]).
     pub cancel: Option<Arc<AtomicBool>>,
+    /// The recording's summary, when it was read before (the service's index job stores
+    /// it): the evaluation then does not read the whole recording once more to find it.
+    /// It must be the full summary of this very recording (`Summary::of` with default params).
+    pub summary: Option<Summary>,
 }
 
 impl EvalOptions {
@@ -76,6 +80,7 @@ impl EvalOptions {
             runtime: RuntimeOptions::default(),
             use_odometry: true,
             cancel: None,
+            summary: None,
         }
     }
 }
@@ -125,10 +130,13 @@ pub fn evaluate(
         ..OpenOptions::default()
     };
     let recording = Recording::open_with(path, &open)?;
-    let summary = Summary::of(
-        &recording,
-        roadtruth_recording::summary::SummaryParams::default(),
-    )?;
+    let summary = match &options.summary {
+        Some(known) => known.clone(),
+        None => Summary::of(
+            &recording,
+            roadtruth_recording::summary::SummaryParams::default(),
+        )?,
+    };
     let roles = Roles::resolve(&summary, &options.topics, path)?;
     on_event(Event::Started { summary: &summary });
 

@@ -6,13 +6,13 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 use roadtruth_types::Stamp;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::stream::Payload;
 
 /// The container format of a recording.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "kind")]
 pub enum Format {
     /// ROS1 bag v2.0.
@@ -55,7 +55,7 @@ impl Format {
 }
 
 /// The storage plugin of a rosbag2 folder.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Rosbag2Storage {
     Sqlite3,
@@ -63,7 +63,7 @@ pub enum Rosbag2Storage {
 }
 
 /// How a channel's payloads are serialized.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Encoding {
     /// ROS1 serialization (little endian, packed, u32-length strings).
@@ -133,7 +133,7 @@ pub struct SourceMessage<'a> {
 }
 
 /// A health finding about a recording: a stable `code` for scripts and a message for people.
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct Warning {
     pub code: String,
     pub message: String,

@@ -4,14 +4,14 @@
 use std::collections::BTreeMap;
 
 use roadtruth_types::Stamp;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::source::{Body, Warning};
 use crate::stream::{Payload, Recording};
 
 /// What role a message type can play in the pipeline.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TypeRole {
     Lidar,
@@ -51,7 +51,7 @@ pub fn split_type(message_type: &str) -> (&str, &str) {
 }
 
 /// One topic of the summary.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TopicSummary {
     pub name: String,
     #[serde(rename = "type")]
@@ -79,7 +79,7 @@ pub struct TopicSummary {
 }
 
 /// What the first cloud of a lidar topic looked like.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct CloudFacts {
     pub points: usize,
     /// Whether the recording's clouds carry a ring field.
@@ -90,7 +90,7 @@ pub struct CloudFacts {
 }
 
 /// What the first image of a camera topic looked like.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ImageFacts {
     pub width: u32,
     pub height: u32,
@@ -98,14 +98,14 @@ pub struct ImageFacts {
 }
 
 /// A camera: its image topic and the CameraInfo topic paired with it.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct CameraRole {
     pub image: String,
     pub camera_info: Option<String>,
 }
 
 /// Which topics play which role (discovered; the user can override them downstream).
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Roles {
     pub lidar: Option<String>,
     pub camera: Option<CameraRole>,
@@ -116,7 +116,7 @@ pub struct Roles {
 }
 
 /// Everything `roadtruth inspect` reports.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub path: String,
     pub format: String,
@@ -178,6 +178,18 @@ impl Summary {
         recording: &Recording,
         params: SummaryParams,
         progress: &mut dyn FnMut(u64),
+    ) -> Result<Self> {
+        Self::of_with(recording, params, progress, &mut |_, _| {})
+    }
+
+    /// [`Summary::of_with_progress`], also handing every decoded GNSS fix to `on_gnss` with
+    /// its topic, in the recording's order: the summary decodes them anyway, so a caller that
+    /// wants the track (the service's index job) need not read the recording a second time.
+    pub fn of_with(
+        recording: &Recording,
+        params: SummaryParams,
+        progress: &mut dyn FnMut(u64),
+        on_gnss: &mut dyn FnMut(&str, &roadtruth_types::GnssFix),
     ) -> Result<Self> {
         let channels = recording.channels();
         let mut acc: Vec<TopicAcc> = channels.iter().map(|_| TopicAcc::default()).collect();
@@ -254,6 +266,7 @@ impl Summary {
                         });
                     }
                     Payload::Gnss(g) => {
+                        on_gnss(&topic, &g);
                         gnss_messages += 1;
                         if g.status.has_fix()
                             && g.latitude_deg.is_finite()

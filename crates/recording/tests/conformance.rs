@@ -48,6 +48,11 @@ fn check_recording(exp: &Value, path: &Path) {
 
     // Topics, types, counts and stamps, through the summary.
     let summary = Summary::of(&rec, SummaryParams::default()).expect("summary");
+    // The service stores the summary as JSON and hands it back to the evaluation: it must
+    // read back as the same value.
+    let stored = serde_json::to_value(&summary).expect("summary as JSON");
+    let back: Summary = serde_json::from_value(stored).expect("summary from JSON");
+    assert_eq!(back, summary, "the summary survives a JSON round trip");
     assert_eq!(
         summary.message_count,
         exp["message_count"].as_u64().expect("count")
