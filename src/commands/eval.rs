@@ -62,6 +62,7 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         out_dir: Some(out.clone()),
         overlay_every: args.overlay_every,
         cancel: None,
+        summary: None,
         velodyne_calibration: args.velodyne_calibration.clone(),
         use_odometry: !args.no_odometry,
         runtime: RuntimeOptions {
