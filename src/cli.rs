@@ -27,6 +27,8 @@ pub enum Command {
     Model(ModelArgs),
     /// Score a segmentation model on one recording against the lidar road, offline.
     Eval(EvalArgs),
+    /// Export the lidar road labels as a dataset: images, label PNGs, labelled points, a card.
+    Labels(LabelsArgs),
     /// Apply the database migrations (serve, work and demo also do it at start).
     Migrate(MigrateArgs),
     /// Run jobs from the queue: index new recordings, run evaluations.
@@ -412,6 +414,67 @@ pub struct EvalArgs {
     pub threads: usize,
 
     /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `roadtruth labels`.
+#[derive(Debug, Args)]
+pub struct LabelsArgs {
+    /// A ROS1 bag, MCAP file, rosbag2 folder or .db3, or a KITTI raw folder.
+    pub recording: PathBuf,
+
+    /// The dataset folder to create (it must not exist or be empty).
+    #[arg(long)]
+    pub out: PathBuf,
+
+    /// Pipeline parameters (TOML); unset keys keep their defaults.
+    #[arg(long, env = "ROADTRUTH_PARAMS")]
+    pub params: Option<PathBuf>,
+
+    /// Export every n-th frame (by the frame index `roadtruth eval` reports).
+    #[arg(long, default_value_t = 1)]
+    pub every: u64,
+
+    /// Label PNG convention: `cityscapes` (grey: 0 road, 1 non-road, 255 unknown) or
+    /// `kitti-road` (RGB: magenta road, red non-road, black unknown).
+    #[arg(long, default_value = "cityscapes")]
+    pub format: String,
+
+    /// Also write the labelled points (KITTI `.bin` + SemanticKITTI `.label`), accumulated in
+    /// the camera frame and the reference scan in the lidar frame.
+    #[arg(long)]
+    pub points: bool,
+
+    /// Grow each labelled pixel into a disc of this radius over unknown pixels (0: off).
+    #[arg(long, default_value_t = 0)]
+    pub splat_px: u32,
+
+    /// Threads for the pipeline and the encoding (0: one per core).
+    #[arg(long, env = "ROADTRUTH_JOBS", default_value_t = 0)]
+    pub jobs: usize,
+
+    /// The lidar topic (default: discovered).
+    #[arg(long)]
+    pub lidar_topic: Option<String>,
+
+    /// The camera image topic (default: discovered).
+    #[arg(long)]
+    pub camera_topic: Option<String>,
+
+    /// The odometry topic (default: discovered).
+    #[arg(long)]
+    pub odometry_topic: Option<String>,
+
+    /// Ignore the odometry: label each frame from its own scan (no deskew, no accumulation).
+    #[arg(long)]
+    pub no_odometry: bool,
+
+    /// Velodyne laser calibration (YAML) for raw VelodyneScan packets.
+    #[arg(long, env = "ROADTRUTH_VELODYNE_CALIBRATION")]
+    pub velodyne_calibration: Option<PathBuf>,
+
+    /// Print the card (dataset.json) on stdout.
     #[arg(long)]
     pub json: bool,
 }

@@ -25,6 +25,7 @@ fn main() -> std::process::ExitCode {
         Command::Simulate(args) => commands::simulate::run(&args),
         Command::Model(args) => commands::model::run(&args),
         Command::Eval(args) => commands::eval::run(&args),
+        Command::Labels(args) => commands::labels::run(&args),
         Command::Migrate(args) => commands::migrate::run(&args),
         Command::Work(args) => commands::work::run(&args),
         Command::Serve(args) => commands::serve::run(&args),

@@ -4,6 +4,7 @@ pub mod add;
 pub mod demo;
 pub mod eval;
 pub mod inspect;
+pub mod labels;
 pub mod migrate;
 pub mod model;
 pub mod serve;

@@ -6,6 +6,7 @@
 //! comes out when the scans around it are done, is scored against the model's answer and
 //! written out at once ([`output`]), so memory stays flat on long drives.
 
+pub mod drive;
 pub mod model;
 pub mod output;
 pub mod record;
@@ -14,13 +15,13 @@ pub mod summary;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
-use roadtruth_pipeline::engine::{Engine, EngineConfig, FrameInput, FrameTruth, Motion};
-use roadtruth_pipeline::params::{Intrinsics, Params};
+use roadtruth_pipeline::engine::FrameTruth;
+use roadtruth_pipeline::params::Params;
 use roadtruth_pipeline::{Unscored, score};
-use roadtruth_recording::{Message, OpenOptions, Payload, Recording, RecordingError, Summary};
-use roadtruth_types::{RoadMask, Stamp};
+use roadtruth_recording::{Payload, RecordingError, Summary};
+use roadtruth_types::RoadMask;
 
 pub use model::{Model, ModelError, OpenModel};
 pub use record::FrameRecord;
@@ -120,63 +121,28 @@ pub fn evaluate(
     options: &EvalOptions,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<EvalSummary, EvalError> {
-    let open = OpenOptions {
-        velodyne_calibration: options.velodyne_calibration.clone(),
-        ..OpenOptions::default()
-    };
-    let recording = Recording::open_with(path, &open)?;
-    let summary = Summary::of(
-        &recording,
-        roadtruth_recording::summary::SummaryParams::default(),
+    let source = drive::Source::open(
+        path,
+        &options.topics,
+        options.velodyne_calibration.clone(),
+        &options.params,
     )?;
-    let roles = Roles::resolve(&summary, &options.topics, path)?;
-    on_event(Event::Started { summary: &summary });
+    on_event(Event::Started {
+        summary: &source.summary,
+    });
 
     let mut model = OpenModel::open(
         &options.model,
         &options.runtime,
         rayon::current_num_threads(),
     )?;
-    let kitti = matches!(
-        recording.format(),
-        roadtruth_recording::Format::KittiRaw | roadtruth_recording::Format::KittiOdometry
-    ) || roles.camera.starts_with("/kitti/");
-    let intrinsics = match options.params.project.intrinsics {
-        Intrinsics::Auto if kitti => Intrinsics::Rectified,
-        Intrinsics::Auto => Intrinsics::Raw,
-        other => other,
-    };
-    let motion = if roles.odometry.is_some() && options.use_odometry {
-        Motion::Odometry
-    } else {
-        Motion::None
-    };
-    let mut engine = Engine::new(EngineConfig {
-        params: options.params.clone(),
-        motion,
-        intrinsics,
-    });
+    let mut engine = source.engine(&options.params, options.use_odometry, false);
     let mut writer = match &options.out_dir {
         Some(dir) => Some(output::Writer::create(dir)?),
         None => None,
     };
     let mut records: Vec<FrameRecord> = Vec::new();
 
-    let mut topics: Vec<&str> = vec![roles.lidar.as_str(), roles.camera.as_str()];
-    topics.extend(roles.camera_info.as_deref());
-    topics.extend(roles.odometry.as_deref());
-    topics.extend(roles.gnss.as_deref());
-    topics.extend(roles.tf.iter().map(String::as_str));
-    topics.extend(model.topic());
-    let selected = recording.select(&topics);
-
-    // Images wait here (raw, still compressed if they came so) until their truth is out; then
-    // frames are finished (decoded, predicted, scored, drawn) a batch at a time in parallel.
-    let mut images: BTreeMap<u64, Payload> = BTreeMap::new();
-    let mut batch: Vec<Pending> = Vec::new();
-    let batch_size = 2 * rayon::current_num_threads();
-    let mut next_index = 0u64;
-    let mut ready: Vec<FrameTruth> = Vec::new();
     // Scoring applies the engine's floor of lidar road pixels (lower for frames scored alone).
     let mut score_params = options.params.clone();
     score_params.score.min_lidar_road_pixels = engine.min_road_pixels();
@@ -184,62 +150,78 @@ pub fn evaluate(
         params: &score_params,
         overlay_every: options.overlay_every,
     };
-    let mut messages_skipped = 0usize;
-    for message in recording.messages(&selected) {
-        if options
-            .cancel
-            .as_ref()
-            .is_some_and(|c| c.load(Ordering::Relaxed))
-        {
-            return Err(EvalError::Cancelled);
-        }
-        let message = match message {
-            Ok(m) => m,
-            // One bad message costs its frame, not the evaluation.
-            Err(e @ RecordingError::Message { .. }) => {
-                tracing::warn!("{e}");
-                messages_skipped += 1;
-                continue;
-            }
-            Err(e) => return Err(e.into()),
-        };
-        feed(
-            &mut engine,
-            &roles,
-            &mut model,
-            message,
-            &mut images,
-            &mut next_index,
-            &mut ready,
-        );
-        queue(&mut ready, &mut images, &mut model, &mut batch);
-        if batch.len() >= batch_size {
-            let mut sink = Sink {
-                writer: writer.as_mut(),
-                records: &mut records,
-                on_event: &mut *on_event,
-            };
-            context.finish_batch(&mut batch, &model, &mut sink)?;
-        }
-    }
-    engine.finish(&mut ready);
-    queue(&mut ready, &mut images, &mut model, &mut batch);
-    let mut sink = Sink {
-        writer: writer.as_mut(),
-        records: &mut records,
-        on_event: &mut *on_event,
+    let model_topic = model.topic().map(str::to_owned);
+    let extra: Vec<&str> = model_topic.iter().map(String::as_str).collect();
+    let mut scorer = Scorer {
+        context: &context,
+        model: &mut model,
+        batch: Vec::new(),
+        batch_size: 2 * rayon::current_num_threads(),
+        sink: Sink {
+            writer: writer.as_mut(),
+            records: &mut records,
+            on_event: &mut *on_event,
+        },
     };
-    context.finish_batch(&mut batch, &model, &mut sink)?;
+    let messages_skipped = drive::stream(
+        &source,
+        &mut engine,
+        &extra,
+        options.cancel.as_deref(),
+        &mut scorer,
+    )?;
+    drop(scorer);
     let mut eval_summary = EvalSummary::of(
         &records,
         &options.params,
-        summary::Provenance::new(path, options, &model, &roles, &engine.calibration_text()),
+        summary::Provenance::new(
+            path,
+            options,
+            &model,
+            &source.roles,
+            &engine.calibration_text(),
+        ),
     );
     eval_summary.messages_skipped = messages_skipped;
     if let Some(w) = writer {
         w.finish(&eval_summary)?;
     }
     Ok(eval_summary)
+}
+
+/// The evaluation's side of the drive: frames are finished (decoded, predicted, scored,
+/// drawn) a batch at a time in parallel.
+struct Scorer<'a, 's, 'e> {
+    context: &'a Context<'a>,
+    model: &'a mut OpenModel,
+    batch: Vec<Pending>,
+    batch_size: usize,
+    sink: Sink<'s, 'e>,
+}
+
+impl drive::Consumer for Scorer<'_, '_, '_> {
+    fn intercept(&mut self, topic: &str, payload: Payload) -> Option<Payload> {
+        if self.model.topic() == Some(topic) {
+            self.model.keep_label(payload);
+            None
+        } else {
+            Some(payload)
+        }
+    }
+
+    fn frames(
+        &mut self,
+        ready: &mut Vec<FrameTruth>,
+        images: &mut BTreeMap<u64, Payload>,
+        finished: bool,
+    ) -> Result<(), EvalError> {
+        queue(ready, images, self.model, &mut self.batch);
+        if finished || self.batch.len() >= self.batch_size {
+            self.context
+                .finish_batch(&mut self.batch, self.model, &mut self.sink)?;
+        }
+        Ok(())
+    }
 }
 
 /// The topics of one evaluation.
@@ -254,7 +236,7 @@ pub struct Roles {
 }
 
 impl Roles {
-    fn resolve(summary: &Summary, topics: &Topics, path: &Path) -> Result<Self, EvalError> {
+    pub(crate) fn resolve(summary: &Summary, topics: &Topics, path: &Path) -> Result<Self, EvalError> {
         let missing = |what: &str| EvalError::Missing {
             path: path.display().to_string(),
             message: format!("no {what} topic found (name one with --{what}-topic)"),
@@ -299,51 +281,6 @@ impl Roles {
             gnss: topics.gnss.clone().or_else(|| roles.gnss.clone()),
             tf: roles.tf.clone(),
         })
-    }
-}
-
-fn feed(
-    engine: &mut Engine,
-    roles: &Roles,
-    model: &mut model::OpenModel,
-    message: Message,
-    images: &mut BTreeMap<u64, Payload>,
-    next_index: &mut u64,
-    out: &mut Vec<FrameTruth>,
-) {
-    let topic = &*message.topic;
-    if model.topic() == Some(topic) {
-        model.keep_label(message.payload);
-        engine.push_clock(message.log_time, out);
-        return;
-    }
-    match message.payload {
-        Payload::PointCloud(cloud) if topic == roles.lidar => engine.push_scan(cloud, out),
-        Payload::Image(_) | Payload::CompressedImage(_) if topic == roles.camera => {
-            let (stamp, frame_id) = match &message.payload {
-                Payload::Image(i) => (i.stamp, i.frame_id.clone()),
-                Payload::CompressedImage(i) => (i.stamp, i.frame_id.clone()),
-                _ => (Stamp(0), String::new()),
-            };
-            let index = *next_index;
-            *next_index += 1;
-            images.insert(index, message.payload);
-            engine.push_frame(
-                FrameInput {
-                    index,
-                    stamp,
-                    frame_id,
-                },
-                out,
-            );
-        }
-        Payload::CameraInfo(info) => engine.push_camera_info(&info),
-        Payload::Gnss(fix) if roles.gnss.as_deref() == Some(topic) => engine.push_gnss(&fix, out),
-        Payload::Odometry(odometry) if roles.odometry.as_deref() == Some(topic) => {
-            engine.push_odometry(&odometry, out);
-        }
-        Payload::Transforms(transforms) => engine.push_transforms(&transforms, out),
-        _ => engine.push_clock(message.log_time, out),
     }
 }
 
@@ -621,6 +558,7 @@ mod tests {
             camera: None,
             odom_from_base: None,
             location: Geolocator::new(GeolocateParams::default()).locate(Stamp(1)),
+            points: None,
         };
         let model = model::OpenModel::LabelTopic {
             topic: "/labels".into(),

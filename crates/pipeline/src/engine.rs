@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Vector3};
 use roadtruth_types::{CameraInfo, GnssFix, Odometry, PointCloud, Stamp, StampedTransform};
 
 use crate::camera::CameraModel;
-use crate::frame::{self, Build, FrameCalibration, Quality};
+use crate::frame::{self, Build, FrameCalibration, FramePoints, Quality};
 use crate::geolocate::{Geolocator, Located};
 use crate::params::{Intrinsics, Params};
 use crate::poses::{PoseSource, PoseTrack, StaticTransforms};
@@ -39,6 +39,9 @@ pub struct EngineConfig {
     pub motion: Motion,
     /// Resolved intrinsics (`Auto` is taken as `Raw`).
     pub intrinsics: Intrinsics,
+    /// Keep each frame's labelled points ([`FrameTruth::points`]) for export; off for
+    /// evaluations, which need only the truth image.
+    pub keep_points: bool,
 }
 
 /// One camera image of the recording (its pixels stay with the caller).
@@ -75,6 +78,8 @@ pub struct FrameTruth {
     pub odom_from_base: Option<Isometry3<f64>>,
     /// Where the vehicle was (step 11).
     pub location: Located,
+    /// The labelled points the truth was drawn from, when [`EngineConfig::keep_points`].
+    pub points: Option<Box<FramePoints>>,
 }
 
 type ScanResult = (Stamp, Result<ProcessedScan, Unscored>);
@@ -329,9 +334,11 @@ impl Engine {
             Some(base_from_lidar) => {
                 let poses = self.uses_motion().then(|| self.poses.clone());
                 let params = self.config.params.clone();
+                let keep = self.config.keep_points;
                 rayon::spawn(move || {
-                    let result = scan::process(&cloud, &base_from_lidar, poses.as_ref(), &params)
-                        .map_err(|_| Unscored::NoRings);
+                    let result =
+                        scan::process_with(&cloud, &base_from_lidar, poses.as_ref(), &params, keep)
+                            .map_err(|_| Unscored::NoRings);
                     let _ = tx.send((stamp, result));
                 });
             }
@@ -392,6 +399,7 @@ impl Engine {
                 .poses
                 .at(frame.stamp, self.config.params.deskew.max_pose_gap_s),
             location: self.geolocator.locate(frame.stamp),
+            points: None,
         };
         result.quality.pose_source = Some(match self.config.motion {
             Motion::Odometry => PoseSource::Odometry,
@@ -475,7 +483,15 @@ impl Engine {
             odom_from_lidar_at_frame,
         };
         let scans: Vec<&ProcessedScan> = self.scans.iter().map(AsRef::as_ref).collect();
-        let (truth, mut quality) = frame::truth_image(&build, &scans, reference, frame.stamp);
+        let mut points = self.config.keep_points.then(Box::<FramePoints>::default);
+        let (truth, mut quality) = frame::truth_image_with_points(
+            &build,
+            &scans,
+            reference,
+            frame.stamp,
+            points.as_deref_mut(),
+        );
+        result.points = points;
         if self.uses_motion() {
             let span = params.sensor.sweep_period_s;
             let from = Stamp(

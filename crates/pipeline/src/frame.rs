@@ -54,6 +54,86 @@ pub struct Build<'a> {
     pub odom_from_lidar_at_frame: Option<Isometry3<f64>>,
 }
 
+/// What the lidar says about one point of a frame's truth (the walk's label, with the curb
+/// told apart from the rest of the non-road).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PointClass {
+    /// Walked: road.
+    Road,
+    /// Non-road beyond a walk that stopped at a height step: the curb and the sidewalk.
+    Curb,
+    /// Other non-road (beyond a bend: cars, walls, vegetation).
+    NotRoad,
+    /// Not walked, or removed as an outlier.
+    Unknown,
+}
+
+impl PointClass {
+    fn of(scan: &ProcessedScan, i: usize) -> Self {
+        match scan.labels[i] {
+            label::ROAD => Self::Road,
+            label::NOT_ROAD if scan.beyond_curb.binary_search(&(i as u32)).is_ok() => Self::Curb,
+            label::NOT_ROAD => Self::NotRoad,
+            _ => Self::Unknown,
+        }
+    }
+}
+
+/// Labelled points, as parallel columns.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LabelledPoints {
+    /// Metres, in the frame the owner names.
+    pub xyz: Vec<[f32; 3]>,
+    /// The cloud's intensity (0 when the scan did not keep it).
+    pub intensity: Vec<f32>,
+    pub class: Vec<PointClass>,
+}
+
+impl LabelledPoints {
+    fn push(&mut self, xyz: [f32; 3], intensity: f32, class: PointClass) {
+        self.xyz.push(xyz);
+        self.intensity.push(intensity);
+        self.class.push(class);
+    }
+
+    /// Number of points.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.xyz.len()
+    }
+
+    /// True without points.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.xyz.is_empty()
+    }
+}
+
+/// The points a frame's truth image was drawn from, for export.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FramePoints {
+    /// Every labelled point of the accumulated scans that was drawn into the truth image (in
+    /// view, the first of its voxel, not occluded), in the camera's optical frame at the image's
+    /// time (x right, y down, z forward).
+    pub camera: LabelledPoints,
+    /// The reference scan alone, in the lidar frame at the scan's stamp (deskewed and cleaned
+    /// as the walk saw it): every point of the recorded cloud, in its order, so per-point
+    /// ground truth lines up by index.
+    pub reference: LabelledPoints,
+    /// The reference scan's stamp.
+    pub reference_stamp: Stamp,
+}
+
+impl Default for FramePoints {
+    fn default() -> Self {
+        Self {
+            camera: LabelledPoints::default(),
+            reference: LabelledPoints::default(),
+            reference_stamp: Stamp(0),
+        }
+    }
+}
+
 /// Steps 5–7: the truth image of one frame from the scans around it. `scans` are in time
 /// order and `reference` indexes the one nearest the image.
 #[must_use]
@@ -62,6 +142,19 @@ pub fn truth_image(
     scans: &[&ProcessedScan],
     reference: usize,
     stamp: Stamp,
+) -> (TruthImage, Quality) {
+    truth_image_with_points(build, scans, reference, stamp, None)
+}
+
+/// [`truth_image`], also filling `points` (when given) with the labelled points it was drawn
+/// from and the reference scan: the same labels, a second output.
+#[must_use]
+pub fn truth_image_with_points(
+    build: &Build<'_>,
+    scans: &[&ProcessedScan],
+    reference: usize,
+    stamp: Stamp,
+    mut points: Option<&mut FramePoints>,
 ) -> (TruthImage, Quality) {
     let params = build.params;
     let cam = &build.calibration.camera;
@@ -73,6 +166,14 @@ pub fn truth_image(
     quality.rings_used = ref_scan.walk.rings_walked;
     quality.deskewed = ref_scan.deskewed;
     quality.scan_offset_s = stamp.seconds_since(ref_scan.stamp).abs();
+    if let Some(out) = points.as_deref_mut() {
+        out.reference_stamp = ref_scan.stamp;
+        for (i, p) in ref_scan.points.iter().enumerate() {
+            let intensity = ref_scan.intensities.get(i).copied().unwrap_or(0.0);
+            out.reference
+                .push(*p, intensity, PointClass::of(ref_scan, i));
+        }
+    }
 
     // Which scans, nearest in time first (a voxel keeps the label seen nearest the frame).
     let frame_from_odom = build.odom_from_lidar_at_frame.map(|p| p.inverse());
@@ -113,7 +214,7 @@ pub fn truth_image(
     for (j, moved) in &order {
         let scan = scans[*j];
         let to_camera: Isometry3<f32> = nalgebra::convert(camera_from_lidar * moved);
-        for (p, &l) in scan.points.iter().zip(&scan.labels) {
+        for (i, (p, &l)) in scan.points.iter().zip(&scan.labels).enumerate() {
             if l != label::ROAD && l != label::NOT_ROAD {
                 continue;
             }
@@ -141,6 +242,11 @@ pub fn truth_image(
             {
                 quality.occluded_points += 1;
                 continue;
+            }
+            if let Some(out) = points.as_deref_mut() {
+                let intensity = scan.intensities.get(i).copied().unwrap_or(0.0);
+                out.camera
+                    .push([pc.x, pc.y, pc.z], intensity, PointClass::of(scan, i));
             }
             let k = v as usize * w + u as usize;
             if pc.z < nearest[k] {

@@ -20,6 +20,11 @@ pub struct ProcessedScan {
     pub points: Vec<[f32; 3]>,
     /// [`walk::label`] of each point.
     pub labels: Vec<u8>,
+    /// Sorted indices of the [`label::NOT_ROAD`] points beyond a walk that stopped at a curb
+    /// ([`walk::walk_noting_curbs`]).
+    pub beyond_curb: Vec<u32>,
+    /// The cloud's intensity per point, kept only when asked ([`process_with`]); else empty.
+    pub intensities: Vec<f32>,
     /// Pose of the lidar in the odometry frame at `stamp`, when known.
     pub odom_from_lidar: Option<Isometry3<f64>>,
     pub deskewed: bool,
@@ -49,6 +54,18 @@ pub fn process(
     base_from_lidar: &Isometry3<f64>,
     poses: Option<&PoseTrack>,
     params: &Params,
+) -> Result<ProcessedScan, RingError> {
+    process_with(cloud, base_from_lidar, poses, params, false)
+}
+
+/// [`process`], keeping the cloud's intensities when `keep_intensities` (for exporting
+/// labelled points).
+pub fn process_with(
+    cloud: &PointCloud,
+    base_from_lidar: &Isometry3<f64>,
+    poses: Option<&PoseTrack>,
+    params: &Params,
+    keep_intensities: bool,
 ) -> Result<ProcessedScan, RingError> {
     let rings = sensor::organise(cloud, &params.sensor)?;
     let profile = SensorProfile::for_cloud(rings.rings.len(), &params.sensor);
@@ -89,20 +106,29 @@ pub fn process(
         .iter()
         .map(|&v| if v { label::UNKNOWN } else { label::REMOVED })
         .collect();
-    let walk = walk::walk(
+    let mut beyond_curb = Vec::new();
+    let walk = walk::walk_noting_curbs(
         &points,
         &rings,
         profile.ground_rings,
         &path,
         &params.walk,
         &mut labels,
+        &mut beyond_curb,
     );
+    let intensities = if keep_intensities {
+        cloud.points.iter().map(|p| p.intensity).collect()
+    } else {
+        Vec::new()
+    };
     let road_plane = fit_plane(&points, &labels);
     Ok(ProcessedScan {
         stamp: cloud.stamp,
         frame_id: cloud.frame_id.clone(),
         points,
         labels,
+        beyond_curb,
+        intensities,
         odom_from_lidar,
         deskewed,
         recorded_times,

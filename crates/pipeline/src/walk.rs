@@ -49,6 +49,21 @@ pub fn walk(
     params: &WalkParams,
     labels: &mut [u8],
 ) -> WalkSummary {
+    walk_noting_curbs(points, rings, ground_rings, path, params, labels, &mut Vec::new())
+}
+
+/// [`walk`], also noting in `beyond_curb` the points labelled [`label::NOT_ROAD`] because
+/// they lie beyond a walk that stopped at a height step ([`Stop::Curb`]): the curb and the
+/// sidewalk behind it, as opposed to what stands beyond a bend (cars, walls).
+pub fn walk_noting_curbs(
+    points: &[[f32; 3]],
+    rings: &Rings,
+    ground_rings: usize,
+    path: &[[f64; 3]],
+    params: &WalkParams,
+    labels: &mut [u8],
+    beyond_curb: &mut Vec<u32>,
+) -> WalkSummary {
     let mut summary = WalkSummary::default();
     let members: Vec<Vec<u32>> = rings
         .rings
@@ -94,8 +109,20 @@ pub fn walk(
             continue;
         }
         summary.rings_walked += 1;
-        walk_ring(points, ring, j0, params, labels, &mut summary.stops);
+        walk_ring(
+            points,
+            ring,
+            j0,
+            params,
+            labels,
+            &mut summary.stops,
+            beyond_curb,
+        );
     }
+    // A point marked beyond a curb may be road again after the other side's walk.
+    beyond_curb.retain(|&i| labels[i as usize] == label::NOT_ROAD);
+    beyond_curb.sort_unstable();
+    beyond_curb.dedup();
     summary
 }
 
@@ -141,6 +168,7 @@ fn walk_ring(
     params: &WalkParams,
     labels: &mut [u8],
     stops: &mut [usize; 5],
+    beyond_curb: &mut Vec<u32>,
 ) {
     let n = ring.len();
     labels[ring[j0] as usize] = label::ROAD;
@@ -150,16 +178,16 @@ fn walk_ring(
         if let Some((_, why)) = stop {
             stops[why as usize] += 1;
         }
-        if let Some((j_stop, Stop::Angle | Stop::Curb)) = stop {
+        if let Some((j_stop, why @ (Stop::Angle | Stop::Curb))) = stop {
             unmark_before(points, ring, j_stop, dir, params.edge_margin_m, labels);
             mark_beyond(
                 points,
                 ring,
                 j_stop,
                 dir,
-                params.non_road_extent_m,
-                params.max_gap_m,
+                (params.non_road_extent_m, params.max_gap_m),
                 labels,
+                (why == Stop::Curb).then_some(&mut *beyond_curb),
             );
         }
         if walked >= n {
@@ -305,9 +333,9 @@ fn mark_beyond(
     ring: &[u32],
     j_stop: usize,
     dir: isize,
-    extent: f64,
-    max_gap: f64,
+    (extent, max_gap): (f64, f64),
     labels: &mut [u8],
+    mut marked: Option<&mut Vec<u32>>,
 ) {
     let n = ring.len() as isize;
     let stop = points[ring[j_stop] as usize];
@@ -328,6 +356,9 @@ fn mark_beyond(
         }
         prev = q;
         labels[i] = label::NOT_ROAD;
+        if let Some(m) = marked.as_deref_mut() {
+            m.push(i as u32);
+        }
         j += dir;
     }
 }

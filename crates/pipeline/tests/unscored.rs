@@ -13,6 +13,7 @@ fn engine(motion: Motion) -> Engine {
         params: Params::default(),
         motion,
         intrinsics: Intrinsics::Raw,
+        keep_points: false,
     })
 }
 
