@@ -118,10 +118,9 @@ fn labels_writes_images_labels_points_and_a_card_that_numpy_and_pillow_read() {
                 .arg(&out),
         );
         let printed: Value = serde_json::from_slice(&printed.stdout).expect("json card");
-        let card: Value = serde_json::from_str(
-            &std::fs::read_to_string(out.join("dataset.json")).expect("card"),
-        )
-        .expect("json");
+        let card: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("dataset.json")).expect("card"))
+                .expect("json");
         assert_eq!(card, printed);
         for key in [
             "format_version",
@@ -181,7 +180,10 @@ fn labels_refuses_a_missing_recording_and_a_full_folder_with_exit_2_naming_them(
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("nope.mcap"), "{stderr}");
-    assert!(!dir.path().join("ds").exists(), "nothing written for a failed run");
+    assert!(
+        !dir.path().join("ds").exists(),
+        "nothing written for a failed run"
+    );
 
     let full = dir.path().join("full");
     std::fs::create_dir_all(&full).expect("dir");
@@ -195,7 +197,10 @@ fn labels_refuses_a_missing_recording_and_a_full_folder_with_exit_2_naming_them(
         .expect("runs");
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("full") && stderr.contains("not empty"), "{stderr}");
+    assert!(
+        stderr.contains("full") && stderr.contains("not empty"),
+        "{stderr}"
+    );
 
     let out = roadtruth()
         .args(["labels", "x.mcap", "--format", "voc", "--out"])

@@ -101,7 +101,11 @@ fn report(card: &DatasetCard, args: &LabelsArgs) -> Result<(), Failure> {
             card.frames_total,
             card.frames_written,
             card.label_format.as_str(),
-            if skipped.is_empty() { "none".to_owned() } else { skipped },
+            if skipped.is_empty() {
+                "none".to_owned()
+            } else {
+                skipped
+            },
             p.road,
             p.non_road,
             p.unknown,

@@ -152,7 +152,10 @@ pub fn stream(
     Ok(messages_skipped)
 }
 
-#[allow(clippy::too_many_arguments, reason = "the stream's state, passed once per message")]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the stream's state, passed once per message"
+)]
 fn feed(
     engine: &mut Engine,
     roles: &Roles,

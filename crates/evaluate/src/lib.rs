@@ -236,7 +236,11 @@ pub struct Roles {
 }
 
 impl Roles {
-    pub(crate) fn resolve(summary: &Summary, topics: &Topics, path: &Path) -> Result<Self, EvalError> {
+    pub(crate) fn resolve(
+        summary: &Summary,
+        topics: &Topics,
+        path: &Path,
+    ) -> Result<Self, EvalError> {
         let missing = |what: &str| EvalError::Missing {
             path: path.display().to_string(),
             message: format!("no {what} topic found (name one with --{what}-topic)"),

@@ -564,7 +564,8 @@ fn write_frame(
 fn encode_png(rgb: &image::RgbImage) -> Result<Vec<u8>, image::ImageError> {
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     let mut bytes = Vec::new();
-    let encoder = PngEncoder::new_with_quality(&mut bytes, CompressionType::Fast, FilterType::Adaptive);
+    let encoder =
+        PngEncoder::new_with_quality(&mut bytes, CompressionType::Fast, FilterType::Adaptive);
     image::ImageEncoder::write_image(
         encoder,
         rgb.as_raw(),

@@ -45,7 +45,11 @@ fn overlay_dir() -> PathBuf {
 fn overlay(image: &Path, label: &Path, out: &Path) {
     let mut rgb = image::open(image).expect("image").into_rgb8();
     let label = image::open(label).expect("label").into_luma8();
-    assert_eq!(rgb.dimensions(), label.dimensions(), "label and image sizes");
+    assert_eq!(
+        rgb.dimensions(),
+        label.dimensions(),
+        "label and image sizes"
+    );
     let (w, h) = label.dimensions();
     for (x, y, l) in label.enumerate_pixels() {
         let colour = match l.0[0] {

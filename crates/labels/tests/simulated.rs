@@ -178,13 +178,20 @@ fn on_the_60s_drive_exported_point_labels_agree_with_the_simulators_point_truth(
         if !seen.insert(stamp) {
             continue;
         }
-        let classes = truth.get(&stamp).expect("a truth cloud for the reference scan");
+        let classes = truth
+            .get(&stamp)
+            .expect("a truth cloud for the reference scan");
         let name = format!("{:010}", f.index);
         let labels = read_u32(&out.join(format!("points/lidar/{name}.label")));
         let bin = std::fs::metadata(out.join(format!("points/lidar/{name}.bin")))
             .expect("bin")
             .len();
-        assert_eq!(labels.len(), classes.len(), "frame {}: one label per point", f.index);
+        assert_eq!(
+            labels.len(),
+            classes.len(),
+            "frame {}: one label per point",
+            f.index
+        );
         assert_eq!(bin, 16 * labels.len() as u64);
         let camera = read_u32(&out.join(format!("points/camera/{name}.label")));
         assert_eq!(camera.len(), f.points_camera);
@@ -212,7 +219,17 @@ fn on_the_60s_drive_exported_point_labels_agree_with_the_simulators_point_truth(
         card.frames_written, counts[0], counts[2], card.points_camera
     );
     assert!(scans > 100);
-    assert!(counts[2] > 1000, "too few curb labels to judge: {}", counts[2]);
-    assert!(road_precision >= 99.0, "road precision {road_precision:.3} %");
-    assert!(curb_precision >= 90.0, "curb precision {curb_precision:.2} %");
+    assert!(
+        counts[2] > 1000,
+        "too few curb labels to judge: {}",
+        counts[2]
+    );
+    assert!(
+        road_precision >= 99.0,
+        "road precision {road_precision:.3} %"
+    );
+    assert!(
+        curb_precision >= 90.0,
+        "curb precision {curb_precision:.2} %"
+    );
 }

@@ -49,12 +49,32 @@ pub fn walk(
     params: &WalkParams,
     labels: &mut [u8],
 ) -> WalkSummary {
-    walk_noting_curbs(points, rings, ground_rings, path, params, labels, &mut Vec::new())
+    walk_noting_curbs(
+        points,
+        rings,
+        ground_rings,
+        path,
+        params,
+        labels,
+        &mut Vec::new(),
+    )
 }
 
+/// What beyond a stop counts as a curb: the ring rises by at least this over the road …
+pub const CURB_MIN_STEP_M: f64 = 0.04;
+/// … and nowhere by more than this (a car, a wall or a bush rises higher) …
+pub const CURB_MAX_STEP_M: f64 = 0.30;
+/// … nor dips by more than this below it, within this distance of the stop (the curb and the
+/// near sidewalk; further out, grass and driveways sit at the same height).
+pub const CURB_MAX_DIP_M: f64 = 0.03;
+/// See [`CURB_MIN_STEP_M`].
+pub const CURB_EXTENT_M: f64 = 1.5;
+
 /// [`walk`], also noting in `beyond_curb` the points labelled [`label::NOT_ROAD`] because
-/// they lie beyond a walk that stopped at a height step ([`Stop::Curb`]): the curb and the
-/// sidewalk behind it, as opposed to what stands beyond a bend (cars, walls).
+/// they lie beyond a walk that stopped at a height step: the curb and the sidewalk behind it
+/// (within [`CURB_EXTENT_M`], rising [`CURB_MIN_STEP_M`]–[`CURB_MAX_STEP_M`] above the last
+/// road point), as opposed to what stands beyond a bend (cars, walls). The road labels are the
+/// same as [`walk`]'s.
 pub fn walk_noting_curbs(
     points: &[[f32; 3]],
     rings: &Rings,
@@ -178,8 +198,9 @@ fn walk_ring(
         if let Some((_, why)) = stop {
             stops[why as usize] += 1;
         }
-        if let Some((j_stop, why @ (Stop::Angle | Stop::Curb))) = stop {
+        if let Some((j_stop, Stop::Angle | Stop::Curb)) = stop {
             unmark_before(points, ring, j_stop, dir, params.edge_margin_m, labels);
+            let mut marked = Vec::new();
             mark_beyond(
                 points,
                 ring,
@@ -187,8 +208,11 @@ fn walk_ring(
                 dir,
                 (params.non_road_extent_m, params.max_gap_m),
                 labels,
-                (why == Stop::Curb).then_some(&mut *beyond_curb),
+                Some(&mut marked),
             );
+            let n = ring.len() as isize;
+            let last_road = points[ring[(j_stop as isize - dir).rem_euclid(n) as usize] as usize];
+            beyond_curb.extend(curb_beyond(points, &marked, last_road));
         }
         if walked >= n {
             break;
@@ -361,6 +385,34 @@ fn mark_beyond(
         }
         j += dir;
     }
+}
+
+/// The points of one stop's non-road run (in ring order from the stop) that are a curb and
+/// the sidewalk behind it, or none when the run is not a low step.
+fn curb_beyond<'a>(
+    points: &[[f32; 3]],
+    marked: &'a [u32],
+    last_road: [f32; 3],
+) -> impl Iterator<Item = u32> + 'a {
+    let Some(&first) = marked.first() else {
+        return [].iter().copied();
+    };
+    let stop = points[first as usize];
+    let near = marked
+        .iter()
+        .take_while(|&&i| {
+            let q = points[i as usize];
+            f64::from(q[0] - stop[0]).hypot(f64::from(q[1] - stop[1])) <= CURB_EXTENT_M
+        })
+        .count();
+    let rises = marked[..near]
+        .iter()
+        .map(|&i| f64::from(points[i as usize][2] - last_road[2]));
+    let (lo, hi) = rises.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+        (lo.min(r), hi.max(r))
+    });
+    let step = hi >= CURB_MIN_STEP_M && hi <= CURB_MAX_STEP_M && lo >= -CURB_MAX_DIP_M;
+    marked[..if step { near } else { 0 }].iter().copied()
 }
 
 /// Takes the road label off the walked points within `margin` of where the walk stopped: at a
