@@ -49,6 +49,41 @@ pub fn walk(
     params: &WalkParams,
     labels: &mut [u8],
 ) -> WalkSummary {
+    walk_noting_curbs(
+        points,
+        rings,
+        ground_rings,
+        path,
+        params,
+        labels,
+        &mut Vec::new(),
+    )
+}
+
+/// What beyond a stop counts as a curb: the ring rises by at least this over the road …
+pub const CURB_MIN_STEP_M: f64 = 0.04;
+/// … and nowhere by more than this (a car, a wall or a bush rises higher) …
+pub const CURB_MAX_STEP_M: f64 = 0.30;
+/// … nor dips by more than this below it, within this distance of the stop (the curb and the
+/// near sidewalk; further out, grass and driveways sit at the same height).
+pub const CURB_MAX_DIP_M: f64 = 0.03;
+/// See [`CURB_MIN_STEP_M`].
+pub const CURB_EXTENT_M: f64 = 1.5;
+
+/// [`walk`], also noting in `beyond_curb` the points labelled [`label::NOT_ROAD`] because
+/// they lie beyond a walk that stopped at a height step: the curb and the sidewalk behind it
+/// (within [`CURB_EXTENT_M`], rising [`CURB_MIN_STEP_M`]–[`CURB_MAX_STEP_M`] above the last
+/// road point), as opposed to what stands beyond a bend (cars, walls). The road labels are the
+/// same as [`walk`]'s.
+pub fn walk_noting_curbs(
+    points: &[[f32; 3]],
+    rings: &Rings,
+    ground_rings: usize,
+    path: &[[f64; 3]],
+    params: &WalkParams,
+    labels: &mut [u8],
+    beyond_curb: &mut Vec<u32>,
+) -> WalkSummary {
     let mut summary = WalkSummary::default();
     let members: Vec<Vec<u32>> = rings
         .rings
@@ -94,8 +129,20 @@ pub fn walk(
             continue;
         }
         summary.rings_walked += 1;
-        walk_ring(points, ring, j0, params, labels, &mut summary.stops);
+        walk_ring(
+            points,
+            ring,
+            j0,
+            params,
+            labels,
+            &mut summary.stops,
+            beyond_curb,
+        );
     }
+    // A point marked beyond a curb may be road again after the other side's walk.
+    beyond_curb.retain(|&i| labels[i as usize] == label::NOT_ROAD);
+    beyond_curb.sort_unstable();
+    beyond_curb.dedup();
     summary
 }
 
@@ -141,6 +188,7 @@ fn walk_ring(
     params: &WalkParams,
     labels: &mut [u8],
     stops: &mut [usize; 5],
+    beyond_curb: &mut Vec<u32>,
 ) {
     let n = ring.len();
     labels[ring[j0] as usize] = label::ROAD;
@@ -152,15 +200,19 @@ fn walk_ring(
         }
         if let Some((j_stop, Stop::Angle | Stop::Curb)) = stop {
             unmark_before(points, ring, j_stop, dir, params.edge_margin_m, labels);
+            let mut marked = Vec::new();
             mark_beyond(
                 points,
                 ring,
                 j_stop,
                 dir,
-                params.non_road_extent_m,
-                params.max_gap_m,
+                (params.non_road_extent_m, params.max_gap_m),
                 labels,
+                Some(&mut marked),
             );
+            let n = ring.len() as isize;
+            let last_road = points[ring[(j_stop as isize - dir).rem_euclid(n) as usize] as usize];
+            beyond_curb.extend(curb_beyond(points, &marked, last_road));
         }
         if walked >= n {
             break;
@@ -305,9 +357,9 @@ fn mark_beyond(
     ring: &[u32],
     j_stop: usize,
     dir: isize,
-    extent: f64,
-    max_gap: f64,
+    (extent, max_gap): (f64, f64),
     labels: &mut [u8],
+    mut marked: Option<&mut Vec<u32>>,
 ) {
     let n = ring.len() as isize;
     let stop = points[ring[j_stop] as usize];
@@ -328,8 +380,39 @@ fn mark_beyond(
         }
         prev = q;
         labels[i] = label::NOT_ROAD;
+        if let Some(m) = marked.as_deref_mut() {
+            m.push(i as u32);
+        }
         j += dir;
     }
+}
+
+/// The points of one stop's non-road run (in ring order from the stop) that are a curb and
+/// the sidewalk behind it, or none when the run is not a low step.
+fn curb_beyond<'a>(
+    points: &[[f32; 3]],
+    marked: &'a [u32],
+    last_road: [f32; 3],
+) -> impl Iterator<Item = u32> + 'a {
+    let Some(&first) = marked.first() else {
+        return [].iter().copied();
+    };
+    let stop = points[first as usize];
+    let near = marked
+        .iter()
+        .take_while(|&&i| {
+            let q = points[i as usize];
+            f64::from(q[0] - stop[0]).hypot(f64::from(q[1] - stop[1])) <= CURB_EXTENT_M
+        })
+        .count();
+    let rises = marked[..near]
+        .iter()
+        .map(|&i| f64::from(points[i as usize][2] - last_road[2]));
+    let (lo, hi) = rises.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+        (lo.min(r), hi.max(r))
+    });
+    let step = (CURB_MIN_STEP_M..=CURB_MAX_STEP_M).contains(&hi) && lo >= -CURB_MAX_DIP_M;
+    marked[..if step { near } else { 0 }].iter().copied()
 }
 
 /// Takes the road label off the walked points within `margin` of where the walk stopped: at a
