@@ -135,6 +135,15 @@ pub struct ServeArgs {
     /// Workers run inside the server process (0: none; run `roadtruth work` elsewhere).
     #[arg(long, env = "ROADTRUTH_WORKERS", default_value_t = 0)]
     pub workers: usize,
+
+    /// Origins whose pages may call the API from a browser (`https://host[:port]`, or `*`
+    /// for any; repeat or separate by commas). Default: none, same origin only.
+    #[arg(
+        long = "cors-origin",
+        env = "ROADTRUTH_CORS_ORIGINS",
+        value_delimiter = ','
+    )]
+    pub cors_origins: Vec<String>,
 }
 
 /// `roadtruth demo`.
@@ -202,6 +211,31 @@ pub struct TokenArgs {
 pub enum TokenCommand {
     /// Create a token and print it (it is shown only once).
     Create(TokenCreateArgs),
+    /// List the tokens: id, role, name, created, last used, revoked (never the token).
+    List(TokenListArgs),
+    /// Revoke a token by its id (from `token list`); requests with it get 401 from then on.
+    Revoke(TokenRevokeArgs),
+}
+
+/// `roadtruth token list`.
+#[derive(Debug, Args)]
+pub struct TokenListArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+
+    /// Print the list as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `roadtruth token revoke`.
+#[derive(Debug, Args)]
+pub struct TokenRevokeArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+
+    /// The token's id.
+    pub id: uuid::Uuid,
 }
 
 /// `roadtruth token create`.

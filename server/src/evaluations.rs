@@ -1,13 +1,17 @@
-//! `GET /api/v1/evaluations` and `GET /api/v1/evaluations/{id}`, with live progress.
+//! Evaluations: list, get (with live progress), create, cancel. Their frames are in
+//! [`crate::frames`], their live progress as events in [`crate::events`].
 
 use axum::Json;
 use axum::extract::State;
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use roadtruth_pipeline::params::Params;
 use roadtruth_store::{Evaluation, EvaluationFilter};
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
 
 use crate::AppState;
-use crate::extract::{ApiPath, ApiQuery, empty_as_none};
+use crate::extract::{ApiJson, ApiPath, ApiQuery, empty_as_none, has_nul};
 use crate::page::{Page, page_size};
 use crate::problem::{ApiError, Problem};
 
@@ -28,6 +32,9 @@ pub struct ListQuery {
     /// Only evaluations with this status (one of [`STATUSES`]).
     #[serde(default, deserialize_with = "empty_as_none")]
     pub status: Option<String>,
+    /// Only evaluations of recordings with this tag.
+    #[serde(default, deserialize_with = "empty_as_none")]
+    pub tag: Option<String>,
     /// The `next` of the previous page.
     #[serde(default, deserialize_with = "empty_as_none")]
     pub after: Option<Uuid>,
@@ -103,6 +110,7 @@ pub async fn list(
             recording: query.recording,
             model: query.model,
             status: query.status,
+            tag: query.tag,
             after: query.after,
             limit: i64::from(limit) + 1,
         })
@@ -161,4 +169,115 @@ pub async fn get(
         summary: details.summary,
         provenance: details.provenance,
     }))
+}
+
+/// An evaluation to run.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct NewEvaluationBody {
+    /// The recording to evaluate.
+    pub recording: Uuid,
+    /// The model to score.
+    pub model: Uuid,
+    /// Pipeline parameters (the shape `roadtruth eval --print-default-params` prints, as
+    /// JSON); what is left out takes its default. Absent: every default.
+    #[serde(default)]
+    #[schema(value_type = Option<Object>)]
+    pub params: Option<serde_json::Value>,
+}
+
+/// Starts an evaluation of a recording with a model, or returns the one that exists for the
+/// same recording, model and parameters (queued again when it had failed or been cancelled).
+#[utoipa::path(post, path = "/api/v1/evaluations", operation_id = "create_evaluation", tag = "evaluations",
+    request_body = NewEvaluationBody,
+    responses(
+        (status = 202, body = EvaluationItem, description = "Queued; follow it at `Location` or its `/events`"),
+        (status = 200, body = EvaluationItem, description = "The same evaluation was asked for before"),
+        (status = 409, body = Problem, content_type = "application/problem+json", description = "The recording failed to index, so it cannot be evaluated"),
+        (status = 422, body = Problem, content_type = "application/problem+json", description = "No such recording or model, or parameters that are not valid")))]
+pub async fn create(
+    State(state): State<AppState>,
+    ApiJson(body): ApiJson<NewEvaluationBody>,
+) -> Result<Response, ApiError> {
+    let params: Params = match body.params {
+        None => Params::default(),
+        Some(value) if has_nul(&value) => {
+            return Err(ApiError::Unprocessable(
+                "params hold a NUL character (\\u0000)".into(),
+            ));
+        }
+        Some(value) if value.is_object() => serde_json::from_value(value)
+            .map_err(|e| ApiError::Unprocessable(format!("params: {e}")))?,
+        Some(other) => {
+            return Err(ApiError::Unprocessable(format!(
+                "params must be a JSON object of pipeline parameters, not {other}"
+            )));
+        }
+    };
+    params
+        .validate()
+        .map_err(|e| ApiError::Unprocessable(format!("params: {e}")))?;
+    let (recording, model) = tokio::try_join!(
+        state.store.recording(body.recording),
+        state.store.model(body.model)
+    )?;
+    let recording = recording.ok_or_else(|| {
+        ApiError::Unprocessable(format!("recording {} does not exist", body.recording))
+    })?;
+    let model = model
+        .ok_or_else(|| ApiError::Unprocessable(format!("model {} does not exist", body.model)))?;
+    if recording.status == "failed" {
+        return Err(ApiError::Conflict(format!(
+            "recording {} failed to index ({}); upload it again once fixed",
+            recording.id,
+            recording.error.as_deref().unwrap_or("no error kept")
+        )));
+    }
+    let (evaluation, created) =
+        roadtruth_worker::submit::evaluation(&state.store, &recording, &model, &params)
+            .await
+            .map_err(crate::models::submit_error)?;
+    let status = if created {
+        StatusCode::ACCEPTED
+    } else {
+        StatusCode::OK
+    };
+    let location = HeaderValue::from_str(&format!("/api/v1/evaluations/{}", evaluation.id))
+        .map_err(|e| ApiError::Internal(format!("location header: {e}")))?;
+    Ok((
+        status,
+        [(header::LOCATION, location)],
+        Json(EvaluationItem::from(evaluation)),
+    )
+        .into_response())
+}
+
+/// Cancels a queued evaluation at once, a running one at its worker's next heartbeat (a few
+/// seconds); frames already written stay.
+#[utoipa::path(post, path = "/api/v1/evaluations/{id}/cancel", operation_id = "cancel_evaluation", tag = "evaluations",
+    params(("id" = Uuid, Path, description = "The evaluation's id")),
+    responses(
+        (status = 202, body = EvaluationItem, description = "Cancelled, or asked to cancel (a running job stops at its next heartbeat)"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, body = Problem, content_type = "application/problem+json", description = "The evaluation is already finished")))]
+pub async fn cancel(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<Uuid>,
+) -> Result<(StatusCode, Json<EvaluationItem>), ApiError> {
+    if state.store.evaluation(id).await?.is_none() {
+        return Err(ApiError::not_found("evaluation", id));
+    }
+    let asked = state.store.cancel_evaluation(id).await?;
+    let evaluation = state
+        .store
+        .evaluation(id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("evaluation", id))?;
+    if !asked {
+        return Err(ApiError::Conflict(format!(
+            "evaluation {id} is {}; only a queued or running evaluation can be cancelled",
+            evaluation.status
+        )));
+    }
+    Ok((StatusCode::ACCEPTED, Json(EvaluationItem::from(evaluation))))
 }

@@ -68,6 +68,33 @@ macro_rules! rejection_from {
 }
 rejection_from!(JsonRejection, QueryRejection, PathRejection);
 
+/// Checks a name a client gives something (a display name, a tag, a topic): 1 to `max`
+/// characters, no control characters, no leading or trailing space, and nothing that reads as
+/// a path step upwards (`..` between separators). Names are never used as paths or object
+/// keys; refusing path-like ones keeps them from being mistaken for either downstream.
+pub fn check_name(what: &str, name: &str, max: usize) -> Result<(), ApiError> {
+    let n = name.chars().count();
+    let upward = name.split(['/', '\\']).any(|step| step == "..");
+    if n == 0 || n > max || name.chars().any(char::is_control) || name.trim() != name || upward {
+        return Err(ApiError::Unprocessable(format!(
+            "{what} {name:?}: 1–{max} characters, no control characters, no leading or trailing space, no `..` step"
+        )));
+    }
+    Ok(())
+}
+
+/// Whether a JSON value holds a NUL character in any string or key: PostgreSQL stores neither
+/// `text` nor `jsonb` with one, so such a body is refused before it reaches the database.
+#[must_use]
+pub fn has_nul(value: &serde_json::Value) -> bool {
+    match value {
+        serde_json::Value::String(s) => s.contains('\0'),
+        serde_json::Value::Array(items) => items.iter().any(has_nul),
+        serde_json::Value::Object(map) => map.iter().any(|(k, v)| k.contains('\0') || has_nul(v)),
+        _ => false,
+    }
+}
+
 /// For optional query parameters: an empty value (`?after=`) is the same as none; any other
 /// value must parse.
 pub fn empty_as_none<'de, D, T>(deserializer: D) -> Result<Option<T>, D::Error>
@@ -139,7 +166,7 @@ mod tests {
         assert_eq!(status, StatusCode::UNSUPPORTED_MEDIA_TYPE);
         assert_eq!(
             problem["type"],
-            "https://roadtruth.invalid/problems/bad-request"
+            "https://roadtruth.invalid/problems/unsupported-media-type"
         );
         assert_eq!(problem["status"], 415);
         assert!(

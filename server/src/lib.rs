@@ -7,13 +7,16 @@
 //! (`roadtruth-worker`) and the command line (the `roadtruth` binary, which calls [`serve`]).
 
 pub mod auth;
+pub mod cors;
 pub mod evaluations;
+pub mod events;
 pub mod extract;
 pub mod frames;
 pub mod health;
 pub mod limits;
 pub mod models;
 pub mod openapi;
+pub mod overlay;
 pub mod page;
 pub mod problem;
 pub mod recordings;
@@ -38,7 +41,8 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use crate::auth::RequireRole;
-use crate::limits::{BODY_LIMIT_BYTES, REQUEST_TIMEOUT};
+use crate::cors::Cors;
+use crate::limits::{BODY_LIMIT_BYTES, MODEL_LIMIT_BYTES, MODEL_TIMEOUT, REQUEST_TIMEOUT};
 use crate::problem::{ApiError, PanicAsProblem, REQUEST_ID};
 
 /// What every handler shares. Cloning is cheap (pools and `Arc`s).
@@ -48,6 +52,21 @@ pub struct AppState {
     pub objects: Objects,
     /// The server's version, reported by `/healthz`.
     pub version: &'static str,
+    /// Which other origins' pages may call the API.
+    pub cors: Cors,
+}
+
+impl AppState {
+    /// A state with the defaults for everything but the store and objects (no CORS).
+    #[must_use]
+    pub fn new(store: Store, objects: Objects, version: &'static str) -> Self {
+        Self {
+            store,
+            objects,
+            version,
+            cors: Cors::Off,
+        }
+    }
 }
 
 /// A group of routes that share a gate and layers. [`groups`] lists them all; [`app`] and
@@ -55,9 +74,9 @@ pub struct AppState {
 pub struct Group {
     /// The least role the routes need; `None` for the public health routes.
     pub role: Option<Role>,
-    /// Whether [`REQUEST_TIMEOUT`] bounds the response (not for streams that run as long as
-    /// the client reads; the store's acquire timeout bounds their first byte).
-    pub timeout: bool,
+    /// How long the response may take to start; `None` for streams that run as long as the
+    /// client reads (the store's acquire timeout bounds their first byte).
+    pub timeout: Option<std::time::Duration>,
     /// The largest body the routes read.
     pub body_limit: usize,
     pub routes: OpenApiRouter<AppState>,
@@ -77,14 +96,20 @@ impl Group {
     fn new(role: Option<Role>, routes: OpenApiRouter<AppState>) -> Self {
         Self {
             role,
-            timeout: true,
+            timeout: Some(REQUEST_TIMEOUT),
             body_limit: BODY_LIMIT_BYTES,
             routes,
         }
     }
 
     fn streamed(mut self) -> Self {
-        self.timeout = false;
+        self.timeout = None;
+        self
+    }
+
+    fn with_limits(mut self, body_limit: usize, timeout: std::time::Duration) -> Self {
+        self.body_limit = body_limit;
+        self.timeout = Some(timeout);
         self
     }
 }
@@ -107,13 +132,33 @@ pub fn groups() -> Vec<Group> {
                 .routes(routes!(recordings::get))
                 .routes(routes!(evaluations::list))
                 .routes(routes!(evaluations::get))
-                .routes(routes!(models::list)),
+                .routes(routes!(overlay::overlay))
+                .routes(routes!(models::list))
+                .routes(routes!(models::get)),
         ),
         Group::new(
             Some(Role::Viewer),
-            OpenApiRouter::new().routes(routes!(frames::geojson)),
+            OpenApiRouter::new()
+                .routes(routes!(frames::geojson))
+                .routes(routes!(events::events)),
         )
         .streamed(),
+        Group::new(
+            Some(Role::Uploader),
+            OpenApiRouter::new()
+                .routes(routes!(evaluations::create))
+                .routes(routes!(evaluations::cancel))
+                .routes(routes!(recordings::update)),
+        ),
+        Group::new(
+            Some(Role::Uploader),
+            OpenApiRouter::new().routes(routes!(models::create)),
+        )
+        .with_limits(MODEL_LIMIT_BYTES + (2 << 20), MODEL_TIMEOUT),
+        Group::new(
+            Some(Role::Admin),
+            OpenApiRouter::new().routes(routes!(models::delete)),
+        ),
     ]
 }
 
@@ -140,6 +185,10 @@ pub fn app(state: AppState) -> Router {
     for group in groups() {
         router = router.merge(layered(group, &state));
     }
+    // Outside the gates: a browser's preflight carries no token.
+    if let Some(cors) = state.cors.layer() {
+        router = router.layer(cors);
+    }
     router
         .fallback(not_found)
         .layer(
@@ -163,10 +212,10 @@ pub fn app(state: AppState) -> Router {
 /// The routes of `group` with its layers (innermost first: timeout, gate, body cap).
 fn layered(group: Group, state: &AppState) -> Router<AppState> {
     let (mut routes, _) = group.routes.split_for_parts();
-    if group.timeout {
+    if let Some(timeout) = group.timeout {
         routes = routes.route_layer(TimeoutLayer::with_status_code(
             StatusCode::GATEWAY_TIMEOUT,
-            REQUEST_TIMEOUT,
+            timeout,
         ));
     }
     if let Some(role) = group.role {

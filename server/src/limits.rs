@@ -16,3 +16,12 @@ pub const MAX_PAGE: u32 = 500;
 
 /// Frames fetched from the store per page of a streamed GeoJSON export.
 pub const EXPORT_PAGE_FRAMES: i64 = 2000;
+
+/// The largest ONNX weights file `POST /api/v1/models` takes.
+pub const MODEL_LIMIT_BYTES: usize = 1 << 30;
+
+/// The largest model manifest (TOML) it takes.
+pub const MANIFEST_LIMIT_BYTES: usize = 1 << 20;
+
+/// How long storing a model may take (ONNX Runtime loads it and runs its golden cases).
+pub const MODEL_TIMEOUT: Duration = Duration::from_secs(300);

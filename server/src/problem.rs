@@ -40,6 +40,11 @@ pub enum ProblemKind {
     Conflict,
     /// The request body is over the cap.
     PayloadTooLarge,
+    /// The body is not of a media type the route takes.
+    UnsupportedMediaType,
+    /// The body is well-formed but its content is not acceptable (unknown references,
+    /// parameters out of range, a model that fails its checks).
+    Unprocessable,
     /// The request took longer than the server allows.
     Timeout,
     /// A dependency (the database) is unavailable for now; try again.
@@ -62,6 +67,8 @@ impl ProblemKind {
             StatusCode::METHOD_NOT_ALLOWED => Self::MethodNotAllowed,
             StatusCode::CONFLICT => Self::Conflict,
             StatusCode::PAYLOAD_TOO_LARGE => Self::PayloadTooLarge,
+            StatusCode::UNSUPPORTED_MEDIA_TYPE => Self::UnsupportedMediaType,
+            StatusCode::UNPROCESSABLE_ENTITY => Self::Unprocessable,
             StatusCode::GATEWAY_TIMEOUT | StatusCode::REQUEST_TIMEOUT => Self::Timeout,
             StatusCode::SERVICE_UNAVAILABLE => Self::Unavailable,
             StatusCode::INTERNAL_SERVER_ERROR => Self::Internal,
@@ -80,6 +87,8 @@ impl ProblemKind {
             Self::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
             Self::Conflict => StatusCode::CONFLICT,
             Self::PayloadTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            Self::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            Self::Unprocessable => StatusCode::UNPROCESSABLE_ENTITY,
             Self::Timeout => StatusCode::GATEWAY_TIMEOUT,
             Self::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
             Self::Internal => StatusCode::INTERNAL_SERVER_ERROR,
@@ -98,6 +107,8 @@ impl ProblemKind {
             Self::MethodNotAllowed => "method-not-allowed",
             Self::Conflict => "conflict",
             Self::PayloadTooLarge => "payload-too-large",
+            Self::UnsupportedMediaType => "unsupported-media-type",
+            Self::Unprocessable => "unprocessable",
             Self::Timeout => "timeout",
             Self::Unavailable => "unavailable",
             Self::Internal => "internal",
@@ -117,6 +128,8 @@ impl ProblemKind {
             Self::MethodNotAllowed => "Method not allowed",
             Self::Conflict => "Conflict",
             Self::PayloadTooLarge => "Request body too large",
+            Self::UnsupportedMediaType => "Unsupported media type",
+            Self::Unprocessable => "Request not acceptable as sent",
             Self::Timeout => "Request timed out",
             Self::Unavailable => "Service unavailable",
             Self::Internal => "Internal error",
@@ -214,9 +227,22 @@ pub enum ApiError {
     /// The request conflicts with stored state.
     #[error("{0}")]
     Conflict(String),
+    /// The body is not of a media type the route takes: the message names the ones it does.
+    #[error("{0}")]
+    UnsupportedMediaType(String),
+    /// A well-formed request whose content cannot be accepted: the message says what.
+    #[error("{0}")]
+    Unprocessable(String),
+    /// A body (or one part of it) over its cap.
+    #[error("{0}")]
+    PayloadTooLarge(String),
     /// The database is unreachable or restarting: worth a retry.
     #[error("the database is unavailable; try again shortly")]
     Unavailable,
+    /// Something the server needs besides its database is missing (e.g. ONNX Runtime for
+    /// checking a model); the message says what, and how to get it.
+    #[error("{0}")]
+    Dependency(String),
     /// A failure of the server. The message goes to the log, never to the client.
     #[error("internal error: {0}")]
     Internal(String),
@@ -232,7 +258,10 @@ impl ApiError {
             Self::Forbidden { .. } => ProblemKind::Forbidden,
             Self::NotFound { .. } => ProblemKind::NotFound,
             Self::Conflict(_) => ProblemKind::Conflict,
-            Self::Unavailable => ProblemKind::Unavailable,
+            Self::UnsupportedMediaType(_) => ProblemKind::UnsupportedMediaType,
+            Self::Unprocessable(_) => ProblemKind::Unprocessable,
+            Self::PayloadTooLarge(_) => ProblemKind::PayloadTooLarge,
+            Self::Unavailable | Self::Dependency(_) => ProblemKind::Unavailable,
             Self::Internal(_) => ProblemKind::Internal,
         }
     }
@@ -260,6 +289,16 @@ impl From<StoreError> for ApiError {
             StoreError::InUse(m) => Self::Conflict(m),
             e @ (StoreError::Database(_) | StoreError::Migrate(_)) => Self::Internal(e.to_string()),
         }
+    }
+}
+
+impl From<roadtruth_objects::ObjectsError> for ApiError {
+    fn from(e: roadtruth_objects::ObjectsError) -> Self {
+        if e.is_transient() {
+            tracing::warn!(error = %e, "object store unavailable");
+            return Self::Unavailable;
+        }
+        Self::Internal(format!("object store: {e}"))
     }
 }
 

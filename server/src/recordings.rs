@@ -1,4 +1,4 @@
-//! `GET /api/v1/recordings` and `GET /api/v1/recordings/{id}`.
+//! Recordings: list, get, and `PATCH` of the name, tags and manual conditions.
 
 use axum::Json;
 use axum::extract::State;
@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use uuid::Uuid;
 
 use crate::AppState;
-use crate::extract::{ApiPath, ApiQuery, empty_as_none};
+use crate::extract::{ApiJson, ApiPath, ApiQuery, check_name, empty_as_none, has_nul};
 use crate::page::{Page, page_size};
 use crate::problem::{ApiError, Problem};
 
@@ -71,4 +71,94 @@ pub async fn get(
         summary,
         track,
     }))
+}
+
+/// What a client may change of a recording: its display name, tags and manual conditions.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RecordingUpdate {
+    /// A display name (1–256 characters).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// The tags, replacing the old ones (at most 32, each 1–64 characters).
+    #[serde(default)]
+    pub tags: Option<Vec<String>>,
+    /// Conditions noted by hand (weather, light, road works …), a JSON object replacing the
+    /// old one (at most 16 KiB).
+    #[serde(default)]
+    #[schema(value_type = Option<Object>)]
+    pub conditions: Option<serde_json::Value>,
+}
+
+/// Limits of [`RecordingUpdate`].
+pub const MAX_TAGS: usize = 32;
+pub const MAX_TAG_CHARS: usize = 64;
+pub const MAX_CONDITIONS_BYTES: usize = 16 * 1024;
+
+impl RecordingUpdate {
+    fn validate(&self) -> Result<(), ApiError> {
+        if let Some(name) = &self.name {
+            check_name("name", name, 256)?;
+        }
+        if let Some(tags) = &self.tags {
+            if tags.len() > MAX_TAGS {
+                return Err(ApiError::Unprocessable(format!(
+                    "{} tags; at most {MAX_TAGS}",
+                    tags.len()
+                )));
+            }
+            for tag in tags {
+                check_name("tag", tag, MAX_TAG_CHARS)?;
+            }
+        }
+        if let Some(conditions) = &self.conditions {
+            if !conditions.is_object() {
+                return Err(ApiError::Unprocessable(
+                    "conditions must be a JSON object, e.g. {\"weather\": \"overcast\"}".into(),
+                ));
+            }
+            if has_nul(conditions) {
+                return Err(ApiError::Unprocessable(
+                    "conditions hold a NUL character (\\u0000), which cannot be stored".into(),
+                ));
+            }
+            if conditions.to_string().len() > MAX_CONDITIONS_BYTES {
+                return Err(ApiError::Unprocessable(format!(
+                    "conditions are over {MAX_CONDITIONS_BYTES} bytes"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Changes a recording's name, tags or manual conditions (what is absent stays).
+#[utoipa::path(patch, path = "/api/v1/recordings/{id}", operation_id = "update_recording", tag = "recordings",
+    params(("id" = Uuid, Path, description = "The recording's id")),
+    request_body = RecordingUpdate,
+    responses((status = 200, body = Recording),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 422, body = Problem, content_type = "application/problem+json")))]
+pub async fn update(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<Uuid>,
+    ApiJson(body): ApiJson<RecordingUpdate>,
+) -> Result<Json<Recording>, ApiError> {
+    body.validate()?;
+    let mut tags = body.tags;
+    if let Some(tags) = &mut tags {
+        tags.sort();
+        tags.dedup();
+    }
+    state
+        .store
+        .update_recording(
+            id,
+            body.name.as_deref(),
+            tags.as_deref(),
+            body.conditions.as_ref(),
+        )
+        .await?
+        .map(Json)
+        .ok_or_else(|| ApiError::not_found("recording", id))
 }

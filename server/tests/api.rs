@@ -27,11 +27,11 @@ const VERSION: &str = "9.9.9-test";
 const PROBLEM: &str = "application/problem+json";
 
 fn state(store: Store) -> AppState {
-    AppState {
+    AppState::new(
         store,
-        objects: Objects::from_url("memory://").expect("memory object store"),
-        version: VERSION,
-    }
+        Objects::from_url("memory://").expect("memory object store"),
+        VERSION,
+    )
 }
 
 /// A state whose database is never there: a lazy pool to a closed loopback port.
@@ -138,6 +138,7 @@ async fn model(store: &Store, topic: &str) -> Uuid {
         })
         .await
         .expect("model stored")
+        .0
         .id
 }
 
@@ -748,7 +749,7 @@ async fn a_body_over_the_cap_and_a_wrong_method_are_problems(pool: PgPool) {
 
     let request = Request::builder()
         .method(Method::DELETE)
-        .uri("/api/v1/models")
+        .uri("/api/v1/recordings")
         .header(header::AUTHORIZATION, format!("Bearer {token}"))
         .body(Body::empty())
         .expect("request");

@@ -8,10 +8,10 @@ use axum::Router;
 use axum::body::Body;
 use axum::http::{Method, Request, StatusCode, header};
 use http_body_util::BodyExt;
-use roadtruth_objects::Objects;
+use roadtruth_objects::{ObjectKey, Objects};
 use roadtruth_server::{AppState, app, openapi_document};
 use roadtruth_store::tokens::Role;
-use roadtruth_store::{ModelKind, NewEvaluation, NewModel, NewRecording, Store};
+use roadtruth_store::{FrameRow, ModelKind, NewEvaluation, NewModel, NewRecording, Store};
 use serde_json::{Value, json};
 use sqlx::PgPool;
 use tower::ServiceExt;
@@ -25,10 +25,32 @@ const ROLES: [Role; 3] = [Role::Viewer, Role::Uploader, Role::Admin];
 struct Fixture {
     recording: Uuid,
     model: Uuid,
+    /// Queued, with frame 0 (which has an overlay).
     evaluation: Uuid,
+    /// Cancelled: its event stream ends at once.
+    finished: Uuid,
+    /// A model no evaluation uses.
+    spare_model: Uuid,
 }
 
-async fn fixture(store: &Store) -> Fixture {
+/// A label-topic model named after `name`.
+async fn topic_model(store: &Store, name: &str) -> Uuid {
+    store
+        .add_model(&NewModel {
+            name: format!("/segmentation/{name}"),
+            kind: ModelKind::LabelTopic,
+            identity: format!("/segmentation/{name}"),
+            manifest: None,
+            object_key: None,
+            sha256: None,
+        })
+        .await
+        .expect("model stored")
+        .0
+        .id
+}
+
+async fn fixture(store: &Store, objects: &Objects) -> Fixture {
     let name = Uuid::new_v4().to_string();
     let (recording, _) = store
         .add_recording(&NewRecording {
@@ -42,30 +64,47 @@ async fn fixture(store: &Store) -> Fixture {
         })
         .await
         .expect("recording stored");
-    let model = store
-        .add_model(&NewModel {
-            name: format!("/segmentation/{name}"),
-            kind: ModelKind::LabelTopic,
-            identity: format!("/segmentation/{name}"),
-            manifest: None,
-            object_key: None,
-            sha256: None,
-        })
-        .await
-        .expect("model stored");
+    let model = topic_model(store, &name).await;
+    let evaluate = |hash: String| NewEvaluation {
+        recording_id: recording.id,
+        model_id: model,
+        params: json!({}),
+        params_hash: hash,
+    };
     let (evaluation, _) = store
-        .add_evaluation(&NewEvaluation {
-            recording_id: recording.id,
-            model_id: model.id,
-            params: json!({}),
-            params_hash: name,
-        })
+        .add_evaluation(&evaluate(name.clone()))
         .await
         .expect("evaluation stored");
+    let overlay = format!("overlays/{}/000000.jpg", evaluation.id);
+    objects
+        .put_bytes(
+            &ObjectKey::new(overlay.clone()).expect("key"),
+            bytes::Bytes::from_static(b"\xff\xd8\xff\xd9"),
+        )
+        .await
+        .expect("overlay stored");
+    let mut row = FrameRow::new();
+    row.insert("frame_index".into(), json!(0));
+    row.insert("stamp_ns".into(), json!(1_000_000_000));
+    row.insert("validation_pct".into(), json!(97.5));
+    row.insert("band".into(), json!(1));
+    row.insert("position_source".into(), json!("none"));
+    row.insert("overlay_key".into(), json!(overlay));
+    store
+        .write_frames(evaluation.id, &[row])
+        .await
+        .expect("frame stored");
+    let (finished, _) = store
+        .add_evaluation(&evaluate(format!("{name}-finished")))
+        .await
+        .expect("evaluation stored");
+    assert!(store.cancel_evaluation(finished.id).await.expect("cancel"));
     Fixture {
         recording: recording.id,
-        model: model.id,
+        model,
         evaluation: evaluation.id,
+        finished: finished.id,
+        spare_model: topic_model(store, &format!("{name}-spare")).await,
     }
 }
 
@@ -94,10 +133,47 @@ fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
             format!("/api/v1/evaluations/{}/frames.geojson", f.evaluation),
             None,
         ),
+        "GET /api/v1/evaluations/{id}/frames/{index}/overlay.jpg" => (
+            Method::GET,
+            format!("/api/v1/evaluations/{}/frames/0/overlay.jpg", f.evaluation),
+            None,
+        ),
+        "GET /api/v1/evaluations/{id}/events" => (
+            Method::GET,
+            format!("/api/v1/evaluations/{}/events", f.finished),
+            None,
+        ),
+        "POST /api/v1/evaluations" => (
+            Method::POST,
+            "/api/v1/evaluations".into(),
+            Some(json!({"recording": f.recording, "model": f.model})),
+        ),
+        "POST /api/v1/evaluations/{id}/cancel" => (
+            Method::POST,
+            format!("/api/v1/evaluations/{}/cancel", f.evaluation),
+            None,
+        ),
+        "PATCH /api/v1/recordings/{id}" => (
+            Method::PATCH,
+            format!("/api/v1/recordings/{}", f.recording),
+            Some(json!({"tags": ["week-12"], "conditions": {"sky": "clear"}})),
+        ),
         "GET /api/v1/models" => (Method::GET, "/api/v1/models".into(), None),
+        "GET /api/v1/models/{id}" => (Method::GET, format!("/api/v1/models/{}", f.model), None),
+        "POST /api/v1/models" => (
+            Method::POST,
+            "/api/v1/models".into(),
+            Some(
+                json!({"kind": "label_topic", "topic": format!("/segmentation/{}", Uuid::new_v4())}),
+            ),
+        ),
+        "DELETE /api/v1/models/{id}" => (
+            Method::DELETE,
+            format!("/api/v1/models/{}", f.spare_model),
+            None,
+        ),
         _ => return None,
     };
-    let _ = f.model;
     let mut builder = Request::builder().method(method).uri(uri);
     let body = match body {
         Some(json) => {
@@ -183,11 +259,8 @@ async fn every_documented_route_is_401_403_or_2xx_by_the_role_its_document_names
             .expect("token");
         tokens.push((role, token));
     }
-    let app = app(AppState {
-        store: store.clone(),
-        objects: Objects::from_url("memory://").expect("memory object store"),
-        version: "test",
-    });
+    let objects = Objects::from_url("memory://").expect("memory object store");
+    let app = app(AppState::new(store.clone(), objects.clone(), "test"));
     let operations = operations();
     assert!(operations.len() >= 9, "{operations:?}");
     let unknown: Vec<&String> = operations
@@ -200,7 +273,8 @@ async fn every_documented_route_is_401_403_or_2xx_by_the_role_its_document_names
         "add a row to request_for for each of {unknown:?}"
     );
     for (operation, needed) in &operations {
-        let call = || async { request_for(operation, fixture(&store).await).expect("known") };
+        let call =
+            || async { request_for(operation, fixture(&store, &objects).await).expect("known") };
         let Some(needed) = *needed else {
             let got = status(&app, call().await, None).await;
             assert!(got.is_success(), "{operation} without a token: {got}");
@@ -229,6 +303,8 @@ fn fixture_ids() -> Fixture {
         recording: Uuid::nil(),
         model: Uuid::nil(),
         evaluation: Uuid::nil(),
+        finished: Uuid::nil(),
+        spare_model: Uuid::nil(),
     }
 }
 
@@ -246,7 +322,10 @@ async fn tokens_are_stored_as_hashes_never_in_clear(pool: PgPool) {
         .expect("api_tokens rows");
     assert_eq!(rows.len(), 1);
     let secret = token.trim_start_matches("rt_");
-    assert!(secret.len() >= 43, "a 256-bit token: {token}");
+    assert!(
+        secret.len() == 64 && secret.bytes().all(|b| b.is_ascii_hexdigit()),
+        "a 256-bit token is 64 hex digits: {token}"
+    );
     for (row,) in &rows {
         assert!(!row.contains(secret), "the token is stored in clear: {row}");
     }

@@ -41,7 +41,7 @@ pub fn run(args: &AddArgs) -> Result<(), Failure> {
                 .map_err(failure)?;
         let mut evaluations = Vec::new();
         for spec in &specs {
-            let model = submit::model(store, objects, spec, None).await.map_err(failure)?;
+            let (model, _) = submit::model(store, objects, spec, None).await.map_err(failure)?;
             let (evaluation, _) = submit::evaluation(store, &recording, &model, &params)
                 .await
                 .map_err(failure)?;

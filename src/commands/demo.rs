@@ -38,7 +38,7 @@ pub fn run(args: &DemoArgs) -> Result<(), Failure> {
             .map_err(environment)?;
         for topic in DEMO_MODELS {
             let spec = roadtruth_evaluate::Model::LabelTopic(topic.to_owned());
-            let model = submit::model(store, objects, &spec, None)
+            let (model, _) = submit::model(store, objects, &spec, None)
                 .await
                 .map_err(environment)?;
             submit::evaluation(store, &recording, &model, &Params::default())
@@ -71,7 +71,13 @@ pub fn run(args: &DemoArgs) -> Result<(), Failure> {
             let shutdown = shutdown.clone();
             tokio::spawn(async move { worker.run(shutdown).await })
         };
-        super::serve::serve(&service, listener, shutdown).await?;
+        super::serve::serve(
+            &service,
+            listener,
+            shutdown,
+            roadtruth_server::cors::Cors::Off,
+        )
+        .await?;
         let _ = workers.await;
         Ok(())
     });

@@ -11,6 +11,8 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
     let (url, cluster) = service::database(&args.service)?;
     let runtime = service::runtime()?;
     let result = runtime.block_on(async {
+        let cors = roadtruth_server::cors::Cors::parse(&args.cors_origins)
+            .map_err(|e| Failure::BadInput(e.into()))?;
         let service = service::open(&args.service, &url).await?;
         let listener = bind(&args.listen).await?;
         let shutdown = service::shutdown_signal();
@@ -21,7 +23,7 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
                 let shutdown = shutdown.clone();
                 tokio::spawn(async move { w.run(shutdown).await })
             });
-        serve(&service, listener, shutdown).await?;
+        serve(&service, listener, shutdown, cors).await?;
         if let Some(w) = workers {
             let _ = w.await;
         }
@@ -45,12 +47,14 @@ pub async fn serve(
     service: &Service,
     listener: tokio::net::TcpListener,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
+    cors: roadtruth_server::cors::Cors,
 ) -> Result<(), Failure> {
-    let state = roadtruth_server::AppState {
-        store: service.store.clone(),
-        objects: service.objects.clone(),
-        version: env!("CARGO_PKG_VERSION"),
-    };
+    let mut state = roadtruth_server::AppState::new(
+        service.store.clone(),
+        service.objects.clone(),
+        env!("CARGO_PKG_VERSION"),
+    );
+    state.cors = cors;
     let stop = async move {
         let _ = shutdown.wait_for(|stop| *stop).await;
     };

@@ -271,7 +271,7 @@ async fn evaluation(store: &Store) -> Result<Uuid, Error> {
             owner: None,
         })
         .await?;
-    let model = store
+    let (model, _) = store
         .add_model(&NewModel {
             name: "/segmentation/truth".to_owned(),
             kind: ModelKind::LabelTopic,

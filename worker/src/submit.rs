@@ -95,13 +95,14 @@ pub async fn recording(
 }
 
 /// Stores a segmentation source: a label topic by its name; a label folder or an ONNX model
-/// (manifest and weights) as files, identified by their content.
+/// (manifest and weights) as files, identified by their content. `false` when the same model
+/// was stored before (it is returned, and the files just written are removed).
 pub async fn model(
     store: &Store,
     objects: &Objects,
     spec: &ModelSpec,
     name: Option<&str>,
-) -> Result<Model, SubmitError> {
+) -> Result<(Model, bool), SubmitError> {
     match spec {
         ModelSpec::LabelTopic(topic) => Ok(store
             .add_model(&NewModel {
@@ -144,13 +145,13 @@ async fn store_files(
     objects: &Objects,
     object: ObjectKey,
     mut new: NewModel,
-) -> Result<Model, SubmitError> {
+) -> Result<(Model, bool), SubmitError> {
     new.object_key = Some(object.to_string());
-    let model = store.add_model(&new).await?;
+    let (model, created) = store.add_model(&new).await?;
     if model.object_key.as_deref() != Some(object.as_str()) {
         objects.delete_prefix(&object).await?;
     }
-    Ok(model)
+    Ok((model, created))
 }
 
 /// An ONNX model: the manifest is checked, then stored as `manifest.toml` beside its weights
@@ -160,7 +161,7 @@ async fn onnx(
     objects: &Objects,
     manifest_path: &Path,
     name: Option<&str>,
-) -> Result<Model, SubmitError> {
+) -> Result<(Model, bool), SubmitError> {
     let bad = |message: String| SubmitError::Input {
         path: manifest_path.display().to_string(),
         message,

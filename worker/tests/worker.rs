@@ -57,7 +57,7 @@ async fn evaluate_in_service(
     let (recording, _) = submit::recording(store, objects, drive, None, &[])
         .await
         .expect("recording stored");
-    let model = submit::model(store, objects, &ModelSpec::LabelTopic(TRUTH.into()), None)
+    let (model, _) = submit::model(store, objects, &ModelSpec::LabelTopic(TRUTH.into()), None)
         .await
         .expect("model stored");
     let (evaluation, _) = submit::evaluation(store, &recording, &model, &Params::default())
@@ -401,7 +401,7 @@ async fn a_folder_recording_with_a_broken_image_succeeds_with_that_frame_unscore
         png.save(labels.join(format!("{i:010}.png")))
             .expect("label png");
     }
-    let model = submit::model(&store, &objects, &ModelSpec::LabelDir(labels), None)
+    let (model, _) = submit::model(&store, &objects, &ModelSpec::LabelDir(labels), None)
         .await
         .expect("model");
     let (evaluation, _) = submit::evaluation(&store, &recording, &model, &Params::default())

@@ -50,6 +50,8 @@ pub struct EvaluationFilter {
     pub recording: Option<Uuid>,
     pub model: Option<Uuid>,
     pub status: Option<String>,
+    /// Only evaluations of recordings with this tag.
+    pub tag: Option<String>,
     /// The last id of the previous page.
     pub after: Option<Uuid>,
     pub limit: i64,
@@ -165,6 +167,8 @@ impl Store {
                AND ($3::text IS NULL OR status = $3)
                AND ($4::uuid IS NULL
                     OR (created_at, id) < (SELECT created_at, id FROM evaluations WHERE id = $4))
+               AND ($6::text IS NULL OR EXISTS (
+                    SELECT 1 FROM recordings r WHERE r.id = recording_id AND $6 = ANY (r.tags)))
              ORDER BY created_at DESC, id DESC LIMIT $5"
         ))
         .bind(filter.recording)
@@ -176,6 +180,7 @@ impl Store {
         } else {
             filter.limit.min(1000)
         })
+        .bind(&filter.tag)
         .fetch_all(&self.pool)
         .await?)
     }

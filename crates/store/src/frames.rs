@@ -139,6 +139,22 @@ impl Store {
         .await?)
     }
 
+    /// The overlay key of one frame: `None` when there is no such frame, `Some(None)` when
+    /// the frame has no overlay.
+    pub async fn overlay_key(
+        &self,
+        evaluation: Uuid,
+        index: i64,
+    ) -> Result<Option<Option<String>>> {
+        Ok(sqlx::query_scalar(
+            "SELECT overlay_key FROM frames WHERE evaluation_id = $1 AND frame_index = $2",
+        )
+        .bind(evaluation)
+        .bind(index)
+        .fetch_optional(&self.pool)
+        .await?)
+    }
+
     /// How many frame rows an evaluation has.
     pub async fn frame_count(&self, evaluation: Uuid) -> Result<i64> {
         Ok(

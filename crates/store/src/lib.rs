@@ -22,7 +22,7 @@ use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 pub use error::{Result, StoreError};
 pub use evaluations::{Evaluation, EvaluationFilter, NewEvaluation};
 pub use frames::FrameRow;
-pub use models::{Model, ModelKind, NewModel};
+pub use models::{Model, ModelDeletion, ModelKind, NewModel};
 pub use queue::{ClaimedJob, Heartbeat, JobKind, JobStatus, QueueConfig};
 pub use recordings::{NewRecording, Recording};
 

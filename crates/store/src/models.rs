@@ -70,6 +70,17 @@ pub struct Model {
     pub created_at: DateTime<Utc>,
 }
 
+/// What [`Store::delete_model`] did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ModelDeletion {
+    /// Deleted; its files (if any) are under this object key prefix.
+    Deleted { object_key: Option<String> },
+    /// Not deleted: this many evaluations use it.
+    InUse { evaluations: i64 },
+    /// There is no such model.
+    Missing,
+}
+
 impl Model {
     /// The kind, parsed.
     pub fn kind(&self) -> Result<ModelKind> {
@@ -78,15 +89,17 @@ impl Model {
 }
 
 impl Store {
-    /// Stores a model, or returns the one already stored with the same kind and identity.
-    pub async fn add_model(&self, new: &NewModel) -> Result<Model> {
-        Ok(sqlx::query_as::<_, Model>(
+    /// Stores a model, or returns the one already stored with the same kind and identity
+    /// (and `false`).
+    pub async fn add_model(&self, new: &NewModel) -> Result<(Model, bool)> {
+        let id = Uuid::now_v7();
+        let model = sqlx::query_as::<_, Model>(
             "INSERT INTO models (id, name, kind, identity, manifest, object_key, sha256)
              VALUES ($1, $2, $3, $4, $5, $6, $7)
              ON CONFLICT (kind, identity) DO UPDATE SET name = models.name
              RETURNING id, name, kind, identity, manifest, object_key, sha256, created_at",
         )
-        .bind(Uuid::now_v7())
+        .bind(id)
         .bind(&new.name)
         .bind(new.kind.as_str())
         .bind(&new.identity)
@@ -94,7 +107,38 @@ impl Store {
         .bind(&new.object_key)
         .bind(&new.sha256)
         .fetch_one(&self.pool)
-        .await?)
+        .await?;
+        // The fresh id comes back only from an insert.
+        let inserted = model.id == id;
+        Ok((model, inserted))
+    }
+
+    /// Deletes a model no evaluation uses. The caller removes its files
+    /// ([`ModelDeletion::Deleted`] names them).
+    pub async fn delete_model(&self, id: Uuid) -> Result<ModelDeletion> {
+        let mut tx = self.pool.begin().await?;
+        let key: Option<Option<String>> =
+            sqlx::query_scalar("SELECT object_key FROM models WHERE id = $1 FOR UPDATE")
+                .bind(id)
+                .fetch_optional(&mut *tx)
+                .await?;
+        let Some(object_key) = key else {
+            return Ok(ModelDeletion::Missing);
+        };
+        let evaluations: i64 =
+            sqlx::query_scalar("SELECT count(*) FROM evaluations WHERE model_id = $1")
+                .bind(id)
+                .fetch_one(&mut *tx)
+                .await?;
+        if evaluations > 0 {
+            return Ok(ModelDeletion::InUse { evaluations });
+        }
+        sqlx::query("DELETE FROM models WHERE id = $1")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(ModelDeletion::Deleted { object_key })
     }
 
     /// The model with this id.

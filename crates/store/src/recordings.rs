@@ -162,6 +162,29 @@ impl Store {
         }))
     }
 
+    /// Changes what a client may change: the display name, the tags, the manual conditions
+    /// (each only when given). `None` when there is no such recording.
+    pub async fn update_recording(
+        &self,
+        id: Uuid,
+        name: Option<&str>,
+        tags: Option<&[String]>,
+        conditions: Option<&serde_json::Value>,
+    ) -> Result<Option<Recording>> {
+        Ok(sqlx::query_as::<_, Recording>(concat!(
+            "UPDATE recordings SET name = coalesce($2, name), tags = coalesce($3, tags),
+                 conditions = coalesce($4, conditions)
+             WHERE id = $1 RETURNING ",
+            columns!()
+        ))
+        .bind(id)
+        .bind(name)
+        .bind(tags)
+        .bind(conditions)
+        .fetch_optional(&self.pool)
+        .await?)
+    }
+
     /// Marks a recording as being indexed.
     pub async fn set_recording_indexing(&self, id: Uuid) -> Result<()> {
         sqlx::query("UPDATE recordings SET status = 'indexing', error = NULL WHERE id = $1")

@@ -1,5 +1,6 @@
 //! API tokens (SPEC §7, §11): random, shown once, stored as their sha256 only.
 
+use chrono::{DateTime, Utc};
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
 
@@ -41,18 +42,32 @@ impl Role {
     }
 }
 
+/// What is stored of a token.
+#[derive(Debug, Clone, Serialize, sqlx::FromRow)]
+pub struct TokenInfo {
+    pub id: Uuid,
+    pub role: String,
+    pub name: String,
+    pub created_at: DateTime<Utc>,
+    pub last_used_at: Option<DateTime<Utc>>,
+    pub revoked_at: Option<DateTime<Utc>>,
+}
+
 /// The prefix of every token, so a leaked one is recognisable in logs and scanners.
 pub const TOKEN_PREFIX: &str = "rt_";
 
 impl Store {
     /// Creates a token with `role`; the token itself is returned once and never stored.
     pub async fn create_token(&self, role: Role, name: &str) -> Result<(Uuid, String)> {
-        // Two v4 UUIDs: 244 random bits from the OS generator.
-        let token = format!(
-            "{TOKEN_PREFIX}{}{}",
-            Uuid::new_v4().simple(),
-            Uuid::new_v4().simple()
-        );
+        // 256 random bits from the operating system's generator, as 64 hex digits.
+        let mut secret = [0u8; 32];
+        getrandom::fill(&mut secret)
+            .map_err(|e| StoreError::Invalid(format!("no random bytes for a token: {e}")))?;
+        let mut token = String::with_capacity(TOKEN_PREFIX.len() + 64);
+        token.push_str(TOKEN_PREFIX);
+        for byte in secret {
+            token.push_str(&format!("{byte:02x}"));
+        }
         let id = Uuid::now_v7();
         sqlx::query(
             "INSERT INTO api_tokens (id, token_sha256, role, name) VALUES ($1, $2, $3, $4)",
@@ -79,6 +94,16 @@ impl Store {
         .fetch_optional(&self.pool)
         .await?;
         role.as_deref().map(Role::parse).transpose()
+    }
+
+    /// Every token (never the token itself: it is not stored), oldest first.
+    pub async fn tokens(&self) -> Result<Vec<TokenInfo>> {
+        Ok(sqlx::query_as::<_, TokenInfo>(
+            "SELECT id, role, name, created_at, last_used_at, revoked_at
+             FROM api_tokens ORDER BY created_at, id",
+        )
+        .fetch_all(&self.pool)
+        .await?)
     }
 
     /// Revokes a token by id; `false` when there was none to revoke.

@@ -34,6 +34,7 @@ pub async fn model(store: &Store, topic: &str) -> Uuid {
         })
         .await
         .expect("model stored")
+        .0
         .id
 }
 

@@ -1,0 +1,200 @@
+//! The live server against its own OpenAPI document: Schemathesis (PyPI, pinned in
+//! `scripts/requirements.txt`) generates requests for every operation — valid ones and broken
+//! ones — and checks that none gets a 5xx and that every response (status, content type, body)
+//! is what the document says. The server is `roadtruth demo` (embedded database, a simulated
+//! drive evaluated with two models), so the ids it finds lead to real rows.
+#![allow(
+    clippy::print_stderr,
+    reason = "tests print why they skip and what they measured"
+)]
+
+use std::io::{BufRead as _, Read as _, Write as _};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The least number of generated requests the run must make.
+const MIN_REQUESTS: u64 = 1000;
+
+fn venv_bin(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join(".venv/bin")
+        .join(name)
+}
+
+fn get(address: &str, path: &str, token: Option<&str>) -> (u16, String) {
+    let mut s = std::net::TcpStream::connect(address).expect("connect");
+    let auth = token
+        .map(|t| format!("Authorization: Bearer {t}\r\n"))
+        .unwrap_or_default();
+    write!(s, "GET {path} HTTP/1.0\r\nHost: {address}\r\n{auth}\r\n").expect("request");
+    let mut response = String::new();
+    s.read_to_string(&mut response).expect("response");
+    let (head, body) = response.split_once("\r\n\r\n").expect("headers");
+    let status = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .expect("status");
+    (status, body.to_owned())
+}
+
+/// Counts the requests of a Schemathesis NDJSON event log: one per `ScenarioFinished`
+/// recorder interaction (what the run actually sent).
+fn count_requests(ndjson: &Path) -> (u64, u64) {
+    let text = std::fs::read_to_string(ndjson).expect("ndjson report");
+    let (mut requests, mut server_errors) = (0u64, 0u64);
+    for line in text.lines() {
+        let Ok(event) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        let Some(finished) = event.get("ScenarioFinished") else {
+            continue;
+        };
+        let Some(interactions) = finished["recorder"]["interactions"].as_object() else {
+            continue;
+        };
+        for interaction in interactions.values() {
+            if let Some(status) = interaction["response"]["status_code"].as_u64() {
+                requests += 1;
+                if status >= 500 {
+                    server_errors += 1;
+                }
+            }
+        }
+    }
+    (requests, server_errors)
+}
+
+#[test]
+fn schemathesis_finds_no_server_error_and_no_response_outside_the_document() {
+    if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
+        eprintln!("SKIP: PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)");
+        return;
+    }
+    let schemathesis = venv_bin("schemathesis");
+    if !schemathesis.is_file() {
+        eprintln!(
+            "SKIP: {} is absent (make setup installs scripts/requirements.txt)",
+            schemathesis.display()
+        );
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("tempdir");
+    std::fs::set_permissions(
+        tmp.path(),
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .expect("chmod");
+    let data = tmp.path().join("data");
+    let mut demo = Command::new(env!("CARGO_BIN_EXE_roadtruth"))
+        .env_remove("DATABASE_URL")
+        .env_remove("ROADTRUTH_DATA_DIR")
+        .env("RUST_LOG", "warn")
+        .args([
+            "demo",
+            "--listen",
+            "127.0.0.1:0",
+            "--seconds",
+            "6",
+            "--data-dir",
+        ])
+        .arg(&data)
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(tmp.path().join("demo.log")).expect("log"))
+        .spawn()
+        .expect("demo starts");
+    let mut lines = std::io::BufReader::new(demo.stdout.take().expect("stdout")).lines();
+    let first = lines.next().expect("a line").expect("utf8");
+    let address = first
+        .split("http://")
+        .nth(1)
+        .expect("the URL is printed")
+        .trim()
+        .to_owned();
+    let token_line = lines.next().expect("a line").expect("utf8");
+    let token = token_line
+        .strip_prefix("token: ")
+        .expect("the token is printed")
+        .to_owned();
+    let start = Instant::now();
+    loop {
+        let (status, text) = get(&address, "/api/v1/evaluations", Some(&token));
+        assert_eq!(status, 200, "{text}");
+        let body: serde_json::Value = serde_json::from_str(&text).expect("json");
+        let items = body["items"].as_array().map_or(&[][..], Vec::as_slice);
+        if items.len() == 2 && items.iter().all(|e| e["status"] == "succeeded") {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_mins(10),
+            "the demo's evaluations did not finish: {text}"
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let (status, document) = get(&address, "/api/v1/openapi.json", Some(&token));
+    assert_eq!(status, 200);
+    let schema = tmp.path().join("openapi.json");
+    std::fs::write(&schema, document).expect("schema");
+    let report = tmp.path().join("events.ndjson");
+
+    let run = Command::new(&schemathesis)
+        .arg("run")
+        .arg(&schema)
+        .args(["--url", &format!("http://{address}")])
+        .args(["--header", &format!("Authorization: Bearer {token}")])
+        .args([
+            "--checks",
+            "not_a_server_error,status_code_conformance,content_type_conformance,response_schema_conformance,response_headers_conformance",
+            "--max-examples",
+            "60",
+            "--seed",
+            "20261221",
+            "--workers",
+            "2",
+            "--generation-database",
+            "none",
+            "--request-timeout",
+            "30",
+            "--no-color",
+            "--report",
+            "ndjson",
+            "--report-ndjson-path",
+        ])
+        .arg(&report)
+        .env("SCHEMATHESIS_HOOKS", "")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .output()
+        .expect("schemathesis runs");
+    let out = String::from_utf8_lossy(&run.stdout);
+    let _ = std::fs::copy(tmp.path().join("demo.log"), "/tmp/schemathesis-demo.log");
+    let (requests, server_errors) = count_requests(&report);
+    eprintln!("schemathesis: {requests} requests, {server_errors} with a 5xx");
+    eprintln!(
+        "{}",
+        out.lines()
+            .rev()
+            .take(25)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    let _ = Command::new("kill")
+        .arg("-TERM")
+        .arg(demo.id().to_string())
+        .status();
+    let _ = demo.wait();
+    assert!(
+        run.status.success(),
+        "schemathesis failed:\n{out}\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert_eq!(server_errors, 0);
+    assert!(
+        requests >= MIN_REQUESTS,
+        "only {requests} requests were generated (want ≥ {MIN_REQUESTS})"
+    );
+}
