@@ -162,7 +162,8 @@ fn schemathesis_finds_no_server_error_and_no_response_outside_the_document() {
             "--report-ndjson-path",
         ])
         .arg(&report)
-        .env("SCHEMATHESIS_HOOKS", "")
+        // Its cache and reports go to the temp dir, not the checkout.
+        .current_dir(tmp.path())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .output()
