@@ -1,6 +1,7 @@
 //! The routes that change things, against a real PostgreSQL + PostGIS (`#[sqlx::test]`):
 //! evaluations (create, cancel, live events), a frame's overlay, models (label topic as JSON,
 //! ONNX as multipart, delete), recording tags and conditions, CORS, and tokens.
+#![allow(clippy::print_stderr, reason = "a test prints why it skips")]
 
 use std::path::PathBuf;
 
@@ -45,7 +46,9 @@ impl Answer {
             String::from_utf8_lossy(&self.body)
         );
         assert_eq!(
-            self.headers.get(header::CONTENT_TYPE).map(|v| v.as_bytes()),
+            self.headers
+                .get(header::CONTENT_TYPE)
+                .map(axum::http::HeaderValue::as_bytes),
             Some(&b"application/problem+json"[..])
         );
         let p = self.json();
@@ -173,7 +176,10 @@ async fn an_evaluation_is_created_once_and_bad_requests_say_what_was_wrong(pool:
     let id = first.json()["id"].as_str().expect("id").to_owned();
     assert_eq!(first.json()["status"], "queued");
     assert_eq!(
-        first.headers.get(header::LOCATION).map(|v| v.as_bytes()),
+        first
+            .headers
+            .get(header::LOCATION)
+            .map(axum::http::HeaderValue::as_bytes),
         Some(format!("/api/v1/evaluations/{id}").as_bytes())
     );
     let again = api.evaluate(recording, model, None).await;
@@ -308,7 +314,7 @@ async fn cancel_stops_a_queued_evaluation_once_and_its_events_end(pool: PgPool) 
 
     let (content_type, text) = events.await.expect("events task");
     assert_eq!(
-        content_type.as_ref().map(|v| v.as_bytes()),
+        content_type.as_ref().map(axum::http::HeaderValue::as_bytes),
         Some(&b"text/event-stream"[..])
     );
     let names: Vec<&str> = text
@@ -319,7 +325,7 @@ async fn cancel_stops_a_queued_evaluation_once_and_its_events_end(pool: PgPool) 
     let last_data = text
         .lines()
         .filter_map(|l| l.strip_prefix("data: "))
-        .last()
+        .next_back()
         .expect("data");
     let last: Value = serde_json::from_str(last_data).expect("event data is JSON");
     assert_eq!(last["status"], "cancelled");
@@ -372,7 +378,9 @@ async fn a_frames_overlay_comes_from_the_object_store(pool: PgPool) {
         .await;
     assert_eq!(got.status, StatusCode::OK);
     assert_eq!(
-        got.headers.get(header::CONTENT_TYPE).map(|v| v.as_bytes()),
+        got.headers
+            .get(header::CONTENT_TYPE)
+            .map(axum::http::HeaderValue::as_bytes),
         Some(&b"image/jpeg"[..])
     );
     assert_eq!(got.body, jpeg);
@@ -487,7 +495,9 @@ fn espnet() -> Result<(String, PathBuf), String> {
     if !weights.is_file() {
         return Err(format!("{} is absent", weights.display()));
     }
-    let runtime = roadtruth_segmentation::runtime::runtime(&Default::default());
+    let runtime = roadtruth_segmentation::runtime::runtime(
+        &roadtruth_segmentation::RuntimeOptions::default(),
+    );
     if let Err(e) = runtime {
         return Err(format!("no ONNX Runtime: {e}"));
     }
@@ -678,7 +688,7 @@ async fn cors_answers_preflights_for_allowed_origins_only(pool: PgPool) {
         allowed
             .headers
             .get(header::ACCESS_CONTROL_ALLOW_ORIGIN)
-            .map(|v| v.as_bytes()),
+            .map(axum::http::HeaderValue::as_bytes),
         Some(&b"http://127.0.0.1:5173"[..])
     );
     let methods = allowed
@@ -827,7 +837,9 @@ async fn bad_input_by_hand_is_a_4xx_problem_and_stores_nothing(pool: PgPool) {
             .await;
         assert!(a.status.is_client_error(), "{}", a.status);
         assert_eq!(
-            a.headers.get(header::CONTENT_TYPE).map(|v| v.as_bytes()),
+            a.headers
+                .get(header::CONTENT_TYPE)
+                .map(axum::http::HeaderValue::as_bytes),
             Some(&b"application/problem+json"[..])
         );
     }

@@ -53,6 +53,9 @@ pub struct TokenInfo {
     pub revoked_at: Option<DateTime<Utc>>,
 }
 
+/// The digits of a token's hex text.
+const HEX: &[u8; 16] = b"0123456789abcdef";
+
 /// The prefix of every token, so a leaked one is recognisable in logs and scanners.
 pub const TOKEN_PREFIX: &str = "rt_";
 
@@ -66,7 +69,8 @@ impl Store {
         let mut token = String::with_capacity(TOKEN_PREFIX.len() + 64);
         token.push_str(TOKEN_PREFIX);
         for byte in secret {
-            token.push_str(&format!("{byte:02x}"));
+            token.push(char::from(HEX[usize::from(byte >> 4)]));
+            token.push(char::from(HEX[usize::from(byte & 0x0f)]));
         }
         let id = Uuid::now_v7();
         sqlx::query(
