@@ -18,6 +18,16 @@ if ! ls /usr/share/postgresql/15/extension/postgis.control >/dev/null 2>&1; then
   fi
 fi
 
+# GDAL's ogrinfo reads the GeoJSON exports in the server's tests (an independent reader).
+if ! command -v ogrinfo >/dev/null; then
+  say "installing gdal-bin (ogrinfo) from Debian"
+  if command -v apt-get >/dev/null; then
+    SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+    $SUDO apt-get update -qq && $SUDO apt-get install -y -qq gdal-bin >/dev/null \
+      || echo "warning: gdal-bin could not be installed; the ogrinfo test will print SKIP" >&2
+  fi
+fi
+
 # Independent Python references used by tests and benchmarks (pinned versions).
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import rosbags, mcap, mcap_ros2, numpy, onnxruntime, pypatchworkpp, moto, moto.server' 2>/dev/null; then
   say "creating .venv with the Python references (rosbags, mcap, numpy, onnxruntime: its libonnxruntime.so is the one roadtruth loads)"

@@ -8,8 +8,10 @@
 
 pub mod auth;
 pub mod evaluations;
+pub mod export;
 pub mod extract;
 pub mod frames;
+pub mod geo;
 pub mod health;
 pub mod limits;
 pub mod models;
@@ -92,7 +94,7 @@ impl Group {
 /// Every route of the server, by gate.
 #[must_use]
 pub fn groups() -> Vec<Group> {
-    vec![
+    let mut groups = vec![
         Group::new(
             None,
             OpenApiRouter::new()
@@ -114,7 +116,10 @@ pub fn groups() -> Vec<Group> {
             OpenApiRouter::new().routes(routes!(frames::geojson)),
         )
         .streamed(),
-    ]
+    ];
+    // Frames by place, regions, comparisons and tiles.
+    groups.extend(geo::groups());
+    groups
 }
 
 /// The OpenAPI document of [`groups`] (served by [`openapi::openapi_json`]).

@@ -16,3 +16,16 @@ pub const MAX_PAGE: u32 = 500;
 
 /// Frames fetched from the store per page of a streamed GeoJSON export.
 pub const EXPORT_PAGE_FRAMES: i64 = 2000;
+
+/// The most evaluations one region-statistics request may name.
+pub const MAX_STATS_EVALUATIONS: usize = 50;
+
+/// The side of a comparison's grid cells, EPSG:3857 metres: the least and greatest allowed.
+pub const MIN_CELL_M: f64 = 10.0;
+pub const MAX_CELL_M: f64 = 5000.0;
+
+/// The most cells a comparison's bbox may span at its cell size.
+pub const MAX_COMPARE_CELLS: f64 = 250_000.0;
+
+/// The most models one comparison table may have as columns.
+pub const MAX_TABLE_MODELS: usize = 20;

@@ -39,6 +39,9 @@ pub const BEARER: &str = "bearer";
         (name = "recordings", description = "Uploaded drives"),
         (name = "models", description = "Segmentation sources: label topics, label folders, ONNX"),
         (name = "evaluations", description = "A model scored on a recording, and its frames"),
+        (name = "regions", description = "Saved regions, and the statistics of any area"),
+        (name = "comparisons", description = "Evaluations cell by cell; models over drives (Table II)"),
+        (name = "tiles", description = "Vector tiles of frames (MVT) and their TileJSON"),
         (name = "meta", description = "This document"),
     )
 )]

@@ -26,6 +26,7 @@ struct Fixture {
     recording: Uuid,
     model: Uuid,
     evaluation: Uuid,
+    region: Uuid,
 }
 
 async fn fixture(store: &Store) -> Fixture {
@@ -62,10 +63,17 @@ async fn fixture(store: &Store) -> Fixture {
         })
         .await
         .expect("evaluation stored");
+    let square = json!({"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]]});
+    let shape = store.shape(&square).await.expect("a valid square");
+    let region = store
+        .add_region(&format!("region {}", recording.id), &shape)
+        .await
+        .expect("region stored");
     Fixture {
         recording: recording.id,
         model: model.id,
         evaluation: evaluation.id,
+        region: region.id,
     }
 }
 
@@ -95,6 +103,70 @@ fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
             None,
         ),
         "GET /api/v1/models" => (Method::GET, "/api/v1/models".into(), None),
+        "GET /api/v1/evaluations/{id}/frames" => (
+            Method::GET,
+            format!("/api/v1/evaluations/{}/frames?band=1", f.evaluation),
+            None,
+        ),
+        "POST /api/v1/evaluations/{id}/frames/search" => (
+            Method::POST,
+            format!("/api/v1/evaluations/{}/frames/search", f.evaluation),
+            Some(json!({"bbox": [0, 0, 1, 1]})),
+        ),
+        "GET /api/v1/evaluations/{id}/frames.csv" => (
+            Method::GET,
+            format!("/api/v1/evaluations/{}/frames.csv", f.evaluation),
+            None,
+        ),
+        "GET /api/v1/evaluations/{id}/tiles.json" => (
+            Method::GET,
+            format!("/api/v1/evaluations/{}/tiles.json", f.evaluation),
+            None,
+        ),
+        "POST /api/v1/regions/stats" => (
+            Method::POST,
+            "/api/v1/regions/stats".into(),
+            Some(json!({"region": f.region, "evaluations": [f.evaluation]})),
+        ),
+        "GET /api/v1/regions" => (Method::GET, "/api/v1/regions".into(), None),
+        "POST /api/v1/regions" => (
+            Method::POST,
+            "/api/v1/regions".into(),
+            Some(json!({"name": format!("new {}", f.region), "geometry": {
+                "type": "Polygon", "coordinates": [[[0, 0], [2, 0], [2, 2], [0, 0]]]}})),
+        ),
+        "GET /api/v1/regions/{id}" => {
+            (Method::GET, format!("/api/v1/regions/{}", f.region), None)
+        }
+        "DELETE /api/v1/regions/{id}" => {
+            (Method::DELETE, format!("/api/v1/regions/{}", f.region), None)
+        }
+        "GET /api/v1/regions/{id}/frames.geojson" => (
+            Method::GET,
+            format!(
+                "/api/v1/regions/{}/frames.geojson?evaluation={}",
+                f.region, f.evaluation
+            ),
+            None,
+        ),
+        "GET /api/v1/compare" => (
+            Method::GET,
+            format!(
+                "/api/v1/compare?evaluations={0},{0}&bbox=0,0,1,1",
+                f.evaluation
+            ),
+            None,
+        ),
+        "GET /api/v1/comparisons/table" => (
+            Method::GET,
+            format!("/api/v1/comparisons/table?models={}", f.model),
+            None,
+        ),
+        "GET /tiles/{z}/{x}/{y}" => (
+            Method::GET,
+            format!("/tiles/0/0/0.mvt?evaluation={}", f.evaluation),
+            None,
+        ),
         _ => return None,
     };
     let _ = f.model;
@@ -229,6 +301,7 @@ fn fixture_ids() -> Fixture {
         recording: Uuid::nil(),
         model: Uuid::nil(),
         evaluation: Uuid::nil(),
+        region: Uuid::nil(),
     }
 }
 

@@ -56,6 +56,15 @@ pub const FRAME_FIELDS: &[&str] = &[
 
 const UPSERT: &str = include_str!("sql/upsert_frames.sql");
 
+/// The SQL of frame `f` as an RFC 7946 Feature (JSON text): the point, every column a property.
+macro_rules! feature {
+    () => {
+        "json_build_object('type', 'Feature', 'geometry', ST_AsGeoJSON(f.geom, 9)::json,
+             'properties', to_jsonb(f) - 'evaluation_id' - 'geom')::text"
+    };
+}
+pub(crate) use feature;
+
 impl Store {
     /// Writes a batch of frames of one evaluation; a frame written before is overwritten.
     /// Returns the number of rows written.
@@ -123,15 +132,13 @@ impl Store {
         after: Option<i64>,
         limit: i64,
     ) -> Result<Vec<(i64, String)>> {
-        Ok(sqlx::query_as(
-            "SELECT frame_index, json_build_object(
-                 'type', 'Feature',
-                 'geometry', ST_AsGeoJSON(geom, 9)::json,
-                 'properties', to_jsonb(f) - 'evaluation_id' - 'geom')::text
-             FROM frames f
+        Ok(sqlx::query_as(concat!(
+            "SELECT f.frame_index, ",
+            feature!(),
+            " FROM frames f
              WHERE evaluation_id = $1 AND geom IS NOT NULL AND frame_index > coalesce($2, -1)
-             ORDER BY frame_index LIMIT $3",
-        )
+             ORDER BY frame_index LIMIT $3"
+        ))
         .bind(evaluation)
         .bind(after)
         .bind(limit.clamp(1, 100_000))

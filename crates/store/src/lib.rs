@@ -7,12 +7,17 @@
 //!
 //! Not here: what a job does (`roadtruth-worker`) and HTTP (`roadtruth-server`).
 
+pub mod area;
 pub mod error;
 pub mod evaluations;
 pub mod frames;
 pub mod models;
 pub mod queue;
 pub mod recordings;
+pub mod regions;
+pub mod search;
+pub mod stats;
+pub mod tiles;
 pub mod tokens;
 
 use std::time::Duration;
@@ -25,6 +30,9 @@ pub use frames::FrameRow;
 pub use models::{Model, ModelKind, NewModel};
 pub use queue::{ClaimedJob, Heartbeat, JobKind, JobStatus, QueueConfig};
 pub use recordings::{NewRecording, Recording};
+pub use regions::Region;
+pub use search::FrameFilter;
+pub use stats::AreaStats;
 
 /// The migrations of `migrations/`, embedded in the binary.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");

@@ -1,0 +1,89 @@
+//! Vector tiles of an evaluation's frames (and its recording's GNSS track), made by PostGIS
+//! (`ST_TileEnvelope` + `ST_AsMVTGeom` + `ST_AsMVT`, as martin does), and the extent a
+//! TileJSON document announces.
+
+use uuid::Uuid;
+
+use crate::{Result, Store, StoreError};
+
+/// The deepest zoom served.
+pub const MAX_ZOOM: u8 = 22;
+
+/// The tile's coordinate space (MVT default) and the buffer around it, in those units.
+pub const EXTENT: i32 = 4096;
+pub const BUFFER: i32 = 64;
+
+/// A tile address, checked: `z ≤ MAX_ZOOM`, `x, y < 2^z`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TileId {
+    pub z: u8,
+    pub x: u32,
+    pub y: u32,
+}
+
+impl TileId {
+    /// The tile, or why it does not exist.
+    pub fn new(z: u32, x: u32, y: u32) -> Result<Self> {
+        if z > u32::from(MAX_ZOOM) {
+            return Err(StoreError::Invalid(format!(
+                "zoom {z} is over the maximum {MAX_ZOOM}"
+            )));
+        }
+        let side = 1u64 << z;
+        if u64::from(x) >= side || u64::from(y) >= side {
+            return Err(StoreError::Invalid(format!(
+                "tile {z}/{x}/{y} does not exist: at zoom {z}, x and y are below {side}"
+            )));
+        }
+        Ok(Self { z: z as u8, x, y })
+    }
+}
+
+const TILE: &str = include_str!("sql/tile.sql");
+
+impl Store {
+    /// The tile's MVT bytes: layer `frames` (points with frame_index, band — 0 unscored —,
+    /// validation_pct, unscored_reason) and layer `track` (the recording's GNSS track). Empty
+    /// when nothing is in the tile.
+    pub async fn tile(&self, evaluation: Uuid, tile: TileId) -> Result<Vec<u8>> {
+        Ok(sqlx::query_scalar(TILE)
+            .bind(i32::from(tile.z))
+            // Below 2^22: PostGIS takes them as integer.
+            .bind(tile.x as i32)
+            .bind(tile.y as i32)
+            .bind(evaluation)
+            .bind(EXTENT)
+            .bind(BUFFER)
+            .fetch_one(&self.pool)
+            .await?)
+    }
+
+    /// `[west, south, east, north]` of an evaluation's located frames; `None` without any.
+    pub async fn frame_extent(&self, evaluation: Uuid) -> Result<Option<[f64; 4]>> {
+        let row: (Option<f64>, Option<f64>, Option<f64>, Option<f64>) = sqlx::query_as(
+            "SELECT ST_XMin(e), ST_YMin(e), ST_XMax(e), ST_YMax(e)
+             FROM (SELECT ST_Extent(geom)::geometry AS e FROM frames WHERE evaluation_id = $1) s",
+        )
+        .bind(evaluation)
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(match row {
+            (Some(w), Some(s), Some(e), Some(n)) => Some([w, s, e, n]),
+            _ => None,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tiles_outside_the_pyramid_are_refused() {
+        assert!(TileId::new(0, 0, 0).is_ok());
+        assert!(TileId::new(22, (1 << 22) - 1, 0).is_ok());
+        assert!(TileId::new(23, 0, 0).is_err());
+        assert!(TileId::new(3, 8, 0).is_err());
+        assert!(TileId::new(3, 0, 8).is_err());
+    }
+}

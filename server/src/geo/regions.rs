@@ -1,0 +1,221 @@
+//! Saved regions (`POST`/`GET`/`DELETE /api/v1/regions…`), their frames as GeoJSON, and the
+//! statistics of any area (`POST /api/v1/regions/stats`).
+
+use axum::Json;
+use axum::extract::State;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use roadtruth_store::{AreaStats, Region};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use uuid::Uuid;
+
+use crate::AppState;
+use crate::export::{FEATURE_COLLECTION, download, paged};
+use crate::extract::{ApiJson, ApiPath, ApiQuery, empty_as_none};
+use crate::frames::GEO_JSON;
+use crate::geo::{area, bbox_of, evaluation_exists};
+use crate::limits::{EXPORT_PAGE_FRAMES, MAX_STATS_EVALUATIONS};
+use crate::page::{Page, page_size};
+use crate::problem::{ApiError, Problem};
+
+/// A region to save.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct NewRegion {
+    /// 1–256 characters, unique.
+    pub name: String,
+    /// A GeoJSON Polygon or MultiPolygon (WGS 84), valid (`ST_IsValid`), at most 10 000
+    /// vertices.
+    #[schema(value_type = Object)]
+    pub geometry: Value,
+}
+
+/// A saved region with its geometry.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct RegionDetails {
+    #[serde(flatten)]
+    pub region: Region,
+    /// A GeoJSON MultiPolygon (WGS 84).
+    #[schema(value_type = Object)]
+    pub geometry: Value,
+}
+
+/// Saves a region.
+#[utoipa::path(post, path = "/api/v1/regions", operation_id = "create_region", tag = "regions",
+    request_body = NewRegion,
+    responses(
+        (status = 201, body = RegionDetails, description = "Saved"),
+        (status = 409, body = Problem, content_type = "application/problem+json", description = "The name is taken")))]
+pub async fn create(
+    State(state): State<AppState>,
+    ApiJson(new): ApiJson<NewRegion>,
+) -> Result<Response, ApiError> {
+    let shape = state.store.shape(&new.geometry).await?;
+    let region = state.store.add_region(&new.name, &shape).await?;
+    let details = details(&state, region.id).await?;
+    Ok((StatusCode::CREATED, Json(details)).into_response())
+}
+
+/// The query of the regions list.
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct ListQuery {
+    /// The `next` of the previous page.
+    #[serde(default, deserialize_with = "empty_as_none")]
+    pub after: Option<Uuid>,
+    #[serde(default, deserialize_with = "empty_as_none")]
+    pub limit: Option<u32>,
+}
+
+/// Saved regions, oldest first, without their geometry (`GET /regions/{id}` has it).
+#[utoipa::path(get, path = "/api/v1/regions", operation_id = "list_regions", tag = "regions", params(ListQuery),
+    responses((status = 200, body = Page<Region>)))]
+pub async fn list(
+    State(state): State<AppState>,
+    ApiQuery(query): ApiQuery<ListQuery>,
+) -> Result<Json<Page<Region>>, ApiError> {
+    let limit = page_size(query.limit)?;
+    let fetched = state
+        .store
+        .regions(query.after, i64::from(limit) + 1)
+        .await?;
+    Ok(Json(Page::from_overfetch(fetched, limit, |r| {
+        r.id.to_string()
+    })))
+}
+
+async fn details(state: &AppState, id: Uuid) -> Result<RegionDetails, ApiError> {
+    let (region, geometry) = state
+        .store
+        .region(id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("region", id))?;
+    Ok(RegionDetails { region, geometry })
+}
+
+/// One region with its geometry.
+#[utoipa::path(get, path = "/api/v1/regions/{id}", operation_id = "get_region", tag = "regions",
+    params(("id" = Uuid, Path, description = "The region's id")),
+    responses((status = 200, body = RegionDetails), (status = 404, body = Problem, content_type = "application/problem+json")))]
+pub async fn get(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<Uuid>,
+) -> Result<Json<RegionDetails>, ApiError> {
+    Ok(Json(details(&state, id).await?))
+}
+
+/// Deletes a region.
+#[utoipa::path(delete, path = "/api/v1/regions/{id}", operation_id = "delete_region", tag = "regions",
+    params(("id" = Uuid, Path, description = "The region's id")),
+    responses((status = 204, description = "Deleted"), (status = 404, body = Problem, content_type = "application/problem+json")))]
+pub async fn delete(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<Uuid>,
+) -> Result<StatusCode, ApiError> {
+    if state.store.delete_region(id).await? {
+        Ok(StatusCode::NO_CONTENT)
+    } else {
+        Err(ApiError::not_found("region", id))
+    }
+}
+
+/// The query of a region's frames export.
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct RegionFramesQuery {
+    /// The evaluation whose frames to export.
+    pub evaluation: Uuid,
+}
+
+/// The frames of an evaluation inside a saved region, as frames.geojson writes them.
+#[utoipa::path(get, path = "/api/v1/regions/{id}/frames.geojson", operation_id = "region_frames_geojson", tag = "regions",
+    params(("id" = Uuid, Path, description = "The region's id"), RegionFramesQuery),
+    responses(
+        (status = 200, description = "An RFC 7946 FeatureCollection of Points (WGS 84)", content_type = "application/geo+json", body = Object),
+        (status = 404, body = Problem, content_type = "application/problem+json")))]
+pub async fn frames_geojson(
+    State(state): State<AppState>,
+    ApiPath(id): ApiPath<Uuid>,
+    ApiQuery(query): ApiQuery<RegionFramesQuery>,
+) -> Result<Response, ApiError> {
+    let evaluation = query.evaluation;
+    evaluation_exists(&state.store, evaluation).await?;
+    state
+        .store
+        .check_area(&roadtruth_store::area::Area::Region(id))
+        .await?;
+    let store = state.store;
+    let body = paged(FEATURE_COLLECTION, "region frames.geojson", move |after| {
+        let store = store.clone();
+        async move {
+            store
+                .region_frame_features(id, evaluation, after, EXPORT_PAGE_FRAMES)
+                .await
+        }
+    });
+    download(
+        GEO_JSON,
+        &format!("region-{id}-evaluation-{evaluation}.geojson"),
+        body,
+    )
+}
+
+/// Which area, and which evaluations, to summarise: exactly one of `polygon`, `bbox` and
+/// `region`.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct StatsRequest {
+    /// A GeoJSON Polygon or MultiPolygon (WGS 84).
+    #[schema(value_type = Option<Object>)]
+    pub polygon: Option<Value>,
+    /// `[minlon, minlat, maxlon, maxlat]`.
+    #[schema(value_type = Option<Vec<f64>>)]
+    pub bbox: Option<[f64; 4]>,
+    /// A saved region's id.
+    pub region: Option<Uuid>,
+    /// The evaluations, 1 to 50; the answer keeps their order.
+    pub evaluations: Vec<Uuid>,
+}
+
+/// The statistics of an area, per evaluation.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct StatsResponse {
+    pub evaluations: Vec<AreaStats>,
+}
+
+/// Per evaluation, the frames inside the area: totals, band counts, mean, median and 10th
+/// percentile of validation_pct (interpolated), the 1 % histogram, unscored frames by reason.
+#[utoipa::path(post, path = "/api/v1/regions/stats", operation_id = "region_stats", tag = "regions",
+    request_body = StatsRequest,
+    responses(
+        (status = 200, body = StatsResponse),
+        (status = 404, body = Problem, content_type = "application/problem+json", description = "An evaluation or the region does not exist")))]
+pub async fn stats(
+    State(state): State<AppState>,
+    ApiJson(request): ApiJson<StatsRequest>,
+) -> Result<Json<StatsResponse>, ApiError> {
+    let n = request.evaluations.len();
+    if n == 0 || n > MAX_STATS_EVALUATIONS {
+        return Err(ApiError::BadRequest(format!(
+            "evaluations lists {n}; 1 to {MAX_STATS_EVALUATIONS} are allowed"
+        )));
+    }
+    let bbox = request.bbox.map(bbox_of).transpose()?;
+    let area = area(
+        &state.store,
+        bbox,
+        request.polygon.as_ref(),
+        request.region,
+        true,
+    )
+    .await?
+    .ok_or_else(|| ApiError::BadRequest("an area is needed".into()))?;
+    let evaluations = state
+        .store
+        .area_stats(&request.evaluations, &area)
+        .await?;
+    Ok(Json(StatsResponse { evaluations }))
+}

@@ -1,0 +1,185 @@
+//! The paper's Table II on simulated drives: four drives of the campus loop at the dates and
+//! hours of the paper's weeks (winter in Sydney, morning to afternoon), each evaluated offline
+//! (`roadtruth-evaluate`) with two label models that fail in documented ways — `shadow_blind`
+//! misses road in strong shadow, `overexposure_blind` misses saturated road — and stored as
+//! the worker stores them. The table's best model per row follows the light: where the
+//! simulator saw more road in shadow than saturated, the shadow-blind model loses.
+//!
+//! The same drives check frames.csv: the server's export of an evaluation is byte for byte
+//! the offline `frames.csv` of that evaluation.
+
+#![allow(clippy::print_stdout, reason = "reports the per-drive means it asserts on")]
+
+mod common;
+
+use std::path::Path;
+
+use common::{Api, model};
+use roadtruth_evaluate::{EvalOptions, Event, evaluate};
+use roadtruth_simulator::drive::{DriveSummary, Params as SimParams, write_drive};
+use roadtruth_simulator::geo::parse_iso8601;
+use roadtruth_simulator::output::Format;
+use roadtruth_store::{FrameRow, NewEvaluation, NewRecording, Store};
+use serde_json::json;
+use sqlx::PgPool;
+use uuid::Uuid;
+
+const SHADOW_BLIND: &str = "/segmentation/shadow_blind";
+const OVEREXPOSURE_BLIND: &str = "/segmentation/overexposure_blind";
+
+/// The drives: the paper's weeks 12, 14, 17 and 18 (June–July), at its start times.
+const DRIVES: [(&str, &str); 4] = [
+    ("week:12", "2026-06-16T09:19:00+10:00"),
+    ("week:14", "2026-06-30T11:01:00+10:00"),
+    ("week:17", "2026-07-21T14:14:00+10:00"),
+    ("week:18", "2026-07-28T15:52:00+10:00"),
+];
+
+/// A drive short enough for CI yet long enough to pass the car park (a dark roof, then a
+/// washed-out second) and to turn towards and away from the sun.
+fn sim_params(start: &str) -> SimParams {
+    SimParams {
+        seconds: 40.0,
+        start_unix_ns: parse_iso8601(start).expect("start time"),
+        width: 480,
+        height: 302,
+        camera_hz: 2.5,
+        ..SimParams::default()
+    }
+}
+
+/// The road pixels the simulator knows to be in strong shadow and saturated, per frame, as
+/// mean fractions of the drive's frames: what each model's failure depends on.
+fn failure_measures(summary: &DriveSummary) -> (f64, f64) {
+    (summary.mean_shadowed_road, summary.mean_overexposed)
+}
+
+/// Evaluates `model` offline into `out`, returning the frame rows as the worker writes them.
+fn evaluate_offline(drive: &Path, model: &str, out: &Path) -> Vec<FrameRow> {
+    let mut options = EvalOptions::new(format!("label-topic:{model}").parse().expect("model"));
+    options.out_dir = Some(out.to_owned());
+    let mut rows = Vec::new();
+    evaluate(drive, &options, &mut |event| {
+        if let Event::Frame { record, .. } = event {
+            rows.push(
+                record
+                    .fields()
+                    .into_iter()
+                    .map(|(k, v)| (k.to_owned(), v))
+                    .collect::<FrameRow>(),
+            );
+        }
+    })
+    .expect("evaluated");
+    rows
+}
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
+    let store = Store::from_pool(pool.clone());
+    let dir = tempfile::tempdir().expect("temp dir");
+    let shadow = model(&store, SHADOW_BLIND).await;
+    let exposure = model(&store, OVEREXPOSURE_BLIND).await;
+    let mut measures = Vec::new();
+    let mut csv_checked = None;
+    for (n, (tag, start)) in DRIVES.iter().enumerate() {
+        let drive = dir.path().join(format!("drive-{n}.mcap"));
+        let params = sim_params(start);
+        let summary = write_drive(&params, &drive, Format::Mcap, &mut |_| {}).expect("simulated");
+        measures.push(failure_measures(&summary));
+        let (recording, _) = store
+            .add_recording(&NewRecording {
+                name: format!("drive {n} {start}"),
+                size_bytes: 1,
+                sha256: roadtruth_store::sha256_hex(start.as_bytes()),
+                object_key: format!("recordings/{n}"),
+                is_folder: false,
+                tags: vec![(*tag).to_owned(), "simulated".into()],
+                owner: None,
+            })
+            .await
+            .expect("recording");
+        sqlx::query("UPDATE recordings SET start_time = $2 WHERE id = $1")
+            .bind(recording.id)
+            .bind(chrono::DateTime::from_timestamp_nanos(params.start_unix_ns))
+            .execute(&pool)
+            .await
+            .expect("start time");
+        for (m, topic) in [(shadow, SHADOW_BLIND), (exposure, OVEREXPOSURE_BLIND)] {
+            let out = dir.path().join(format!("eval-{n}-{}", topic.rsplit('/').next().unwrap_or("m")));
+            let rows = evaluate_offline(&drive, topic, &out);
+            let (evaluation, _) = store
+                .add_evaluation(&NewEvaluation {
+                    recording_id: recording.id,
+                    model_id: m,
+                    params: json!({}),
+                    params_hash: "default".into(),
+                })
+                .await
+                .expect("evaluation");
+            for batch in rows.chunks(200) {
+                store.write_frames(evaluation.id, batch).await.expect("frames");
+            }
+            sqlx::query(
+                "UPDATE evaluations SET status = 'succeeded', finished_at = now() WHERE id = $1",
+            )
+            .bind(evaluation.id)
+            .execute(&pool)
+            .await
+            .expect("succeeded");
+            if csv_checked.is_none() {
+                csv_checked = Some((evaluation.id, out.join("frames.csv")));
+            }
+        }
+    }
+    let api = Api::new(store).await;
+
+    // frames.csv from the service is the offline file, byte for byte.
+    let (evaluation, offline) = csv_checked.expect("an evaluation");
+    let served = api.get(&format!("/api/v1/evaluations/{evaluation}/frames.csv")).await;
+    let offline = std::fs::read(&offline).expect("offline frames.csv");
+    assert_eq!(
+        String::from_utf8_lossy(&served.body),
+        String::from_utf8_lossy(&offline),
+        "the served frames.csv differs from the offline one"
+    );
+
+    let table = api
+        .get(&format!(
+            "/api/v1/comparisons/table?models={shadow},{exposure}&tag=simulated&utc_offset=%2B10:00"
+        ))
+        .await
+        .ok();
+    let rows = table["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), DRIVES.len());
+    let mut winners = Vec::new();
+    for (row, (shadowed, overexposed)) in rows.iter().zip(&measures) {
+        let mean = |k: usize| row["cells"][k]["mean_validation_pct"].as_f64().unwrap_or(f64::NAN);
+        let (shadow_mean, exposure_mean) = (mean(0), mean(1));
+        println!(
+            "{} {} {}: shadow_blind {shadow_mean:.2} %, overexposure_blind {exposure_mean:.2} %; \
+             simulator: road in strong shadow {:.3}, saturated pixels {:.3}; measured: {}",
+            row["date"], row["start_time"], row["tags"], shadowed, overexposed, row["measured"]
+        );
+        let best: Vec<Uuid> = row["best"]
+            .as_array()
+            .expect("best")
+            .iter()
+            .filter_map(|b| b.as_str()?.parse().ok())
+            .collect();
+        let expected = if shadow_mean > exposure_mean { shadow } else { exposure };
+        assert_eq!(best, [expected], "the best of the row is its highest mean");
+        assert_eq!(row["cells"][0]["best"], json!(expected == shadow));
+        winners.push(expected);
+    }
+    // The light decides: the model that fails in shadow loses the drive with the most road in
+    // shadow, the one that fails on saturated road the drive with the most saturation.
+    let most = |key: fn(&(f64, f64)) -> f64| {
+        (0..measures.len())
+            .max_by(|&a, &b| key(&measures[a]).total_cmp(&key(&measures[b])))
+            .expect("drives")
+    };
+    assert_eq!(winners[most(|m| m.0)], exposure, "{measures:?}");
+    assert_eq!(winners[most(|m| m.1)], shadow, "{measures:?}");
+    assert!(winners.contains(&shadow) && winners.contains(&exposure), "{winners:?}");
+}
