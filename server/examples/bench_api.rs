@@ -42,7 +42,11 @@ fn unit(seed: u64) -> f64 {
 /// turning back at the edge. Positions in metres east and north of the centre.
 fn track(drive: usize) -> Vec<(f64, f64, f64)> {
     let (mut x, mut y) = (0.0f64, 0.0f64);
-    let (mut dx, mut dy) = if drive.is_multiple_of(2) { (1.0, 0.0) } else { (0.0, 1.0) };
+    let (mut dx, mut dy): (f64, f64) = if drive.is_multiple_of(2) {
+        (1.0, 0.0)
+    } else {
+        (0.0, 1.0)
+    };
     let mut out = Vec::with_capacity(FRAMES_PER_DRIVE as usize);
     for i in 0..FRAMES_PER_DRIVE {
         out.push((x, y, dy.atan2(dx)));
@@ -84,7 +88,10 @@ fn frame(drive: usize, model: usize, i: u64, (x, y, heading): (f64, f64, f64)) -
     let (lon, lat) = lon_lat(x, y);
     let mut r = FrameRow::new();
     r.insert("frame_index".into(), json!(i));
-    r.insert("stamp_ns".into(), json!(1_781_000_000_000_000_000i64 + i as i64 * 200_000_000));
+    r.insert(
+        "stamp_ns".into(),
+        json!(1_781_000_000_000_000_000i64 + i as i64 * 200_000_000),
+    );
     r.insert("lat".into(), json!(lat));
     r.insert("lon".into(), json!(lon));
     r.insert("altitude_m".into(), json!(40.0));
@@ -100,7 +107,13 @@ fn frame(drive: usize, model: usize, i: u64, (x, y, heading): (f64, f64, f64)) -
         r.insert("band".into(), json!(band(pct)));
         r.insert("road_iou".into(), json!(pct / 100.0 * 0.95));
     }
-    let class = if shade > 0.7 { "strong" } else if shade > 0.3 { "moderate" } else { "none" };
+    let class = if shade > 0.7 {
+        "strong"
+    } else if shade > 0.3 {
+        "moderate"
+    } else {
+        "none"
+    };
     r.insert("shadow_class".into(), json!(class));
     r.insert("shadow_spread".into(), json!(shade * 40.0));
     r.insert("mean_luma".into(), json!(110.0 - shade * 30.0));
@@ -226,7 +239,11 @@ async fn main() -> Result<(), Box<dyn Error>> {
     } else {
         let began = Instant::now();
         let e = fill(&store).await?;
-        println!("filled {} evaluations in {:.1} s", e.len(), began.elapsed().as_secs_f64());
+        println!(
+            "filled {} evaluations in {:.1} s",
+            e.len(),
+            began.elapsed().as_secs_f64()
+        );
         e
     };
     let (_, token) = store.create_token(Role::Viewer, "bench").await?;

@@ -63,7 +63,8 @@ async fn fixture(store: &Store) -> Fixture {
         })
         .await
         .expect("evaluation stored");
-    let square = json!({"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]]});
+    let square =
+        json!({"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]]});
     let shape = store.shape(&square).await.expect("a valid square");
     let region = store
         .add_region(&format!("region {}", recording.id), &shape)
@@ -135,12 +136,12 @@ fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
             Some(json!({"name": format!("new {}", f.region), "geometry": {
                 "type": "Polygon", "coordinates": [[[0, 0], [2, 0], [2, 2], [0, 0]]]}})),
         ),
-        "GET /api/v1/regions/{id}" => {
-            (Method::GET, format!("/api/v1/regions/{}", f.region), None)
-        }
-        "DELETE /api/v1/regions/{id}" => {
-            (Method::DELETE, format!("/api/v1/regions/{}", f.region), None)
-        }
+        "GET /api/v1/regions/{id}" => (Method::GET, format!("/api/v1/regions/{}", f.region), None),
+        "DELETE /api/v1/regions/{id}" => (
+            Method::DELETE,
+            format!("/api/v1/regions/{}", f.region),
+            None,
+        ),
         "GET /api/v1/regions/{id}/frames.geojson" => (
             Method::GET,
             format!(
@@ -152,7 +153,7 @@ fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
         "GET /api/v1/compare" => (
             Method::GET,
             format!(
-                "/api/v1/compare?evaluations={0},{0}&bbox=0,0,1,1",
+                "/api/v1/compare?evaluations={0},{0}&bbox=0,0,1,1&cell_m=5000",
                 f.evaluation
             ),
             None,

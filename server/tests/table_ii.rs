@@ -8,7 +8,10 @@
 //! The same drives check frames.csv: the server's export of an evaluation is byte for byte
 //! the offline `frames.csv` of that evaluation.
 
-#![allow(clippy::print_stdout, reason = "reports the per-drive means it asserts on")]
+#![allow(
+    clippy::print_stdout,
+    reason = "reports the per-drive means it asserts on"
+)]
 
 mod common;
 
@@ -106,7 +109,10 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
             .await
             .expect("start time");
         for (m, topic) in [(shadow, SHADOW_BLIND), (exposure, OVEREXPOSURE_BLIND)] {
-            let out = dir.path().join(format!("eval-{n}-{}", topic.rsplit('/').next().unwrap_or("m")));
+            let out = dir.path().join(format!(
+                "eval-{n}-{}",
+                topic.rsplit('/').next().unwrap_or("m")
+            ));
             let rows = evaluate_offline(&drive, topic, &out);
             let (evaluation, _) = store
                 .add_evaluation(&NewEvaluation {
@@ -118,7 +124,10 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
                 .await
                 .expect("evaluation");
             for batch in rows.chunks(200) {
-                store.write_frames(evaluation.id, batch).await.expect("frames");
+                store
+                    .write_frames(evaluation.id, batch)
+                    .await
+                    .expect("frames");
             }
             sqlx::query(
                 "UPDATE evaluations SET status = 'succeeded', finished_at = now() WHERE id = $1",
@@ -136,7 +145,9 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
 
     // frames.csv from the service is the offline file, byte for byte.
     let (evaluation, offline) = csv_checked.expect("an evaluation");
-    let served = api.get(&format!("/api/v1/evaluations/{evaluation}/frames.csv")).await;
+    let served = api
+        .get(&format!("/api/v1/evaluations/{evaluation}/frames.csv"))
+        .await;
     let offline = std::fs::read(&offline).expect("offline frames.csv");
     assert_eq!(
         String::from_utf8_lossy(&served.body),
@@ -154,7 +165,11 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
     assert_eq!(rows.len(), DRIVES.len());
     let mut winners = Vec::new();
     for (row, (shadowed, overexposed)) in rows.iter().zip(&measures) {
-        let mean = |k: usize| row["cells"][k]["mean_validation_pct"].as_f64().unwrap_or(f64::NAN);
+        let mean = |k: usize| {
+            row["cells"][k]["mean_validation_pct"]
+                .as_f64()
+                .unwrap_or(f64::NAN)
+        };
         let (shadow_mean, exposure_mean) = (mean(0), mean(1));
         println!(
             "{} {} {}: shadow_blind {shadow_mean:.2} %, overexposure_blind {exposure_mean:.2} %; \
@@ -167,7 +182,11 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
             .iter()
             .filter_map(|b| b.as_str()?.parse().ok())
             .collect();
-        let expected = if shadow_mean > exposure_mean { shadow } else { exposure };
+        let expected = if shadow_mean > exposure_mean {
+            shadow
+        } else {
+            exposure
+        };
         assert_eq!(best, [expected], "the best of the row is its highest mean");
         assert_eq!(row["cells"][0]["best"], json!(expected == shadow));
         winners.push(expected);
@@ -181,5 +200,8 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
     };
     assert_eq!(winners[most(|m| m.0)], exposure, "{measures:?}");
     assert_eq!(winners[most(|m| m.1)], shadow, "{measures:?}");
-    assert!(winners.contains(&shadow) && winners.contains(&exposure), "{winners:?}");
+    assert!(
+        winners.contains(&shadow) && winners.contains(&exposure),
+        "{winners:?}"
+    );
 }

@@ -27,7 +27,8 @@ impl Bbox {
     /// range or a minimum is above its maximum.
     pub fn new(min_lon: f64, min_lat: f64, max_lon: f64, max_lat: f64) -> Result<Self> {
         for (what, lon, lat) in [("min", min_lon, min_lat), ("max", max_lon, max_lat)] {
-            check_position(lon, lat).map_err(|e| StoreError::Invalid(format!("bbox {what}: {e}")))?;
+            check_position(lon, lat)
+                .map_err(|e| StoreError::Invalid(format!("bbox {what}: {e}")))?;
         }
         if min_lon > max_lon {
             return Err(StoreError::Invalid(format!(
@@ -114,9 +115,19 @@ impl Area {
 macro_rules! area_sql {
     ($b:literal, $g:literal, $r:literal) => {
         concat!(
-            "coalesce(ST_MakeEnvelope(($", $b, "::float8[])[1], ($", $b, "::float8[])[2], ($",
-            $b, "::float8[])[3], ($", $b, "::float8[])[4], 4326), ST_SetSRID(ST_GeomFromGeoJSON($",
-            $g, "::text), 4326), (SELECT geom FROM regions WHERE id = $", $r, "::uuid))"
+            "coalesce(ST_MakeEnvelope(($",
+            $b,
+            "::float8[])[1], ($",
+            $b,
+            "::float8[])[2], ($",
+            $b,
+            "::float8[])[3], ($",
+            $b,
+            "::float8[])[4], 4326), ST_SetSRID(ST_GeomFromGeoJSON($",
+            $g,
+            "::text), 4326), (SELECT geom FROM regions WHERE id = $",
+            $r,
+            "::uuid))"
         )
     };
 }
@@ -243,10 +254,11 @@ impl Store {
     /// Refuses an area naming a region that does not exist.
     pub async fn check_area(&self, area: &Area) -> Result<()> {
         if let Area::Region(id) = area {
-            let found: bool = sqlx::query_scalar("SELECT EXISTS (SELECT 1 FROM regions WHERE id = $1)")
-                .bind(id)
-                .fetch_one(&self.pool)
-                .await?;
+            let found: bool =
+                sqlx::query_scalar("SELECT EXISTS (SELECT 1 FROM regions WHERE id = $1)")
+                    .bind(id)
+                    .fetch_one(&self.pool)
+                    .await?;
             if !found {
                 return Err(StoreError::NotFound {
                     what: "region",
@@ -282,14 +294,15 @@ mod tests {
 
     #[test]
     fn polygons_need_closed_rings_in_range_and_a_polygon_type() {
-        let square = json!({"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]]});
+        let square = json!({"type": "Polygon", "coordinates": [[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]]]});
         let canonical: Value =
             serde_json::from_str(&polygon_geojson(&square).expect("square")).expect("JSON");
         assert_eq!(canonical, square);
         let open = json!({"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 1]]]});
         let far = json!({"type": "Polygon", "coordinates": [[[0, 0], [200, 0], [1, 1], [0, 0]]]});
         let point = json!({"type": "Point", "coordinates": [0, 0]});
-        let text = json!({"type": "Polygon", "coordinates": [[["a", 0], [1, 0], [1, 1], ["a", 0]]]});
+        let text =
+            json!({"type": "Polygon", "coordinates": [[["a", 0], [1, 0], [1, 1], ["a", 0]]]});
         for (bad, says) in [
             (open, "not closed"),
             (far, "outside -180..180"),

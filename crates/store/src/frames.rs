@@ -57,13 +57,13 @@ pub const FRAME_FIELDS: &[&str] = &[
 const UPSERT: &str = include_str!("sql/upsert_frames.sql");
 
 /// The SQL of frame `f` as an RFC 7946 Feature (JSON text): the point, every column a property.
-macro_rules! feature {
+macro_rules! feature_json {
     () => {
         "json_build_object('type', 'Feature', 'geometry', ST_AsGeoJSON(f.geom, 9)::json,
              'properties', to_jsonb(f) - 'evaluation_id' - 'geom')::text"
     };
 }
-pub(crate) use feature;
+pub(crate) use feature_json;
 
 impl Store {
     /// Writes a batch of frames of one evaluation; a frame written before is overwritten.
@@ -134,7 +134,7 @@ impl Store {
     ) -> Result<Vec<(i64, String)>> {
         Ok(sqlx::query_as(concat!(
             "SELECT f.frame_index, ",
-            feature!(),
+            feature_json!(),
             " FROM frames f
              WHERE evaluation_id = $1 AND geom IS NOT NULL AND frame_index > coalesce($2, -1)
              ORDER BY frame_index LIMIT $3"

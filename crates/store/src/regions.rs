@@ -108,7 +108,7 @@ impl Store {
     ) -> Result<Vec<(i64, String)>> {
         Ok(sqlx::query_as(concat!(
             "SELECT f.frame_index, ",
-            crate::frames::feature!(),
+            crate::frames::feature_json!(),
             " FROM frames f, regions r
              WHERE r.id = $1 AND f.evaluation_id = $2 AND f.frame_index > coalesce($3, -1)
                AND ST_Intersects(f.geom, r.geom)

@@ -98,7 +98,12 @@ impl Store {
                 });
             }
             let band_counts = (1..=4)
-                .map(|b| Ok((b.to_string(), row.try_get::<i64, _>(format!("b{b}").as_str())?)))
+                .map(|b| {
+                    Ok((
+                        b.to_string(),
+                        row.try_get::<i64, _>(format!("b{b}").as_str())?,
+                    ))
+                })
                 .collect::<Result<_>>()?;
             let bins: sqlx::types::Json<BTreeMap<usize, i64>> = row.try_get("bins")?;
             let mut histogram = vec![0; HISTOGRAM_BINS];

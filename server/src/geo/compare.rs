@@ -77,7 +77,8 @@ pub async fn compare(
     }
     let (west, south) = web_mercator(bbox.min_lon, bbox.min_lat);
     let (east, north) = web_mercator(bbox.max_lon, bbox.max_lat);
-    let cells = ((east - west) / cell_m).ceil().max(1.0) * ((north - south) / cell_m).ceil().max(1.0);
+    let cells =
+        ((east - west) / cell_m).ceil().max(1.0) * ((north - south) / cell_m).ceil().max(1.0);
     if cells > MAX_COMPARE_CELLS {
         return Err(ApiError::BadRequest(format!(
             "the bbox spans about {cells:.0} cells of {cell_m} m; at most {MAX_COMPARE_CELLS} \

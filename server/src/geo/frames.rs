@@ -16,8 +16,8 @@ use crate::AppState;
 use crate::export::{Frame, download, paged};
 use crate::extract::{ApiJson, ApiPath, ApiQuery, empty_as_none};
 use crate::geo::{
-    POSITION_SOURCES, SHADOW_CLASSES, SUGGESTED_CONDITIONS, area, bbox_of, check_known,
-    comma_list, evaluation_exists, parse_bbox, parse_geometry,
+    POSITION_SOURCES, SHADOW_CLASSES, SUGGESTED_CONDITIONS, area, bbox_of, check_known, comma_list,
+    evaluation_exists, parse_bbox, parse_geometry,
 };
 use crate::limits::EXPORT_PAGE_FRAMES;
 use crate::page::{Page, page_size};
@@ -99,7 +99,10 @@ impl FramesQuery {
     fn into_search(self) -> Result<FrameSearch, ApiError> {
         let list = |what: &str, v: Option<String>| v.map(|t| comma_list(what, &t)).transpose();
         Ok(FrameSearch {
-            bbox: self.bbox.map(|b| parse_bbox(&b).map(|b| b.corners())).transpose()?,
+            bbox: self
+                .bbox
+                .map(|b| parse_bbox(&b).map(|b| b.corners()))
+                .transpose()?,
             polygon: self
                 .polygon
                 .map(|p| parse_geometry("polygon", &p))
@@ -201,7 +204,9 @@ async fn filter(store: &roadtruth_store::Store, s: FrameSearch) -> Result<FrameF
         if let Some(p) = pct
             && !(0.0..=100.0).contains(&p)
         {
-            return Err(ApiError::BadRequest(format!("{what} {p} is outside 0..100")));
+            return Err(ApiError::BadRequest(format!(
+                "{what} {p} is outside 0..100"
+            )));
         }
     }
     if let (Some(lo), Some(hi)) = (s.min_pct, s.max_pct)
@@ -213,7 +218,11 @@ async fn filter(store: &roadtruth_store::Store, s: FrameSearch) -> Result<FrameF
     }
     for (what, values, known) in [
         ("shadow_class", &s.shadow_class, SHADOW_CLASSES),
-        ("suggested_condition", &s.suggested_condition, SUGGESTED_CONDITIONS),
+        (
+            "suggested_condition",
+            &s.suggested_condition,
+            SUGGESTED_CONDITIONS,
+        ),
         ("position_source", &s.position_source, POSITION_SOURCES),
     ] {
         if let Some(v) = values {

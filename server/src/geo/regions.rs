@@ -213,9 +213,6 @@ pub async fn stats(
     )
     .await?
     .ok_or_else(|| ApiError::BadRequest("an area is needed".into()))?;
-    let evaluations = state
-        .store
-        .area_stats(&request.evaluations, &area)
-        .await?;
+    let evaluations = state.store.area_stats(&request.evaluations, &area).await?;
     Ok(Json(StatsResponse { evaluations }))
 }

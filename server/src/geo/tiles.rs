@@ -95,7 +95,10 @@ fn etag(e: &Evaluation, tile: TileId) -> String {
         "{TILE_SCHEMA}:{}:{}:{}:{:?}:{:?}:{}/{}/{}",
         e.id, e.status, e.frames_done, e.started_at, e.finished_at, tile.z, tile.x, tile.y
     );
-    format!("\"{}\"", &roadtruth_store::sha256_hex(text.as_bytes())[..32])
+    format!(
+        "\"{}\"",
+        &roadtruth_store::sha256_hex(text.as_bytes())[..32]
+    )
 }
 
 /// Whether `If-None-Match` names `etag` (or is `*`); weak tags compare by their opaque part
@@ -134,7 +137,10 @@ pub async fn tilejson(
         f64::midpoint(bounds[1], bounds[3]),
         if extent.is_some() { 15.0 } else { 0.0 },
     ];
-    let template = format!("{}/tiles/{{z}}/{{x}}/{{y}}.mvt?evaluation={id}", origin(&headers));
+    let template = format!(
+        "{}/tiles/{{z}}/{{x}}/{{y}}.mvt?evaluation={id}",
+        origin(&headers)
+    );
     Ok(Json(json!({
         "tilejson": "3.0.0",
         "name": format!("roadtruth evaluation {id}"),

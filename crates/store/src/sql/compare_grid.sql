@@ -6,8 +6,10 @@ WITH located AS (
     SELECT f.evaluation_id, f.validation_pct, ST_Transform(f.geom, 3857) AS p
     FROM frames f
     WHERE f.evaluation_id IN ($1, $2) AND f.validation_pct IS NOT NULL
-      AND f.geom && ST_MakeEnvelope(($3::float8[])[1], ($3::float8[])[2], ($3::float8[])[3],
-                                    ($3::float8[])[4], 4326)
+      -- ST_Intersects, not a bare &&: the index's boxes are single precision, so && alone
+      -- lets in points just outside the bbox.
+      AND ST_Intersects(f.geom, ST_MakeEnvelope(($3::float8[])[1], ($3::float8[])[2],
+                                                ($3::float8[])[3], ($3::float8[])[4], 4326))
 ),
 cells AS (
     SELECT floor(ST_X(p) / $4::float8)::bigint AS i, floor(ST_Y(p) / $4::float8)::bigint AS j,
