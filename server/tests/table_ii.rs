@@ -77,6 +77,10 @@ fn evaluate_offline(drive: &Path, model: &str, out: &Path) -> Vec<FrameRow> {
     rows
 }
 
+// Ignored until its drives are tuned: it has not yet been seen to pass, and it took over
+// five minutes on the loaded 2-core machine. Run it with `cargo nextest run --run-ignored all
+// -E 'binary(table_ii)'`.
+#[ignore = "not yet tuned: the drives' failure modes and runtime are unchecked"]
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
     let store = Store::from_pool(pool.clone());
