@@ -10,8 +10,10 @@ pub mod auth;
 pub mod cors;
 pub mod evaluations;
 pub mod events;
+pub mod export;
 pub mod extract;
 pub mod frames;
+pub mod geo;
 pub mod health;
 pub mod limits;
 pub mod models;
@@ -117,7 +119,7 @@ impl Group {
 /// Every route of the server, by gate.
 #[must_use]
 pub fn groups() -> Vec<Group> {
-    vec![
+    let mut groups = vec![
         Group::new(
             None,
             OpenApiRouter::new()
@@ -159,7 +161,10 @@ pub fn groups() -> Vec<Group> {
             Some(Role::Admin),
             OpenApiRouter::new().routes(routes!(models::delete)),
         ),
-    ]
+    ];
+    // Frames by place, regions, comparisons and tiles.
+    groups.extend(geo::groups());
+    groups
 }
 
 /// The OpenAPI document of [`groups`] (served by [`openapi::openapi_json`]).
