@@ -267,11 +267,11 @@ async fn main() -> Result<(), Box<dyn Error>> {
     });
     std::fs::write(&targets, serde_json::to_vec_pretty(&spec)?)?;
     println!("serving on 127.0.0.1:{port}; targets in {targets}");
-    let state = AppState {
+    let state = AppState::new(
         store,
-        objects: Objects::from_url("memory://")?,
-        version: env!("CARGO_PKG_VERSION"),
-    };
+        Objects::from_url("memory://")?,
+        env!("CARGO_PKG_VERSION"),
+    );
     serve(listener, state, async {
         let _ = tokio::signal::ctrl_c().await;
     })
