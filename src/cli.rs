@@ -135,6 +135,24 @@ pub struct ServeArgs {
     /// Workers run inside the server process (0: none; run `roadtruth work` elsewhere).
     #[arg(long, env = "ROADTRUTH_WORKERS", default_value_t = 0)]
     pub workers: usize,
+
+    #[command(flatten)]
+    pub uploads: UploadArgs,
+}
+
+/// The upload caps of the HTTP server (`serve`, `demo`).
+#[derive(Debug, Clone, Args)]
+pub struct UploadArgs {
+    /// The largest recording an upload may carry, bytes (tus `Upload-Length`, a plain POST's
+    /// body); larger ones are refused with 413.
+    #[arg(long, env = "ROADTRUTH_MAX_UPLOAD_BYTES",
+        default_value_t = roadtruth_server::limits::DEFAULT_MAX_UPLOAD_BYTES)]
+    pub max_upload_bytes: u64,
+
+    /// Upload requests streaming at once; more are refused with 503 and Retry-After.
+    #[arg(long, env = "ROADTRUTH_UPLOAD_CONCURRENCY",
+        default_value_t = roadtruth_server::limits::DEFAULT_UPLOAD_CONCURRENCY)]
+    pub upload_concurrency: usize,
 }
 
 /// `roadtruth demo`.
@@ -157,6 +175,9 @@ pub struct DemoArgs {
     /// Length of the simulated drive, seconds.
     #[arg(long, default_value_t = 30.0)]
     pub seconds: f64,
+
+    #[command(flatten)]
+    pub uploads: UploadArgs,
 }
 
 /// `roadtruth add`.

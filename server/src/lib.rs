@@ -17,6 +17,7 @@ pub mod openapi;
 pub mod page;
 pub mod problem;
 pub mod recordings;
+pub mod uploads;
 
 use std::future::Future;
 
@@ -48,6 +49,8 @@ pub struct AppState {
     pub objects: Objects,
     /// The server's version, reported by `/healthz`.
     pub version: &'static str,
+    /// The upload routes' caps and locks.
+    pub uploads: uploads::Uploads,
 }
 
 /// A group of routes that share a gate and layers. [`groups`] lists them all; [`app`] and
@@ -60,6 +63,8 @@ pub struct Group {
     pub timeout: bool,
     /// The largest body the routes read.
     pub body_limit: usize,
+    /// Headers set on every response of the routes, the gate's refusals included.
+    pub response_headers: &'static [(&'static str, &'static str)],
     pub routes: OpenApiRouter<AppState>,
 }
 
@@ -69,6 +74,7 @@ impl std::fmt::Debug for Group {
             .field("role", &self.role)
             .field("timeout", &self.timeout)
             .field("body_limit", &self.body_limit)
+            .field("response_headers", &self.response_headers)
             .finish_non_exhaustive()
     }
 }
@@ -79,12 +85,26 @@ impl Group {
             role,
             timeout: true,
             body_limit: BODY_LIMIT_BYTES,
+            response_headers: &[],
             routes,
         }
     }
 
     fn streamed(mut self) -> Self {
         self.timeout = false;
+        self
+    }
+
+    /// Upload routes: no timeout, and no body cap here (their handlers hold bodies to the
+    /// upload's length and the server's `--max-upload-bytes`, which a static list cannot know).
+    fn uploads(mut self) -> Self {
+        self.timeout = false;
+        self.body_limit = usize::MAX;
+        self
+    }
+
+    fn with_headers(mut self, headers: &'static [(&'static str, &'static str)]) -> Self {
+        self.response_headers = headers;
         self
     }
 }
@@ -114,6 +134,24 @@ pub fn groups() -> Vec<Group> {
             OpenApiRouter::new().routes(routes!(frames::geojson)),
         )
         .streamed(),
+        Group::new(
+            Some(Role::Uploader),
+            OpenApiRouter::new()
+                .routes(routes!(uploads::tus::options, uploads::tus::create))
+                .routes(routes!(
+                    uploads::tus::head,
+                    uploads::tus::status,
+                    uploads::tus::patch,
+                    uploads::tus::terminate
+                )),
+        )
+        .uploads()
+        .with_headers(uploads::tus::RESPONSE_HEADERS),
+        Group::new(
+            Some(Role::Uploader),
+            OpenApiRouter::new().routes(routes!(uploads::plain::create)),
+        )
+        .uploads(),
     ]
 }
 
@@ -160,8 +198,9 @@ pub fn app(state: AppState) -> Router {
         .with_state(state)
 }
 
-/// The routes of `group` with its layers (innermost first: timeout, gate, body cap).
+/// The routes of `group` with its layers (innermost first: timeout, gate, body cap, headers).
 fn layered(group: Group, state: &AppState) -> Router<AppState> {
+    let headers = group.response_headers;
     let (mut routes, _) = group.routes.split_for_parts();
     if group.timeout {
         routes = routes.route_layer(TimeoutLayer::with_status_code(
@@ -172,7 +211,21 @@ fn layered(group: Group, state: &AppState) -> Router<AppState> {
     if let Some(role) = group.role {
         routes = RequireRole(role).guard(routes, state);
     }
-    routes.route_layer(RequestBodyLimitLayer::new(group.body_limit))
+    routes = routes.route_layer(RequestBodyLimitLayer::new(group.body_limit));
+    if !headers.is_empty() {
+        routes = routes.route_layer(middleware::map_response(
+            move |mut response: axum::response::Response| async move {
+                for (name, value) in headers {
+                    response.headers_mut().insert(
+                        HeaderName::from_static(name),
+                        axum::http::HeaderValue::from_static(value),
+                    );
+                }
+                response
+            },
+        ));
+    }
+    routes
 }
 
 async fn not_found(request: Request) -> ApiError {

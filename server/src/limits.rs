@@ -16,3 +16,21 @@ pub const MAX_PAGE: u32 = 500;
 
 /// Frames fetched from the store per page of a streamed GeoJSON export.
 pub const EXPORT_PAGE_FRAMES: i64 = 2000;
+
+/// The bytes of one stored part of an upload (the object store's multipart part size): the most
+/// an upload buffers, and the most a dropped connection can cost a checksummed request's client.
+pub const UPLOAD_PART_BYTES: usize = roadtruth_objects::PART_SIZE_BYTES;
+
+/// The largest upload when the server is given no cap (`--max-upload-bytes`).
+pub const DEFAULT_MAX_UPLOAD_BYTES: u64 = 64 * 1024 * 1024 * 1024;
+
+/// Upload requests (tus PATCH, plain POST) streaming at once when the server is told none
+/// (`--upload-concurrency`); more are refused with 503 and Retry-After.
+pub const DEFAULT_UPLOAD_CONCURRENCY: usize = 4;
+
+/// How long an upload's body may stall before the server takes the connection for dropped
+/// (and, for a tus PATCH, keeps what arrived).
+pub const UPLOAD_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// Seconds a client is told to wait when every upload slot is taken.
+pub const UPLOAD_RETRY_AFTER_S: u32 = 10;

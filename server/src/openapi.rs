@@ -37,6 +37,7 @@ pub const BEARER: &str = "bearer";
     tags(
         (name = "health", description = "Liveness and readiness, without a token"),
         (name = "recordings", description = "Uploaded drives"),
+        (name = "uploads", description = "Resumable uploads of recordings (tus 1.0: creation, termination, checksum)"),
         (name = "models", description = "Segmentation sources: label topics, label folders, ONNX"),
         (name = "evaluations", description = "A model scored on a recording, and its frames"),
         (name = "meta", description = "This document"),

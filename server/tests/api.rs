@@ -31,6 +31,7 @@ fn state(store: Store) -> AppState {
         store,
         objects: Objects::from_url("memory://").expect("memory object store"),
         version: VERSION,
+        uploads: roadtruth_server::uploads::Uploads::default(),
     }
 }
 

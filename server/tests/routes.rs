@@ -11,7 +11,7 @@ use http_body_util::BodyExt;
 use roadtruth_objects::Objects;
 use roadtruth_server::{AppState, app, openapi_document};
 use roadtruth_store::tokens::Role;
-use roadtruth_store::{ModelKind, NewEvaluation, NewModel, NewRecording, Store};
+use roadtruth_store::{ModelKind, NewEvaluation, NewModel, NewRecording, NewUpload, Store};
 use serde_json::{Value, json};
 use sqlx::PgPool;
 use tower::ServiceExt;
@@ -26,6 +26,7 @@ struct Fixture {
     recording: Uuid,
     model: Uuid,
     evaluation: Uuid,
+    upload: Uuid,
 }
 
 async fn fixture(store: &Store) -> Fixture {
@@ -62,10 +63,19 @@ async fn fixture(store: &Store) -> Fixture {
         })
         .await
         .expect("evaluation stored");
+    let upload = store
+        .create_upload(&NewUpload {
+            length_bytes: 1 << 20,
+            filename: "route-table.mcap".into(),
+            sha256_state: roadtruth_server::uploads::receive::empty_hasher_state(),
+        })
+        .await
+        .expect("upload stored");
     Fixture {
         recording: recording.id,
         model: model.id,
         evaluation: evaluation.id,
+        upload: upload.id,
     }
 }
 
@@ -73,6 +83,9 @@ async fn fixture(store: &Store) -> Fixture {
 /// it succeeds for a caller with the right role; `None` for an operation this table does not
 /// know yet.
 fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
+    if let Some(request) = upload_request(operation, f) {
+        return Some(request);
+    }
     let (method, uri, body): (Method, String, Option<Value>) = match operation {
         "GET /healthz" => (Method::GET, "/healthz".into(), None),
         "GET /readyz" => (Method::GET, "/readyz".into(), None),
@@ -107,6 +120,37 @@ fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
         None => Body::empty(),
     };
     Some(builder.body(body).expect("request"))
+}
+
+/// The upload operations, which take tus headers and raw bodies (an MCAP's first bytes).
+fn upload_request(operation: &str, f: Fixture) -> Option<Request<Body>> {
+    const MCAP_HEAD: &[u8] = b"\x89MCAP0\r\n route-table bytes";
+    let upload = format!("/api/v1/uploads/{}", f.upload);
+    let tus = |method: Method, uri: &str| {
+        Request::builder()
+            .method(method)
+            .uri(uri)
+            .header("tus-resumable", "1.0.0")
+    };
+    let request = match operation {
+        "OPTIONS /api/v1/uploads" => tus(Method::OPTIONS, "/api/v1/uploads").body(Body::empty()),
+        "POST /api/v1/uploads" => tus(Method::POST, "/api/v1/uploads")
+            .header("upload-length", "100")
+            .body(Body::empty()),
+        "HEAD /api/v1/uploads/{id}" => tus(Method::HEAD, &upload).body(Body::empty()),
+        "GET /api/v1/uploads/{id}" => tus(Method::GET, &upload).body(Body::empty()),
+        "PATCH /api/v1/uploads/{id}" => tus(Method::PATCH, &upload)
+            .header("upload-offset", "0")
+            .header(header::CONTENT_TYPE, "application/offset+octet-stream")
+            .body(Body::from(MCAP_HEAD)),
+        "DELETE /api/v1/uploads/{id}" => tus(Method::DELETE, &upload).body(Body::empty()),
+        // The same bytes for every role: 201 the first time, 200 (stored before) after.
+        "POST /api/v1/recordings" => Request::post("/api/v1/recordings?name=route-table.mcap")
+            .header(header::CONTENT_TYPE, "application/octet-stream")
+            .body(Body::from(MCAP_HEAD)),
+        _ => return None,
+    };
+    Some(request.expect("request"))
 }
 
 /// Every `(METHOD path, role)` of the document; `None` for a public operation.
@@ -187,6 +231,7 @@ async fn every_documented_route_is_401_403_or_2xx_by_the_role_its_document_names
         store: store.clone(),
         objects: Objects::from_url("memory://").expect("memory object store"),
         version: "test",
+        uploads: roadtruth_server::uploads::Uploads::default(),
     });
     let operations = operations();
     assert!(operations.len() >= 9, "{operations:?}");
@@ -229,6 +274,7 @@ fn fixture_ids() -> Fixture {
         recording: Uuid::nil(),
         model: Uuid::nil(),
         evaluation: Uuid::nil(),
+        upload: Uuid::nil(),
     }
 }
 

@@ -3,7 +3,7 @@
 use anyhow::Context as _;
 
 use super::service::{self, Service};
-use crate::cli::ServeArgs;
+use crate::cli::{ServeArgs, UploadArgs};
 use crate::exit::Failure;
 
 /// Runs the command until Ctrl-C or SIGTERM.
@@ -21,7 +21,7 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
                 let shutdown = shutdown.clone();
                 tokio::spawn(async move { w.run(shutdown).await })
             });
-        serve(&service, listener, shutdown).await?;
+        serve(&service, &args.uploads, listener, shutdown).await?;
         if let Some(w) = workers {
             let _ = w.await;
         }
@@ -43,6 +43,7 @@ pub async fn bind(address: &str) -> Result<tokio::net::TcpListener, Failure> {
 /// Serves the API until `shutdown` turns true.
 pub async fn serve(
     service: &Service,
+    uploads: &UploadArgs,
     listener: tokio::net::TcpListener,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
 ) -> Result<(), Failure> {
@@ -50,6 +51,10 @@ pub async fn serve(
         store: service.store.clone(),
         objects: service.objects.clone(),
         version: env!("CARGO_PKG_VERSION"),
+        uploads: roadtruth_server::uploads::Uploads::new(
+            uploads.max_upload_bytes,
+            uploads.upload_concurrency,
+        ),
     };
     let stop = async move {
         let _ = shutdown.wait_for(|stop| *stop).await;

@@ -1,17 +1,19 @@
 //! Putting work into the service from this machine: a local recording into the object store
 //! and the database (its `index` job queued), a model's files likewise, and evaluations. Used
-//! by `roadtruth add` and `roadtruth demo`; the HTTP uploads reuse the same steps.
+//! by `roadtruth add` and `roadtruth demo`.
 //!
-//! Object keys are generated here (a fresh id, then a file name reduced to safe characters),
-//! never taken from a client path.
+//! Object keys are generated (a fresh id, then a file name reduced to safe characters), never
+//! taken from a client path; a recording's key and row come from `roadtruth-ingest`, which the
+//! HTTP uploads use too.
 
 use std::path::Path;
 
 use roadtruth_evaluate::Model as ModelSpec;
+use roadtruth_ingest::{IngestError, StoredRecording};
 use roadtruth_objects::{ObjectKey, Objects};
 use roadtruth_pipeline::params::Params;
 use roadtruth_store::{
-    Evaluation, Model, ModelKind, NewEvaluation, NewModel, NewRecording, Recording, Store,
+    Evaluation, Model, ModelKind, NewEvaluation, NewModel, Recording, Store,
 };
 use uuid::Uuid;
 
@@ -26,24 +28,16 @@ pub enum SubmitError {
     Store(#[from] roadtruth_store::StoreError),
 }
 
-/// A file or folder name reduced to `[A-Za-z0-9._-]` (others become `_`), never empty.
-#[must_use]
-pub fn safe_name(name: &str) -> String {
-    let mut s: String = name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-') {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    while s.starts_with('.') {
-        s.replace_range(0..1, "_");
+impl From<IngestError> for SubmitError {
+    fn from(e: IngestError) -> Self {
+        match e {
+            IngestError::Objects(e) => Self::Objects(e),
+            IngestError::Store(e) => Self::Store(e),
+        }
     }
-    if s.is_empty() { "recording".into() } else { s }
 }
+
+pub use roadtruth_ingest::safe_name;
 
 fn key(s: String) -> Result<ObjectKey, SubmitError> {
     Ok(ObjectKey::new(s)?)
@@ -67,31 +61,25 @@ pub async fn recording(
         || "recording".to_owned(),
         |n| n.to_string_lossy().into_owned(),
     );
-    let object = key(format!(
-        "recordings/{}/{}",
-        Uuid::now_v7(),
-        safe_name(&file_name)
-    ))?;
+    let object = roadtruth_ingest::recording_key(&file_name)?;
     let stored = if meta.is_dir() {
         objects.put_dir(&object, path).await?
     } else {
         objects.put_file(&object, path).await?
     };
-    let (recording, created) = store
-        .add_recording(&NewRecording {
+    Ok(roadtruth_ingest::register(
+        store,
+        objects,
+        StoredRecording {
+            key: &object,
+            stored: &stored,
             name: name.map_or(file_name, str::to_owned),
-            size_bytes: stored.size,
-            sha256: stored.sha256,
-            object_key: object.to_string(),
             is_folder: meta.is_dir(),
             tags: tags.to_vec(),
             owner: None,
-        })
-        .await?;
-    if !created && recording.object_key != object.as_str() {
-        objects.delete_prefix(&object).await?;
-    }
-    Ok((recording, created))
+        },
+    )
+    .await?)
 }
 
 /// Stores a segmentation source: a label topic by its name; a label folder or an ONNX model

@@ -1,5 +1,6 @@
 //! The PostgreSQL/PostGIS store of the roadtruth service, and the only place with SQL
-//! (SPEC §5, §6): recordings, models, evaluations, their frames, API tokens, and the job queue.
+//! (SPEC §5, §6): recordings, models, evaluations, their frames, API tokens, resumable uploads,
+//! and the job queue.
 //!
 //! Start from [`Store`] (a pool and the migrations), then [`queue`] (claim, heartbeat, finish,
 //! retry) and [`frames`] (batched, idempotent writes of frame rows). Every statement is a
@@ -14,6 +15,7 @@ pub mod models;
 pub mod queue;
 pub mod recordings;
 pub mod tokens;
+pub mod uploads;
 
 use std::time::Duration;
 
@@ -25,6 +27,7 @@ pub use frames::FrameRow;
 pub use models::{Model, ModelKind, NewModel};
 pub use queue::{ClaimedJob, Heartbeat, JobKind, JobStatus, QueueConfig};
 pub use recordings::{NewRecording, Recording};
+pub use uploads::{NewUpload, Upload, UploadPart};
 
 /// The migrations of `migrations/`, embedded in the binary.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
