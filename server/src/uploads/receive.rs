@@ -174,7 +174,7 @@ pub(crate) async fn receive(patch: Patch<'_>, body: Body) -> Result<Received, Up
         writer.store(buffer.freeze()).await?;
     }
     if let (Some(expected), Some(request)) = (checksum, writer.request_hasher.take())
-        && request.finalize().as_slice() != expected
+        && request.finalize().as_slice() != expected.as_slice()
     {
         writer.discard().await;
         return Err(UploadError::Checksum {

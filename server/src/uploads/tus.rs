@@ -244,7 +244,7 @@ pub async fn create(
                 ("Upload-Offset" = u64, description = "Bytes stored: resume here"),
                 ("Upload-Length" = u64, description = "The file's size"),
                 ("Cache-Control" = String, description = "no-store"),
-                ("Roadtruth-Recording" = Option<Uuid>, description = "The recording, once the upload is finished"),
+                ("Roadtruth-Recording" = Uuid, description = "The recording, once the upload is finished"),
                 ("Tus-Resumable" = String, description = "1.0.0"),
             )),
         (status = 404, description = "No such upload"),
@@ -282,7 +282,7 @@ pub async fn head(
         (status = 204, description = "Stored",
             headers(
                 ("Upload-Offset" = u64, description = "Bytes stored now"),
-                ("Roadtruth-Recording" = Option<Uuid>, description = "The recording, when this request completed the upload (an existing one when the same bytes were stored before)"),
+                ("Roadtruth-Recording" = Uuid, description = "The recording, when this request completed the upload (an existing one when the same bytes were stored before)"),
                 ("Tus-Resumable" = String, description = "1.0.0"),
             )),
         (status = 404, description = "No such upload", body = Problem, content_type = "application/problem+json"),
