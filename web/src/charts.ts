@@ -1,0 +1,147 @@
+// Hand-written SVG charts: the histogram of validation % in 1 % bins (the paper's score
+// distribution), mean score by condition class (the camera-condition figure), and the model ×
+// recording table (Table II) with the best model of each row marked.
+
+import type { ComparisonTable } from './api';
+import { palette } from './bands';
+import { fmt, h, s } from './dom';
+
+/** Colours of the series (evaluations), distinct from the band colours. */
+export const SERIES = ['#111827', '#c026d3', '#0d9488', '#ea580c', '#4f46e5'];
+
+export interface Series {
+  label: string;
+  /** 100 bins: histogram[i] counts i ≤ pct < i + 1 (100 % in the last). */
+  histogram: number[];
+}
+
+const W = 640;
+const H = 260;
+const M = { top: 16, right: 16, bottom: 44, left: 48 };
+
+/** The histogram of each series, as outlined steps over the bands' colour strip. */
+export function histogramChart(series: Series[], title = 'Validation % per frame'): SVGElement {
+  const svg = s('svg', { viewBox: `0 0 ${W} ${H}`, role: 'img', 'aria-label': title, class: 'chart' });
+  svg.append(s('title', {}, title));
+  const all = series.flatMap((x) => x.histogram);
+  const firstBin = series
+    .map((x) => x.histogram.findIndex((n) => n > 0))
+    .filter((i) => i >= 0)
+    .reduce((a, b) => Math.min(a, b), 100);
+  // Show from a round number below the lowest score: most drives live in 80–100 %.
+  const x0 = Math.max(0, Math.min(80, Math.floor(firstBin / 5) * 5));
+  const max = Math.max(1, ...all);
+  const x = (pct: number) => M.left + ((pct - x0) / (100 - x0)) * (W - M.left - M.right);
+  const y = (n: number) => H - M.bottom - (n / max) * (H - M.top - M.bottom);
+
+  // The bands as a strip under the axis (their colours, their thresholds).
+  const p = palette();
+  const strips: [number, number, string][] = [[x0, 85, p[4]], [85, 90, p[3]], [90, 95, p[2]], [95, 100, p[1]]];
+  for (const [a, b, colour] of strips) {
+    if (b <= x0) continue;
+    const from = Math.max(a, x0);
+    svg.append(s('rect', { x: x(from), y: H - M.bottom + 2, width: x(b) - x(from), height: 6, fill: colour }));
+  }
+  // Axes and ticks.
+  svg.append(s('line', { x1: M.left, x2: W - M.right, y1: H - M.bottom, y2: H - M.bottom, class: 'axis' }));
+  svg.append(s('line', { x1: M.left, x2: M.left, y1: M.top, y2: H - M.bottom, class: 'axis' }));
+  const step = 100 - x0 > 40 ? 10 : 5;
+  for (let t = x0; t <= 100; t += step) {
+    svg.append(s('text', { x: x(t), y: H - M.bottom + 22, 'text-anchor': 'middle', class: 'tick' }, `${t}`));
+  }
+  svg.append(s('text', { x: (M.left + W - M.right) / 2, y: H - 6, 'text-anchor': 'middle', class: 'label' }, 'validation % (1 % bins)'));
+  for (const frac of [0, 0.5, 1]) {
+    const n = Math.round(max * frac);
+    svg.append(s('text', { x: M.left - 6, y: y(n) + 4, 'text-anchor': 'end', class: 'tick' }, `${n}`));
+  }
+  svg.append(s('text', { x: 12, y: (M.top + H - M.bottom) / 2, transform: `rotate(-90 12 ${(M.top + H - M.bottom) / 2})`, 'text-anchor': 'middle', class: 'label' }, 'frames'));
+
+  series.forEach((ser, k) => {
+    const colour = SERIES[k % SERIES.length];
+    let d = `M ${x(x0)} ${y(0)}`;
+    for (let i = x0; i < 100; i += 1) {
+      const n = ser.histogram[i] ?? 0;
+      d += ` L ${x(i)} ${y(n)} L ${x(i + 1)} ${y(n)}`;
+    }
+    d += ` L ${x(100)} ${y(0)}`;
+    svg.append(s('path', { d, fill: colour, 'fill-opacity': 0.12, stroke: colour, 'stroke-width': 1.6, 'data-series': ser.label }));
+  });
+  return svg;
+}
+
+export function legend(labels: string[]): HTMLElement {
+  return h(
+    'ul',
+    { class: 'series-legend' },
+    ...labels.map((label, k) =>
+      h('li', {}, h('span', { class: 'swatch', style: `background:${SERIES[k % SERIES.length]}` }), label),
+    ),
+  );
+}
+
+/** Mean validation % per condition class, one bar per series in each group. */
+export function conditionChart(
+  groups: string[],
+  series: { label: string; means: (number | null)[]; counts: number[] }[],
+): SVGElement {
+  const rowH = 14 * Math.max(1, series.length) + 10;
+  const height = M.top + groups.length * rowH + 30;
+  const left = 130;
+  const svg = s('svg', { viewBox: `0 0 ${W} ${height}`, role: 'img', 'aria-label': 'Mean validation % by condition class', class: 'chart' });
+  svg.append(s('title', {}, 'Mean validation % by condition class'));
+  const x0 = 50;
+  const x = (pct: number) => left + ((Math.max(x0, pct) - x0) / (100 - x0)) * (W - left - M.right - 40);
+  groups.forEach((g, gi) => {
+    const top = M.top + gi * rowH;
+    svg.append(s('text', { x: left - 8, y: top + rowH / 2 + 2, 'text-anchor': 'end', class: 'tick' }, g));
+    series.forEach((ser, k) => {
+      const mean = ser.means[gi];
+      const yy = top + k * 14;
+      if (mean === null) {
+        svg.append(s('text', { x: left + 4, y: yy + 10, class: 'tick muted' }, 'no frames'));
+        return;
+      }
+      svg.append(s('rect', { x: left, y: yy, width: x(mean) - left, height: 11, fill: SERIES[k % SERIES.length] }));
+      svg.append(s('text', { x: x(mean) + 4, y: yy + 10, class: 'tick' }, `${mean.toFixed(1)} % (${ser.counts[gi]})`));
+    });
+  });
+  const axisY = M.top + groups.length * rowH + 4;
+  svg.append(s('line', { x1: left, x2: W - M.right - 40, y1: axisY, y2: axisY, class: 'axis' }));
+  for (let t = x0; t <= 100; t += 10) {
+    svg.append(s('text', { x: x(t), y: axisY + 16, 'text-anchor': 'middle', class: 'tick' }, `${t}`));
+  }
+  return svg;
+}
+
+/** Table II: rows = recordings (date, start, conditions), columns = models, best marked. */
+export function comparisonTable(t: ComparisonTable): HTMLTableElement {
+  const head = h('tr', {}, h('th', { scope: 'col' }, 'recording'), h('th', { scope: 'col' }, 'date'), h('th', { scope: 'col' }, 'start'), h('th', { scope: 'col' }, 'conditions'),
+    ...t.models.map((m) => h('th', { scope: 'col', class: 'num' }, m.name)));
+  const rows = t.rows.map((r) => {
+    const conditions = Object.entries(r.conditions ?? {})
+      .filter(([, v]) => v !== false && v !== null)
+      .map(([k, v]) => (v === true ? k : `${k}: ${v}`))
+      .join(', ');
+    return h('tr', {},
+      h('th', { scope: 'row' }, r.name),
+      h('td', {}, r.date ?? '–'),
+      h('td', {}, r.start_time ?? '–'),
+      h('td', {}, conditions || '–'),
+      ...r.cells.map((c) =>
+        c && c.mean_validation_pct !== null
+          ? h('td', { class: c.best ? 'num best' : 'num', title: c.best ? 'best of this row' : '' },
+              `${fmt(c.mean_validation_pct, 2)} %`, c.best ? h('span', { 'aria-label': 'best' }, ' ★') : null)
+          : h('td', { class: 'num muted' }, '–'),
+      ));
+  });
+  return h('table', { class: 'table2' }, h('thead', {}, head), h('tbody', {}, ...rows));
+}
+
+/** Marks the best (highest mean) cell of each row, as the server does. */
+export function markBest(t: ComparisonTable): ComparisonTable {
+  for (const r of t.rows) {
+    const best = Math.max(...r.cells.map((c) => c?.mean_validation_pct ?? -Infinity));
+    for (const c of r.cells) if (c) c.best = Number.isFinite(best) && c.mean_validation_pct === best;
+  }
+  return t;
+}

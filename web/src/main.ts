@@ -1,0 +1,985 @@
+// The dashboard page (SPEC §8): sign-in, uploads, recordings, evaluations with live progress,
+// the map of frames by band with filters, regions and a frame's details, charts, comparisons,
+// the model × drive table and exports. State lives in `state`; each panel has a render
+// function that reads it.
+
+import './style.css';
+
+import {
+  ApiError,
+  type AreaStats,
+  type Comparison,
+  type ComparisonTable,
+  type Conditions,
+  type Evaluation,
+  type EvaluationDetails,
+  type Model,
+  type PageConfig,
+  type Recording,
+  type RecordingDetails,
+  call,
+  getAll,
+  getJson,
+  sendJson,
+  urls,
+} from './api';
+import { BANDS, BAND_LABELS, UNSCORED, onPaletteChange, palette, paletteName, setPalette, type PaletteName } from './bands';
+import { comparisonTable, conditionChart, histogramChart, legend, markBest } from './charts';
+import { bytes, byId, download, fmt, h } from './dom';
+import { RegionDrawer } from './draw';
+import {
+  CONDITION_CLASSES,
+  MEMORY_LIMIT,
+  type FrameFeature,
+  type FrameProps,
+  type LocalStats,
+  type Region,
+  byCondition,
+  emptySelection,
+  inRegion,
+  loadFrames,
+  matches,
+  regionGeometry,
+  statsOf,
+  toCsv,
+} from './frames';
+import { FrameMap } from './map';
+import { onSignOut, signIn, signOut, token } from './session';
+import { readEvents } from './sse';
+import { startUpload } from './upload';
+
+interface State {
+  config: PageConfig;
+  recordings: Recording[];
+  models: Model[];
+  evaluations: Evaluation[];
+  tracks: Map<string, GeoJSON.LineString>;
+  /** The evaluation on the map. */
+  current: string | null;
+  /** Evaluations drawn in the charts. */
+  charted: Set<string>;
+  /** frames.geojson per evaluation, once loaded. */
+  frames: Map<string, FrameFeature[]>;
+  details: Map<string, EvaluationDetails>;
+  selection: ReturnType<typeof emptySelection>;
+  /** The last region statistics shown, and where they came from (tests read it). */
+  regionStats: { source: 'api' | 'browser'; evaluations: (AreaStats | (LocalStats & { evaluation: string }))[] } | null;
+}
+
+const state: State = {
+  config: { basemap_style: null },
+  recordings: [],
+  models: [],
+  evaluations: [],
+  tracks: new Map(),
+  current: null,
+  charted: new Set(),
+  frames: new Map(),
+  details: new Map(),
+  selection: emptySelection(),
+  regionStats: null,
+};
+
+let mainMap: FrameMap;
+let drawer: RegionDrawer;
+const watching = new Map<string, AbortController>();
+
+// ---------------------------------------------------------------- start and sign-in
+
+async function start(): Promise<void> {
+  try {
+    state.config = await (await fetch(urls.config)).json();
+  } catch {
+    state.config = { basemap_style: null }; // an older server, or the dev server: plain map
+  }
+  setUpSignIn();
+  setUpTabs();
+  setUpPalette();
+  if (token()) await enter();
+  else showSignIn();
+}
+
+function setUpSignIn(): void {
+  byId<HTMLFormElement>('signin-form').addEventListener('submit', async (e) => {
+    e.preventDefault();
+    const input = byId<HTMLInputElement>('signin-token');
+    signIn(input.value);
+    try {
+      await getJson(urls.models); // any viewer route tells whether the token is good
+      input.value = '';
+      await enter();
+    } catch (err) {
+      signOut();
+      showSignIn(err instanceof ApiError && err.status === 401 ? 'That token is not valid.' : String(err));
+    }
+  });
+  byId('signout').addEventListener('click', () => signOut());
+  onSignOut((message) => {
+    for (const c of watching.values()) c.abort();
+    watching.clear();
+    showSignIn(message);
+  });
+}
+
+function showSignIn(message = ''): void {
+  byId('signin').hidden = false;
+  byId('signin-message').textContent = message;
+  byId<HTMLInputElement>('signin-token').focus();
+}
+
+let entered = false;
+
+async function enter(): Promise<void> {
+  byId('signin').hidden = true;
+  if (!entered) {
+    entered = true;
+    mainMap = new FrameMap(byId('map'), state.config.basemap_style);
+    drawer = new RegionDrawer(mainMap);
+    mainMap.onFrameClick = (props) => void showFrame(props);
+    setUpUpload();
+    setUpEvaluate();
+    setUpFilters();
+    setUpRegion();
+    setUpExport();
+    setUpCompare();
+    setUpTable();
+    renderLegend();
+    exposeForTests();
+  }
+  await refreshAll();
+}
+
+// ---------------------------------------------------------------- tabs and palette
+
+function setUpTabs(): void {
+  const tabs = [...document.querySelectorAll<HTMLButtonElement>('[role=tab]')];
+  const select = (tab: HTMLButtonElement) => {
+    for (const t of tabs) {
+      const on = t === tab;
+      t.setAttribute('aria-selected', String(on));
+      t.tabIndex = on ? 0 : -1;
+      byId(t.getAttribute('aria-controls') as string).hidden = !on;
+    }
+    if (tab.id === 'tab-map') mainMap?.map.resize();
+    if (tab.id === 'tab-charts') void renderCharts();
+    if (tab.id === 'tab-compare') void renderCompare();
+  };
+  tabs.forEach((tab, i) => {
+    tab.addEventListener('click', () => select(tab));
+    tab.addEventListener('keydown', (e) => {
+      const step = e.key === 'ArrowRight' ? 1 : e.key === 'ArrowLeft' ? -1 : 0;
+      if (step) {
+        const next = tabs[(i + step + tabs.length) % tabs.length];
+        next.focus();
+        select(next);
+      }
+    });
+  });
+}
+
+function setUpPalette(): void {
+  const sel = byId<HTMLSelectElement>('palette');
+  sel.value = paletteName();
+  sel.addEventListener('change', () => setPalette(sel.value as PaletteName));
+  onPaletteChange(() => {
+    renderLegend();
+    renderBandFilter();
+    if (!byId('view-charts').hidden) void renderCharts();
+  });
+}
+
+function renderLegend(): void {
+  const p = palette();
+  const counts = bandCounts();
+  byId('legend').replaceChildren(
+    h('strong', {}, 'Validation %'),
+    ...BANDS.map((b) =>
+      h('div', { class: 'legend-row' }, h('span', { class: 'dot', style: `background:${p[b]}` }), `${BAND_LABELS[b]}`, counts ? h('span', { class: 'muted' }, ` ${counts[b] ?? 0}`) : null),
+    ),
+    h('div', { class: 'legend-row' }, h('span', { class: 'dot', style: `background:${UNSCORED}` }), 'unscored', counts ? h('span', { class: 'muted' }, ` ${counts[0] ?? 0}`) : null),
+    h('div', { class: 'legend-row' }, h('span', { class: 'line' }), 'drive track'),
+  );
+}
+
+function bandCounts(): Record<number, number> | null {
+  const features = state.current ? state.frames.get(state.current) : undefined;
+  if (!features) return null;
+  const counts: Record<number, number> = {};
+  for (const f of features) {
+    const b = typeof f.properties.band === 'number' ? f.properties.band : 0;
+    counts[b] = (counts[b] ?? 0) + 1;
+  }
+  return counts;
+}
+
+// ---------------------------------------------------------------- lists
+
+async function refreshAll(): Promise<void> {
+  try {
+    const [recordings, models, evaluations] = await Promise.all([
+      getAll<Recording>(urls.recordings),
+      getAll<Model>(urls.models),
+      getAll<Evaluation>(urls.evaluations),
+    ]);
+    state.recordings = recordings;
+    state.models = models;
+    state.evaluations = evaluations;
+  } catch (err) {
+    byId('eval-message').textContent = `Could not load the lists: ${String(err)}`;
+    return;
+  }
+  renderRecordings();
+  renderEvaluateForm();
+  renderEvaluations();
+  renderCompareSelects();
+  renderTableModels();
+  for (const e of state.evaluations) if (isLive(e)) watch(e.id);
+  await loadTracks();
+  if (!state.current) {
+    const first = state.evaluations.find((e) => e.status === 'succeeded');
+    if (first) await showOnMap(first.id);
+    else mainMap.fit([...state.tracks.values()]);
+  }
+}
+
+function isLive(e: Evaluation): boolean {
+  return e.status === 'queued' || e.status === 'running';
+}
+
+async function loadTracks(): Promise<void> {
+  const missing = state.recordings.filter((r) => r.status === 'ready' && !state.tracks.has(r.id));
+  await Promise.all(
+    missing.map(async (r) => {
+      try {
+        const d = await getJson<RecordingDetails>(urls.recording(r.id));
+        if (d.track) state.tracks.set(r.id, d.track);
+      } catch {
+        // A recording deleted meanwhile: no track.
+      }
+    }),
+  );
+  mainMap.setTracks([...state.tracks.values()]);
+}
+
+function renderRecordings(): void {
+  const list = byId('recordings');
+  if (state.recordings.length === 0) {
+    list.replaceChildren(h('li', { class: 'muted' }, 'No recordings yet: upload one above.'));
+    return;
+  }
+  list.replaceChildren(...state.recordings.map(recordingItem));
+}
+
+function recordingItem(r: Recording): HTMLElement {
+  const c = r.conditions ?? {};
+  const check = (key: 'good_quality' | 'poor_exposure' | 'direct_sunlight', label: string) =>
+    h('label', { class: 'inline small' },
+      h('input', { type: 'checkbox', checked: c[key] === true, 'data-condition': key }), label);
+  const shadow = h('select', { 'aria-label': 'shadow', 'data-condition': 'shadow' },
+    ...['', 'none', 'moderate', 'strong'].map((v) => h('option', { value: v, selected: (c.shadow ?? '') === v }, v || 'shadow: –')));
+  const tags = h('input', { type: 'text', value: r.tags.join(', '), 'aria-label': `tags of ${r.name}`, class: 'tags' });
+  const message = h('span', { class: 'message small' });
+  const save = h('button', { type: 'button', class: 'small' }, 'Save');
+  const editor = h('div', { class: 'edit' },
+    h('div', {}, check('good_quality', 'good quality'), check('poor_exposure', 'poor exposure'), check('direct_sunlight', 'direct sunlight'), shadow),
+    h('div', { class: 'row' }, h('span', { class: 'small' }, 'tags'), tags, save), message);
+  save.addEventListener('click', async () => {
+    const conditions: Conditions = {};
+    for (const box of editor.querySelectorAll<HTMLInputElement>('input[type=checkbox]')) {
+      (conditions as Record<string, boolean>)[box.dataset.condition as string] = box.checked;
+    }
+    if (shadow.value) conditions.shadow = shadow.value as Conditions['shadow'];
+    const tagList = tags.value.split(',').map((t) => t.trim()).filter(Boolean);
+    try {
+      const updated = await sendJson<Recording>('PATCH', urls.recording(r.id), { tags: tagList, conditions });
+      Object.assign(r, updated);
+      message.textContent = 'saved';
+    } catch (err) {
+      message.textContent = String(err instanceof Error ? err.message : err);
+    }
+  });
+  const show = h('button', { type: 'button', class: 'small link' }, 'track');
+  show.addEventListener('click', () => {
+    const t = state.tracks.get(r.id);
+    if (t) mainMap.fit([t]);
+  });
+  const status = r.status === 'failed' ? `failed: ${r.error ?? ''}` : r.status;
+  return h('li', { 'data-recording': r.id },
+    h('div', { class: 'item-head' }, h('strong', { title: r.name }, r.name), show),
+    h('div', { class: 'small muted' },
+      `${status} · ${r.format ?? 'format ?'} · ${r.duration_s != null ? `${r.duration_s.toFixed(1)} s` : '–'} · ${bytes(r.size_bytes)}`),
+    h('details', {}, h('summary', { class: 'small' }, 'conditions and tags'), editor));
+}
+
+// ---------------------------------------------------------------- upload
+
+function setUpUpload(): void {
+  const zone = byId('dropzone');
+  const input = byId<HTMLInputElement>('file');
+  zone.addEventListener('keydown', (e) => {
+    if (e.key === 'Enter' || e.key === ' ') {
+      e.preventDefault();
+      input.click();
+    }
+  });
+  zone.addEventListener('dragover', (e) => {
+    e.preventDefault();
+    zone.classList.add('over');
+  });
+  zone.addEventListener('dragleave', () => zone.classList.remove('over'));
+  zone.addEventListener('drop', (e) => {
+    e.preventDefault();
+    zone.classList.remove('over');
+    const file = e.dataTransfer?.files[0];
+    if (file) upload(file);
+  });
+  input.addEventListener('change', () => {
+    const file = input.files?.[0];
+    if (file) upload(file);
+    input.value = '';
+  });
+}
+
+function upload(file: File): void {
+  const bar = byId<HTMLProgressElement>('upload-progress');
+  const status = byId('upload-status');
+  bar.hidden = false;
+  bar.value = 0;
+  status.textContent = `Uploading ${file.name} (${bytes(file.size)})…`;
+  startUpload(file, {
+    onProgress: ({ sent, total, speed, resumed }) => {
+      const pct = total > 0 ? (sent / total) * 100 : 0;
+      bar.value = pct;
+      status.textContent = `${file.name}: ${pct.toFixed(0)} % of ${bytes(total)} at ${bytes(speed)}/s${resumed ? ' (resumed)' : ''}`;
+    },
+    onDone: async (recording) => {
+      bar.value = 100;
+      status.textContent = `${file.name}: uploaded (100 %)${recording ? `, recording ${recording.slice(0, 8)}` : ''}; indexing…`;
+      status.dataset.recording = recording ?? '';
+      await refreshAll();
+      if (recording) byId<HTMLSelectElement>('eval-recording').value = recording;
+      void waitForIndex(recording);
+    },
+    onError: (message) => {
+      status.textContent = `${file.name}: upload failed (${message}); choose the file again to resume.`;
+    },
+  });
+}
+
+/** Polls a fresh recording until its index job is done, then refreshes the lists. */
+async function waitForIndex(recording: string | null): Promise<void> {
+  if (!recording) return;
+  for (let i = 0; i < 120; i += 1) {
+    await sleep(1000);
+    try {
+      const r = await getJson<Recording>(urls.recording(recording));
+      if (r.status === 'ready' || r.status === 'failed') {
+        byId('upload-status').textContent += ` ${r.status}.`;
+        await refreshAll();
+        return;
+      }
+    } catch {
+      return;
+    }
+  }
+}
+
+// ---------------------------------------------------------------- evaluations
+
+function renderEvaluateForm(): void {
+  const rec = byId<HTMLSelectElement>('eval-recording');
+  const model = byId<HTMLSelectElement>('eval-model');
+  const keep = [rec.value, model.value];
+  rec.replaceChildren(...state.recordings.map((r) => h('option', { value: r.id, disabled: r.status === 'failed' }, `${r.name} (${r.status})`)));
+  model.replaceChildren(...state.models.map((m) => h('option', { value: m.id }, m.name)));
+  if (keep[0] && state.recordings.some((r) => r.id === keep[0])) rec.value = keep[0];
+  if (keep[1] && state.models.some((m) => m.id === keep[1])) model.value = keep[1];
+}
+
+function setUpEvaluate(): void {
+  byId('eval-start').addEventListener('click', async () => {
+    const recording = byId<HTMLSelectElement>('eval-recording').value;
+    const model = byId<HTMLSelectElement>('eval-model').value;
+    const message = byId('eval-message');
+    if (!recording || !model) {
+      message.textContent = 'Choose a drive and a model.';
+      return;
+    }
+    try {
+      const e = await sendJson<Evaluation>('POST', urls.evaluations, { recording, model });
+      message.textContent = `Evaluation ${e.id.slice(0, 8)} ${e.status}.`;
+      message.dataset.evaluation = e.id;
+      await refreshAll();
+      watch(e.id);
+    } catch (err) {
+      message.textContent = `Could not start: ${err instanceof Error ? err.message : String(err)}`;
+    }
+  });
+}
+
+function names(e: Evaluation): { model: string; recording: string } {
+  return {
+    model: state.models.find((m) => m.id === e.model_id)?.name ?? e.model_id.slice(0, 8),
+    recording: state.recordings.find((r) => r.id === e.recording_id)?.name ?? e.recording_id.slice(0, 8),
+  };
+}
+
+function label(id: string): string {
+  const e = state.evaluations.find((x) => x.id === id);
+  if (!e) return id.slice(0, 8);
+  const n = names(e);
+  return `${n.model} · ${n.recording}`;
+}
+
+function renderEvaluations(): void {
+  const list = byId('evaluations');
+  if (state.evaluations.length === 0) {
+    list.replaceChildren(h('li', { class: 'muted' }, 'No evaluations yet.'));
+    return;
+  }
+  list.replaceChildren(...state.evaluations.map(evaluationItem));
+}
+
+function evaluationItem(e: Evaluation): HTMLElement {
+  const n = names(e);
+  const fraction = e.progress?.fraction ?? (e.status === 'succeeded' ? 1 : 0);
+  const done = e.status === 'succeeded';
+  const show = h('input', { type: 'radio', name: 'map-evaluation', checked: state.current === e.id, disabled: !done, 'aria-label': `show ${n.model} on the map` });
+  show.addEventListener('change', () => void showOnMap(e.id));
+  const chart = h('input', { type: 'checkbox', checked: state.charted.has(e.id), disabled: !done, 'aria-label': `chart ${n.model}` });
+  chart.addEventListener('change', () => {
+    if (chart.checked) state.charted.add(e.id);
+    else state.charted.delete(e.id);
+    if (!byId('view-charts').hidden) void renderCharts();
+  });
+  const progressText = e.progress?.frames_total
+    ? `${e.progress.frames_done}/${e.progress.frames_total} frames`
+    : `${e.frames_done} frames`;
+  const cancel = isLive(e) ? h('button', { type: 'button', class: 'small' }, 'Cancel') : null;
+  cancel?.addEventListener('click', async () => {
+    try {
+      await call(urls.cancel(e.id), { method: 'POST' });
+    } catch (err) {
+      byId('eval-message').textContent = `Could not cancel: ${String(err)}`;
+    }
+  });
+  return h('li', { 'data-evaluation': e.id, 'data-status': e.status },
+    h('div', { class: 'item-head' }, h('label', { class: 'inline' }, show, h('strong', {}, n.model)),
+      h('label', { class: 'inline small' }, chart, 'chart')),
+    h('div', { class: 'small muted' }, n.recording),
+    h('div', { class: 'row small' },
+      h('progress', { max: 1, value: fraction, 'aria-label': `progress of ${n.model}` }),
+      h('span', { class: `status status-${e.status}` }, e.status),
+      h('span', { class: 'muted' }, progressText), cancel),
+    e.error ? h('div', { class: 'small message' }, e.error) : null);
+}
+
+/** Follows an evaluation's progress over SSE (fetch), polling when the stream is not there. */
+function watch(id: string): void {
+  if (watching.has(id)) return;
+  const controller = new AbortController();
+  watching.set(id, controller);
+  const update = (patch: Partial<Evaluation>) => {
+    const e = state.evaluations.find((x) => x.id === id);
+    if (!e) return;
+    Object.assign(e, patch);
+    const li = document.querySelector(`[data-evaluation="${id}"]`);
+    li?.replaceWith(evaluationItem(e));
+  };
+  const finish = async () => {
+    watching.delete(id);
+    try {
+      const e = await getJson<Evaluation>(urls.evaluation(id));
+      update(e);
+      if (e.status === 'succeeded' && !state.current) await showOnMap(id);
+    } catch {
+      // gone meanwhile
+    }
+  };
+  void (async () => {
+    try {
+      await readEvents(
+        urls.events(id),
+        (ev) => {
+          if (ev.event === 'end') return true;
+          try {
+            const data = JSON.parse(ev.data);
+            const progress = data.progress ?? (typeof data.frames_done === 'number' ? data : undefined);
+            update({ ...(data.status ? { status: data.status } : {}), ...(progress ? { progress, frames_done: progress.frames_done } : {}) });
+          } catch {
+            // a keep-alive or an event this page does not know
+          }
+          return false;
+        },
+        controller.signal,
+      );
+    } catch (err) {
+      if (controller.signal.aborted) return;
+      // No event stream (an older server, a proxy that buffers): poll.
+      while (!controller.signal.aborted) {
+        await sleep(1500);
+        try {
+          const e = await getJson<Evaluation>(urls.evaluation(id));
+          update(e);
+          if (!isLive(e)) break;
+        } catch {
+          break;
+        }
+      }
+      void err;
+    }
+    await finish();
+  })();
+}
+
+// ---------------------------------------------------------------- the map
+
+async function evaluationDetails(id: string): Promise<EvaluationDetails> {
+  let d = state.details.get(id);
+  if (!d) {
+    d = await getJson<EvaluationDetails>(urls.evaluation(id));
+    if (d.status === 'succeeded') state.details.set(id, d);
+  }
+  return d;
+}
+
+async function framesOf(id: string): Promise<FrameFeature[]> {
+  let f = state.frames.get(id);
+  if (!f) {
+    const d = await evaluationDetails(id);
+    f = (d.frames_total ?? 0) <= MEMORY_LIMIT ? await loadFrames(id) : [];
+    state.frames.set(id, f);
+  }
+  return f;
+}
+
+async function showOnMap(id: string): Promise<void> {
+  const status = byId('map-status');
+  state.current = id;
+  status.textContent = `Loading ${label(id)}…`;
+  try {
+    const features = await framesOf(id);
+    await mainMap.showEvaluation(id, features);
+    mainMap.setSelection(state.selection);
+    const first = state.evaluations.find((e) => e.id === id);
+    const track = first ? state.tracks.get(first.recording_id) : undefined;
+    mainMap.fit(track ? [track] : []);
+    status.textContent = `${label(id)} · ${features.length} frames · ${mainMap.sourceKind() === 'tiles' ? 'vector tiles' : 'GeoJSON'}`;
+    status.dataset.source = mainMap.sourceKind();
+    status.dataset.evaluation = id;
+  } catch (err) {
+    status.textContent = `Could not load the frames: ${String(err)}`;
+  }
+  for (const r of document.querySelectorAll<HTMLInputElement>('input[name=map-evaluation]')) {
+    r.checked = r.closest('li')?.getAttribute('data-evaluation') === id;
+  }
+  setTimeWindow();
+  renderLegend();
+  updateFilterCount();
+}
+
+/** The side panel of one frame: the overlay triptych, metrics, conditions, time, position. */
+async function showFrame(props: Record<string, unknown>): Promise<void> {
+  if (drawer.active() || !state.current) return;
+  const evaluation = state.current;
+  const index = Number(props.frame_index);
+  const panel = byId('frame-panel');
+  const known = state.frames.get(evaluation)?.find((f) => f.properties.frame_index === index)?.properties;
+  const p: Partial<FrameProps> = known ?? (props as Partial<FrameProps>);
+  const img = h('img', { alt: `overlay of frame ${index}: camera, lidar road truth, model`, class: 'triptych' });
+  const imgBox = h('div', { class: 'overlay-box' }, h('span', { class: 'muted small' }, 'loading the overlay…'));
+  const close = h('button', { type: 'button', class: 'close', 'aria-label': 'close' }, '×');
+  close.addEventListener('click', () => (panel.hidden = true));
+  const row = (k: string, v: string) => h('tr', {}, h('th', { scope: 'row' }, k), h('td', {}, v));
+  const pct = (v: unknown) => fmt(typeof v === 'number' ? v * (v <= 1 ? 100 : 1) : v, 1, ' %');
+  const stamp = typeof p.stamp_ns === 'number' ? new Date(p.stamp_ns / 1e6).toISOString().replace('T', ' ').replace('Z', ' UTC') : '–';
+  const band = typeof p.band === 'number' ? p.band : 0;
+  panel.replaceChildren(
+    h('div', { class: 'item-head' }, h('h2', {}, `Frame ${index}`), close),
+    imgBox,
+    h('table', { class: 'kv' },
+      h('tbody', {},
+        row('validation', `${fmt(p.validation_pct, 2, ' %')}${band ? ` (band ${band}: ${BAND_LABELS[band as 1]})` : ''}`),
+        p.unscored_reason ? row('unscored', String(p.unscored_reason)) : null,
+        row('precision', pct(p.road_precision)),
+        row('IoU', pct(p.road_iou)),
+        row('truth quality', `${fmt(p.lower_half_coverage != null ? p.lower_half_coverage * 100 : null, 0, ' %')} lower-half coverage, ${p.rings_used ?? '–'} rings, ${p.scans_accumulated ?? '–'} scans`),
+        row('exposure', `luma ${fmt(p.mean_luma, 0)}, over ${fmt(p.over_exposed_fraction != null ? p.over_exposed_fraction * 100 : null, 1, ' %')}, under ${fmt(p.under_exposed_fraction != null ? p.under_exposed_fraction * 100 : null, 1, ' %')}`),
+        row('shadow', `${p.shadow_class ?? '–'} (spread ${fmt(p.shadow_spread, 2)})`),
+        row('sun', `elevation ${fmt(p.sun_elevation_deg, 1, '°')}, azimuth ${fmt(p.sun_azimuth_deg, 1, '°')}${p.sun_in_view ? ', in view' : ''}`),
+        row('condition', String(p.suggested_condition ?? '–')),
+        row('time', stamp),
+        row('position', `${fmt(p.lat, 6)}, ${fmt(p.lon, 6)} (${p.position_source ?? '–'})`),
+      )),
+  );
+  panel.hidden = false;
+  panel.dataset.frame = String(index);
+  panel.dataset.band = String(band);
+  panel.focus();
+  try {
+    const blob = await (await call(urls.overlay(evaluation, index))).blob();
+    img.src = URL.createObjectURL(blob);
+    img.addEventListener('load', () => {
+      panel.dataset.overlay = 'loaded';
+    }, { once: true });
+    imgBox.replaceChildren(img);
+  } catch (err) {
+    panel.dataset.overlay = 'missing';
+    imgBox.replaceChildren(h('span', { class: 'muted small' }, `no overlay (${err instanceof Error ? err.message : String(err)})`));
+  }
+}
+
+// ---------------------------------------------------------------- filters
+
+function setUpFilters(): void {
+  renderBandFilter();
+  const cond = byId<HTMLSelectElement>('condition');
+  cond.append(...CONDITION_CLASSES.map((c) => h('option', { value: `${c.field}=${c.value}` }, c.label)));
+  cond.addEventListener('change', () => {
+    state.selection.condition = cond.value;
+    applySelection();
+  });
+  for (const id of ['time-from', 'time-to']) byId(id).addEventListener('input', () => {
+    setTimeWindow(false);
+    applySelection();
+  });
+}
+
+function renderBandFilter(): void {
+  const p = palette();
+  const box = byId('band-filter');
+  const entries: [number, string, string][] = [...BANDS.map((b) => [b, BAND_LABELS[b], p[b]] as [number, string, string]), [0, 'unscored', UNSCORED]];
+  box.replaceChildren(h('legend', {}, 'Bands'), ...entries.map(([b, text, colour]) => {
+    const input = h('input', { type: 'checkbox', checked: state.selection.bands.has(b), value: b, 'data-band': b });
+    input.addEventListener('change', () => {
+      if (input.checked) state.selection.bands.add(b);
+      else state.selection.bands.delete(b);
+      applySelection();
+    });
+    return h('label', { class: 'inline' }, input, h('span', { class: 'dot', style: `background:${colour}` }), text);
+  }));
+}
+
+/** Sets the time window from the sliders (`reset`: back to the whole drive). */
+function setTimeWindow(reset = true): void {
+  const features = state.current ? state.frames.get(state.current) ?? [] : [];
+  const from = byId<HTMLInputElement>('time-from');
+  const to = byId<HTMLInputElement>('time-to');
+  if (reset) {
+    from.value = '0';
+    to.value = '1000';
+  }
+  if (features.length === 0) {
+    state.selection.time = null;
+    byId('time-label').textContent = '';
+    return;
+  }
+  const stamps = features.map((f) => f.properties.stamp_ns);
+  const [t0, t1] = [Math.min(...stamps), Math.max(...stamps)];
+  const a = t0 + ((t1 - t0) * Number(from.value)) / 1000;
+  const b = t0 + ((t1 - t0) * Number(to.value)) / 1000;
+  const whole = Number(from.value) === 0 && Number(to.value) === 1000;
+  state.selection.time = whole ? null : [Math.min(a, b), Math.max(a, b)];
+  const clock = (ns: number) => new Date(ns / 1e6).toISOString().slice(11, 19);
+  byId('time-label').textContent = `${clock(Math.min(a, b))} – ${clock(Math.max(a, b))} UTC (${((Math.abs(b - a)) / 1e9).toFixed(1)} s)`;
+}
+
+function applySelection(): void {
+  mainMap.setSelection(state.selection);
+  updateFilterCount();
+}
+
+function selectedFeatures(): FrameFeature[] {
+  const features = state.current ? state.frames.get(state.current) ?? [] : [];
+  return features.filter((f) => matches(f, state.selection));
+}
+
+function updateFilterCount(): void {
+  const all = state.current ? state.frames.get(state.current)?.length ?? 0 : 0;
+  byId('filter-count').textContent = all ? `${selectedFeatures().length} of ${all} frames selected` : '';
+}
+
+// ---------------------------------------------------------------- regions
+
+function setUpRegion(): void {
+  const done = (region: Region | null) => {
+    state.selection.region = region;
+    applySelection();
+    void regionStats();
+  };
+  byId('draw-rect').addEventListener('click', () => {
+    byId('region-stats').textContent = 'Press and drag on the map (Escape cancels).';
+    drawer.begin('rectangle', done);
+  });
+  byId('draw-poly').addEventListener('click', () => {
+    byId('region-stats').textContent = 'Click the corners; double-click to close (Escape cancels).';
+    drawer.begin('polygon', done);
+  });
+  byId('region-view').addEventListener('click', () => {
+    const b = mainMap.map.getBounds();
+    done({ kind: 'bbox', bbox: [b.getWest(), b.getSouth(), b.getEast(), b.getNorth()] });
+  });
+  byId('region-clear').addEventListener('click', () => done(null));
+}
+
+/** The region's statistics per evaluation shown or charted, from the API (computed in the
+ * browser when the server has no region route). */
+async function regionStats(): Promise<void> {
+  const out = byId('region-stats');
+  const region = state.selection.region;
+  state.regionStats = null;
+  if (!region) {
+    out.replaceChildren();
+    return;
+  }
+  const ids = [...new Set([state.current, ...state.charted].filter((x): x is string => !!x))];
+  if (ids.length === 0) {
+    out.textContent = 'Show an evaluation on the map first.';
+    return;
+  }
+  out.textContent = 'Computing…';
+  const body = region.kind === 'bbox' ? { bbox: region.bbox, evaluations: ids } : { polygon: regionGeometry(region), evaluations: ids };
+  try {
+    const r = await sendJson<{ evaluations: AreaStats[] }>('POST', urls.regionStats, body);
+    state.regionStats = { source: 'api', evaluations: r.evaluations };
+  } catch (err) {
+    if (!(err instanceof ApiError && (err.status === 404 || err.status === 405))) {
+      out.textContent = `Could not compute the statistics: ${String(err)}`;
+      return;
+    }
+    const local = await Promise.all(ids.map(async (id) => ({
+      evaluation: id,
+      ...statsOf((await framesOf(id)).filter((f) => inRegion(f.geometry.coordinates as [number, number], region)).map((f) => f.properties)),
+    })));
+    state.regionStats = { source: 'browser', evaluations: local };
+  }
+  const p = palette();
+  out.replaceChildren(h('div', {},
+    h('table', { class: 'stats', 'data-source': state.regionStats.source },
+      h('thead', {}, h('tr', {}, h('th', {}, 'evaluation'), h('th', { class: 'num' }, 'frames'), h('th', { class: 'num' }, 'mean'), h('th', { class: 'num' }, 'median'), h('th', { class: 'num' }, 'p10'), h('th', {}, 'bands'))),
+      h('tbody', {}, ...state.regionStats.evaluations.map((st) =>
+        h('tr', { 'data-evaluation': st.evaluation, 'data-frames': st.frames_total },
+          h('td', {}, label(st.evaluation)),
+          h('td', { class: 'num' }, `${st.frames_scored}/${st.frames_total}`),
+          h('td', { class: 'num' }, fmt(st.mean_validation_pct, 1)),
+          h('td', { class: 'num' }, fmt(st.median_validation_pct, 1)),
+          h('td', { class: 'num' }, fmt(st.p10_validation_pct, 1)),
+          h('td', {}, ...BANDS.map((b) => h('span', { class: 'band-count', style: `border-color:${p[b]}` }, String(st.band_counts[String(b)] ?? 0)))))))),
+    state.regionStats.source === 'browser' ? h('p', { class: 'muted small' }, 'computed in the browser (the server has no region statistics route)') : null,
+  ));
+  if (!byId('view-charts').hidden) void renderCharts();
+}
+
+// ---------------------------------------------------------------- export
+
+function setUpExport(): void {
+  const message = byId('export-message');
+  const name = () => `roadtruth-${state.current?.slice(0, 8) ?? 'frames'}`;
+  byId('export-geojson').addEventListener('click', async () => {
+    if (!state.current) return void (message.textContent = 'Show an evaluation on the map first.');
+    const features = selectedFeatures();
+    if (features.length > 0 || (state.frames.get(state.current)?.length ?? 0) > 0) {
+      const collection = { type: 'FeatureCollection', features };
+      download(new Blob([JSON.stringify(collection)], { type: 'application/geo+json' }), `${name()}.geojson`);
+      message.textContent = `${features.length} frames exported.`;
+    } else {
+      // Too many frames for the page's memory: the server's export of the whole evaluation.
+      download(await (await call(urls.framesGeojson(state.current))).blob(), `${name()}.geojson`);
+      message.textContent = 'all frames exported (the selection applies to maps held in memory only).';
+    }
+  });
+  byId('export-csv').addEventListener('click', async () => {
+    if (!state.current) return void (message.textContent = 'Show an evaluation on the map first.');
+    const features = selectedFeatures();
+    if (features.length > 0 || (state.frames.get(state.current)?.length ?? 0) > 0) {
+      download(new Blob([toCsv(features.map((f) => f.properties))], { type: 'text/csv' }), `${name()}.csv`);
+      message.textContent = `${features.length} frames exported.`;
+    } else {
+      download(await (await call(urls.framesCsv(state.current))).blob(), `${name()}.csv`);
+      message.textContent = 'all frames exported.';
+    }
+  });
+}
+
+// ---------------------------------------------------------------- charts
+
+async function renderCharts(): Promise<void> {
+  const ids = state.charted.size > 0 ? [...state.charted] : state.current ? [state.current] : [];
+  const histBox = byId('histogram');
+  const condBox = byId('conditions-chart');
+  if (ids.length === 0) {
+    histBox.textContent = 'Tick “chart” on a finished evaluation.';
+    condBox.replaceChildren();
+    return;
+  }
+  const region = state.selection.region;
+  const series = await Promise.all(ids.map(async (id) => {
+    const inRegionStats = region ? state.regionStats?.evaluations.find((x) => x.evaluation === id) : undefined;
+    if (inRegionStats) return { label: label(id), histogram: inRegionStats.histogram };
+    const d = await evaluationDetails(id);
+    return { label: label(id), histogram: d.summary?.histogram ?? statsOf((await framesOf(id)).map((f) => f.properties)).histogram };
+  }));
+  histBox.replaceChildren(histogramChart(series), legend(series.map((x) => x.label)));
+  const perEval = await Promise.all(ids.map(async (id) => {
+    const frames = (await framesOf(id)).filter((f) => !region || inRegion(f.geometry.coordinates as [number, number], region)).map((f) => f.properties);
+    const rows = byCondition(frames);
+    return { label: label(id), means: rows.map((r) => r.mean), counts: rows.map((r) => r.frames) };
+  }));
+  condBox.replaceChildren(conditionChart(CONDITION_CLASSES.map((c) => c.label), perEval), legend(perEval.map((x) => x.label)));
+}
+
+// ---------------------------------------------------------------- compare
+
+let compareMaps: [FrameMap, FrameMap] | null = null;
+
+function renderCompareSelects(): void {
+  const done = state.evaluations.filter((e) => e.status === 'succeeded');
+  for (const [id, pick] of [['compare-a', 0], ['compare-b', 1]] as const) {
+    const sel = byId<HTMLSelectElement>(id);
+    const keep = sel.value;
+    sel.replaceChildren(...done.map((e) => h('option', { value: e.id }, label(e.id))));
+    if (keep && done.some((e) => e.id === keep)) sel.value = keep;
+    else if (done[pick]) sel.value = done[pick].id;
+  }
+}
+
+function setUpCompare(): void {
+  byId('compare-go').addEventListener('click', () => void renderCompare(true));
+  byId('compare-mode').addEventListener('change', () => void renderCompare(true));
+}
+
+async function renderCompare(force = false): Promise<void> {
+  const a = byId<HTMLSelectElement>('compare-a').value;
+  const b = byId<HTMLSelectElement>('compare-b').value;
+  const mode = byId<HTMLSelectElement>('compare-mode').value;
+  const message = byId('compare-message');
+  if (!compareMaps) {
+    compareMaps = [new FrameMap(byId('map-a'), state.config.basemap_style), new FrameMap(byId('map-b'), state.config.basemap_style)];
+    syncMaps(compareMaps[0].map, compareMaps[1].map);
+    force = true;
+  }
+  if (!force || !a || !b) return;
+  const [ma, mb] = compareMaps;
+  const tracks = [...state.tracks.values()];
+  message.textContent = '';
+  byId('map-b-wrap').hidden = mode === 'difference';
+  ma.map.resize();
+  mb.map.resize();
+  byId('compare-a-label').textContent = mode === 'difference' ? `B − A: ${label(b)} minus ${label(a)}` : `A: ${label(a)}`;
+  byId('compare-b-label').textContent = `B: ${label(b)}`;
+  await Promise.all([ma.whenReady(), mb.whenReady()]);
+  ma.setTracks(tracks);
+  mb.setTracks(tracks);
+  if (mode === 'side') {
+    ma.setCells(null);
+    await Promise.all([ma.showEvaluation(a, await framesOf(a)), mb.showEvaluation(b, await framesOf(b))]);
+    ma.fit(tracks);
+    return;
+  }
+  await ma.showEvaluation(null, []);
+  const features = [...(await framesOf(a)), ...(await framesOf(b))];
+  const coords = features.map((f) => f.geometry.coordinates);
+  const bounds = mainMap.map.getBounds();
+  const bbox = coords.length
+    ? [Math.min(...coords.map((c) => c[0])), Math.min(...coords.map((c) => c[1])), Math.max(...coords.map((c) => c[0])), Math.max(...coords.map((c) => c[1]))]
+    : [bounds.getWest(), bounds.getSouth(), bounds.getEast(), bounds.getNorth()];
+  const cell = Number(byId<HTMLInputElement>('compare-cell').value) || 50;
+  try {
+    const c = await getJson<Comparison>(urls.compare(a, b, bbox, cell));
+    ma.setCells(c.cells);
+    const cells = c.cells.features.filter((f) => f.properties?.difference != null);
+    message.textContent = `${cells.length} cells with both; mean A ${fmt(c.evaluations[0]?.mean_validation_pct)} %, B ${fmt(c.evaluations[1]?.mean_validation_pct)} %`;
+  } catch (err) {
+    message.textContent = `No difference map: ${err instanceof Error ? err.message : String(err)}`;
+  }
+  ma.fit(tracks);
+}
+
+/** Keeps two maps on the same view. */
+function syncMaps(a: FrameMap['map'], b: FrameMap['map']): void {
+  let moving = false;
+  const follow = (from: typeof a, to: typeof a) => () => {
+    if (moving) return;
+    moving = true;
+    to.jumpTo({ center: from.getCenter(), zoom: from.getZoom(), bearing: from.getBearing(), pitch: from.getPitch() });
+    moving = false;
+  };
+  a.on('move', follow(a, b));
+  b.on('move', follow(b, a));
+}
+
+// ---------------------------------------------------------------- models × drives
+
+function renderTableModels(): void {
+  const box = byId('table-models');
+  const keep = new Set([...box.querySelectorAll<HTMLInputElement>('input:checked')].map((i) => i.value));
+  box.replaceChildren(h('legend', {}, 'Models'), ...state.models.map((m) =>
+    h('label', { class: 'inline' }, h('input', { type: 'checkbox', value: m.id, checked: keep.size === 0 || keep.has(m.id) }), m.name)));
+}
+
+function setUpTable(): void {
+  byId('table-go').addEventListener('click', () => void renderTable());
+}
+
+async function renderTable(): Promise<void> {
+  const models = [...byId('table-models').querySelectorAll<HTMLInputElement>('input:checked')].map((i) => i.value);
+  const tag = byId<HTMLInputElement>('table-tag').value.trim();
+  const message = byId('table-message');
+  if (models.length === 0) return void (message.textContent = 'Tick at least one model.');
+  let table: ComparisonTable;
+  try {
+    table = await getJson<ComparisonTable>(urls.table(models, tag || undefined));
+    message.textContent = '';
+  } catch (err) {
+    if (!(err instanceof ApiError && err.status === 404 && err.message.includes('route'))) {
+      message.textContent = `Could not build the table: ${err instanceof Error ? err.message : String(err)}`;
+      return;
+    }
+    table = await tableInBrowser(models, tag);
+    message.textContent = 'built in the browser from the evaluations (the server has no table route)';
+  }
+  byId('table').replaceChildren(comparisonTable(table));
+}
+
+/** Table II from the evaluations list and their summaries. */
+async function tableInBrowser(models: string[], tag: string): Promise<ComparisonTable> {
+  const recordings = state.recordings.filter((r) => !tag || r.tags.includes(tag));
+  const rows = await Promise.all(recordings.map(async (r) => ({
+    recording: r.id,
+    name: r.name,
+    date: r.start_time?.slice(0, 10) ?? null,
+    start_time: r.start_time?.slice(11, 19) ?? null,
+    tags: r.tags,
+    conditions: r.conditions,
+    cells: await Promise.all(models.map(async (m) => {
+      const e = state.evaluations.find((x) => x.recording_id === r.id && x.model_id === m && x.status === 'succeeded');
+      if (!e) return null;
+      const d = await evaluationDetails(e.id);
+      return { model: m, evaluation: e.id, mean_validation_pct: d.summary?.mean_validation_pct ?? null, best: false };
+    })),
+  })));
+  return markBest({
+    models: models.map((id) => ({ id, name: state.models.find((m) => m.id === id)?.name ?? id })),
+    rows: rows.filter((r) => r.cells.some((c) => c !== null)),
+  });
+}
+
+// ---------------------------------------------------------------- test hooks
+
+/** What the browser tests read (web/tests/e2e.mjs); nothing in the page depends on it. */
+function exposeForTests(): void {
+  (window as unknown as Record<string, unknown>).__roadtruth = {
+    state,
+    map: mainMap.map,
+    renderedFrames: () => mainMap.renderedFrames().map((f) => ({ ...f.properties, coordinates: (f.geometry as GeoJSON.Point).coordinates })),
+    source: () => mainMap.sourceKind(),
+    compareMaps: () => compareMaps?.map((m) => m.map) ?? [],
+    palette: () => palette(),
+  };
+}
+
+function sleep(ms: number): Promise<void> {
+  return new Promise((r) => setTimeout(r, ms));
+}
+
+void start();

@@ -1,0 +1,252 @@
+// A MapLibre map of one evaluation's frames: circles coloured by band, the drive tracks, a
+// drawn region. Frames come from vector tiles when the server has them for the evaluation
+// (`tiles.json`), else from frames.geojson as a GeoJSON source — the fallback that also keeps
+// the map working when tiles fail. Only circle, line and fill layers: no glyphs, no sprites,
+// so the map needs nothing from the network but this server.
+
+import * as maplibregl from 'maplibre-gl';
+import {
+  type FilterSpecification,
+  type GeoJSONSource,
+  type LngLatBoundsLike,
+  type MapGeoJSONFeature,
+  type StyleSpecification,
+} from 'maplibre-gl';
+import workerUrl from 'maplibre-gl/dist/maplibre-gl-worker.mjs?url';
+import 'maplibre-gl/dist/maplibre-gl.css';
+
+import { authHeaders, call, sameOrigin, urls } from './api';
+import { bandColorExpression, onPaletteChange } from './bands';
+import { type FrameFeature, type Region, type Selection, matches, narrowsBeyondBands, regionGeometry } from './frames';
+
+maplibregl.setWorkerUrl(workerUrl);
+
+const FRAMES = 'frames';
+const FRAMES_LAYER = 'frames-circles';
+const TRACKS = 'tracks';
+const REGION = 'region';
+const CELLS = 'cells';
+
+/** The style without a basemap: a plain background (works offline). */
+export function plainStyle(): StyleSpecification {
+  return {
+    version: 8,
+    sources: {},
+    layers: [{ id: 'background', type: 'background', paint: { 'background-color': '#e9ecef' } }],
+  };
+}
+
+export type FramesSource = 'tiles' | 'geojson' | 'none';
+
+export class FrameMap {
+  readonly map: maplibregl.Map;
+  private ready: Promise<void>;
+  private source: FramesSource = 'none';
+  private evaluation: string | null = null;
+  private features: FrameFeature[] = [];
+  onFrameClick: ((props: Record<string, unknown>, feature: MapGeoJSONFeature) => void) | null = null;
+
+  constructor(container: HTMLElement, style: string | null) {
+    this.map = new maplibregl.Map({
+      container,
+      style: style ?? plainStyle(),
+      center: [151.19, -33.89],
+      zoom: 2,
+      attributionControl: style ? undefined : false,
+      // Needed to read pixels back (the tests' screenshots and colour checks).
+      canvasContextAttributes: { preserveDrawingBuffer: true },
+      // Only this origin gets the token: a basemap on another host must not see it.
+      transformRequest: (url) => (sameOrigin(url) ? { url, headers: authHeaders() } : { url }),
+    });
+    this.map.addControl(new maplibregl.NavigationControl({ showCompass: false }), 'top-right');
+    this.map.addControl(new maplibregl.ScaleControl({}), 'bottom-left');
+    this.ready = new Promise((resolve) => {
+      const setUp = () => {
+        this.addOwnLayers();
+        resolve();
+      };
+      if (this.map.isStyleLoaded()) setUp();
+      else this.map.once('load', setUp);
+    });
+    this.map.on('error', (e) => {
+      // A failed tile must not leave the map empty: fall back to the GeoJSON source.
+      const err = e as unknown as { sourceId?: string; error?: Error };
+      if (err.sourceId === FRAMES && this.source === 'tiles' && this.evaluation) {
+        console.warn('vector tiles failed, falling back to frames.geojson', err.error);
+        void this.useGeojson();
+      }
+    });
+    onPaletteChange(() => this.recolour());
+  }
+
+  whenReady(): Promise<void> {
+    return this.ready;
+  }
+
+  sourceKind(): FramesSource {
+    return this.source;
+  }
+
+  private addOwnLayers(): void {
+    const m = this.map;
+    m.addSource(TRACKS, { type: 'geojson', data: empty() });
+    m.addLayer({
+      id: 'tracks-line',
+      type: 'line',
+      source: TRACKS,
+      paint: { 'line-color': '#3b3f46', 'line-width': 2, 'line-opacity': 0.55 },
+    });
+    m.addSource(CELLS, { type: 'geojson', data: empty() });
+    m.addLayer({
+      id: 'cells-fill',
+      type: 'fill',
+      source: CELLS,
+      paint: {
+        'fill-color': [
+          'interpolate', ['linear'], ['coalesce', ['get', 'difference'], 0],
+          -20, '#b2182b', -5, '#ef8a62', 0, '#f7f7f7', 5, '#67a9cf', 20, '#2166ac',
+        ],
+        'fill-opacity': 0.8,
+      },
+    });
+    m.addSource(REGION, { type: 'geojson', data: empty() });
+    m.addLayer({
+      id: 'region-fill',
+      type: 'fill',
+      source: REGION,
+      paint: { 'fill-color': '#6b21a8', 'fill-opacity': 0.08 },
+    });
+    m.addLayer({
+      id: 'region-line',
+      type: 'line',
+      source: REGION,
+      paint: { 'line-color': '#6b21a8', 'line-width': 2, 'line-dasharray': [2, 1] },
+    });
+    m.on('click', FRAMES_LAYER, (e) => {
+      const f = e.features?.[0];
+      if (f && this.onFrameClick) this.onFrameClick(f.properties as Record<string, unknown>, f);
+    });
+    m.on('mouseenter', FRAMES_LAYER, () => (m.getCanvas().style.cursor = 'pointer'));
+    m.on('mouseleave', FRAMES_LAYER, () => (m.getCanvas().style.cursor = ''));
+  }
+
+  /** Shows the frames of `evaluation` (tiles if the server offers them), `features` in memory. */
+  async showEvaluation(evaluation: string | null, features: FrameFeature[]): Promise<void> {
+    await this.ready;
+    this.evaluation = evaluation;
+    this.features = features;
+    this.removeFrames();
+    if (!evaluation) return;
+    let tiles = false;
+    try {
+      await call(urls.tileJson(evaluation));
+      tiles = true;
+    } catch {
+      tiles = false; // no tile route (yet), or not for this evaluation: GeoJSON it is
+    }
+    if (tiles) this.addFrames('tiles');
+    else await this.useGeojson();
+  }
+
+  private async useGeojson(): Promise<void> {
+    this.removeFrames();
+    this.addFrames('geojson');
+  }
+
+  private removeFrames(): void {
+    const m = this.map;
+    if (m.getLayer(FRAMES_LAYER)) m.removeLayer(FRAMES_LAYER);
+    if (m.getSource(FRAMES)) m.removeSource(FRAMES);
+    this.source = 'none';
+  }
+
+  private addFrames(kind: 'tiles' | 'geojson'): void {
+    const m = this.map;
+    if (!this.evaluation) return;
+    if (kind === 'tiles') {
+      m.addSource(FRAMES, { type: 'vector', tiles: [urls.tiles(this.evaluation)], minzoom: 0, maxzoom: 16 });
+    } else {
+      m.addSource(FRAMES, {
+        type: 'geojson',
+        data: { type: 'FeatureCollection', features: this.features },
+      });
+    }
+    m.addLayer(
+      {
+        id: FRAMES_LAYER,
+        type: 'circle',
+        source: FRAMES,
+        ...(kind === 'tiles' ? { 'source-layer': 'frames' } : {}),
+        paint: {
+          'circle-color': bandColorExpression() as never,
+          'circle-radius': ['interpolate', ['linear'], ['zoom'], 10, 2.5, 16, 6, 20, 10],
+          'circle-stroke-color': '#ffffff',
+          'circle-stroke-width': ['interpolate', ['linear'], ['zoom'], 12, 0, 16, 1],
+        },
+      },
+      m.getLayer('region-fill') ? 'region-fill' : undefined,
+    );
+    this.source = kind;
+  }
+
+  private recolour(): void {
+    if (this.map.getLayer(FRAMES_LAYER)) {
+      this.map.setPaintProperty(FRAMES_LAYER, 'circle-color', bandColorExpression() as never);
+    }
+  }
+
+  /** Applies the selection's bands, condition and time window to the circles. */
+  setSelection(s: Selection): void {
+    if (!this.map.getLayer(FRAMES_LAYER)) return;
+    const parts: unknown[] = [['in', ['to-number', ['coalesce', ['get', 'band'], 0]], ['literal', [...s.bands]]]];
+    if (narrowsBeyondBands(s)) {
+      const keep = this.features.filter((f) => matches(f, s, false)).map((f) => f.properties.frame_index);
+      parts.push(['in', ['to-number', ['get', 'frame_index']], ['literal', keep]]);
+    }
+    this.map.setFilter(FRAMES_LAYER, ['all', ...parts] as FilterSpecification);
+    this.showRegion(s.region);
+  }
+
+  showRegion(region: Region | null): void {
+    const src = this.map.getSource(REGION) as GeoJSONSource | undefined;
+    src?.setData(region ? { type: 'Feature', properties: {}, geometry: regionGeometry(region) } : empty());
+  }
+
+  setTracks(tracks: GeoJSON.LineString[]): void {
+    const src = this.map.getSource(TRACKS) as GeoJSONSource | undefined;
+    src?.setData({
+      type: 'FeatureCollection',
+      features: tracks.map((geometry) => ({ type: 'Feature', properties: {}, geometry })),
+    });
+  }
+
+  setCells(cells: GeoJSON.FeatureCollection | null): void {
+    const src = this.map.getSource(CELLS) as GeoJSONSource | undefined;
+    src?.setData(cells ?? empty());
+  }
+
+  /** Zooms to the frames in memory, else to the tracks. */
+  fit(tracks: GeoJSON.LineString[] = []): void {
+    const coords: number[][] = this.features.map((f) => f.geometry.coordinates);
+    for (const t of tracks) coords.push(...t.coordinates);
+    if (coords.length === 0) return;
+    let [w, s, e, n] = [Infinity, Infinity, -Infinity, -Infinity];
+    for (const [x, y] of coords) {
+      w = Math.min(w, x);
+      e = Math.max(e, x);
+      s = Math.min(s, y);
+      n = Math.max(n, y);
+    }
+    this.map.fitBounds([[w, s], [e, n]] as LngLatBoundsLike, { padding: 40, duration: 0, maxZoom: 18 });
+  }
+
+  /** The rendered frame features (tests read them through window.__roadtruth). */
+  renderedFrames(): MapGeoJSONFeature[] {
+    if (!this.map.getLayer(FRAMES_LAYER)) return [];
+    return this.map.queryRenderedFeatures({ layers: [FRAMES_LAYER] });
+  }
+}
+
+function empty(): GeoJSON.FeatureCollection {
+  return { type: 'FeatureCollection', features: [] };
+}
