@@ -25,6 +25,21 @@ if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import rosbags, mcap, mca
   .venv/bin/pip install -q --disable-pip-version-check -r scripts/requirements.txt
 fi
 
+# The map dashboard (SPEC §8): web/ is built into web/dist, which the binary embeds; a binary
+# built without it serves a page saying to run this. Chromium is for its browser test.
+if command -v npm >/dev/null; then
+  say "building the map dashboard (web/: npm ci && npm run build)"
+  (cd web && npm ci --no-audit --no-fund && npm run build)
+else
+  echo "warning: no npm (Node.js 20); the binary will serve a placeholder instead of the dashboard" >&2
+fi
+if ! command -v chromium >/dev/null && command -v apt-get >/dev/null; then
+  say "installing Chromium (the dashboard's browser test)"
+  SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+  ($SUDO apt-get update -qq && $SUDO apt-get install -y -qq chromium chromium-driver >/dev/null) \
+    || echo "warning: Chromium could not be installed; the dashboard test will SKIP" >&2
+fi
+
 say "building roadtruth"
 cargo build --release --locked --bin roadtruth
 say "setup done"

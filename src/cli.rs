@@ -132,9 +132,22 @@ pub struct ServeArgs {
     #[arg(long, env = "ROADTRUTH_LISTEN", default_value = "127.0.0.1:8080")]
     pub listen: String,
 
+    #[command(flatten)]
+    pub dashboard: DashboardArgs,
+
     /// Workers run inside the server process (0: none; run `roadtruth work` elsewhere).
     #[arg(long, env = "ROADTRUTH_WORKERS", default_value_t = 0)]
     pub workers: usize,
+}
+
+/// The map dashboard's settings (`serve`, `demo`).
+#[derive(Debug, Clone, Args)]
+pub struct DashboardArgs {
+    /// A MapLibre style URL for the dashboard's basemap (e.g. OpenStreetMap raster tiles).
+    /// Without it the map draws frames and tracks on a plain background, which needs no
+    /// network.
+    #[arg(long, env = "ROADTRUTH_BASEMAP_STYLE")]
+    pub basemap_style: Option<String>,
 }
 
 /// `roadtruth demo`.
@@ -149,6 +162,9 @@ pub struct DemoArgs {
     /// Address to listen on (port 0: any free port).
     #[arg(long, env = "ROADTRUTH_LISTEN", default_value = "127.0.0.1:8080")]
     pub listen: String,
+
+    #[command(flatten)]
+    pub dashboard: DashboardArgs,
 
     /// Workers inside the demo process.
     #[arg(long, env = "ROADTRUTH_WORKERS", default_value_t = 2)]

@@ -3,9 +3,11 @@
 //! `roadtruth-objects`.
 //!
 //! Start from [`app`] (the routes and the layers around them), then [`problem`] (every error a
-//! client sees, RFC 9457) and [`auth`] (the bearer-token gates). Not here: running jobs
+//! client sees, RFC 9457) and [`auth`] (the bearer-token gates); [`assets`] serves the map
+//! dashboard (the built `web/`). Not here: running jobs
 //! (`roadtruth-worker`) and the command line (the `roadtruth` binary, which calls [`serve`]).
 
+pub mod assets;
 pub mod auth;
 pub mod evaluations;
 pub mod extract;
@@ -129,18 +131,29 @@ pub fn openapi_document() -> utoipa::openapi::OpenApi {
     document
 }
 
-/// The whole application: [`groups`] behind their gates, and the layers every request passes.
+/// The whole application with the dashboard's default settings (see [`app_with`]).
+pub fn app(state: AppState) -> Router {
+    let dashboard = assets::Dashboard {
+        version: state.version,
+        ..assets::Dashboard::default()
+    };
+    app_with(state, dashboard)
+}
+
+/// The whole application: [`groups`] behind their gates, the public dashboard
+/// ([`assets::routes`], not part of the API document), and the layers every request passes.
 ///
 /// Outermost first: a request id (`x-request-id`, kept when the client sent one), a trace span
 /// carrying it, the id echoed on the response, [`problem::finish_problems`], panics caught as
 /// internal errors. Per group: the token gate, a body cap and (but for streams) a timeout.
-pub fn app(state: AppState) -> Router {
+pub fn app_with(state: AppState, dashboard: assets::Dashboard) -> Router {
     let request_id = HeaderName::from_static(REQUEST_ID);
     let mut router = Router::new();
     for group in groups() {
         router = router.merge(layered(group, &state));
     }
     router
+        .merge(assets::routes(dashboard))
         .fallback(not_found)
         .layer(
             ServiceBuilder::new()
@@ -197,17 +210,18 @@ fn request_span(request: &Request) -> tracing::Span {
     )
 }
 
-/// Serves [`app`] on `listener` until `shutdown` completes, then stops accepting and lets the
-/// requests in flight finish.
+/// Serves [`app_with`] on `listener` until `shutdown` completes, then stops accepting and lets
+/// the requests in flight finish.
 pub async fn serve(
     listener: tokio::net::TcpListener,
     state: AppState,
+    dashboard: assets::Dashboard,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
     if let Ok(address) = listener.local_addr() {
         tracing::info!(%address, version = state.version, "serving the roadtruth API");
     }
-    axum::serve(listener, app(state))
+    axum::serve(listener, app_with(state, dashboard))
         .with_graceful_shutdown(shutdown)
         .await
 }

@@ -71,7 +71,7 @@ pub fn run(args: &DemoArgs) -> Result<(), Failure> {
             let shutdown = shutdown.clone();
             tokio::spawn(async move { worker.run(shutdown).await })
         };
-        super::serve::serve(&service, listener, shutdown).await?;
+        super::serve::serve(&service, listener, &args.dashboard, shutdown).await?;
         let _ = workers.await;
         Ok(())
     });

@@ -3,7 +3,7 @@
 use anyhow::Context as _;
 
 use super::service::{self, Service};
-use crate::cli::ServeArgs;
+use crate::cli::{DashboardArgs, ServeArgs};
 use crate::exit::Failure;
 
 /// Runs the command until Ctrl-C or SIGTERM.
@@ -21,7 +21,7 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
                 let shutdown = shutdown.clone();
                 tokio::spawn(async move { w.run(shutdown).await })
             });
-        serve(&service, listener, shutdown).await?;
+        serve(&service, listener, &args.dashboard, shutdown).await?;
         if let Some(w) = workers {
             let _ = w.await;
         }
@@ -40,10 +40,11 @@ pub async fn bind(address: &str) -> Result<tokio::net::TcpListener, Failure> {
         .map_err(Failure::Environment)
 }
 
-/// Serves the API until `shutdown` turns true.
+/// Serves the API and the dashboard until `shutdown` turns true.
 pub async fn serve(
     service: &Service,
     listener: tokio::net::TcpListener,
+    dashboard: &DashboardArgs,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
 ) -> Result<(), Failure> {
     let state = roadtruth_server::AppState {
@@ -51,10 +52,14 @@ pub async fn serve(
         objects: service.objects.clone(),
         version: env!("CARGO_PKG_VERSION"),
     };
+    let dashboard = roadtruth_server::assets::Dashboard {
+        basemap_style: dashboard.basemap_style.clone(),
+        version: state.version,
+    };
     let stop = async move {
         let _ = shutdown.wait_for(|stop| *stop).await;
     };
-    roadtruth_server::serve(listener, state, stop)
+    roadtruth_server::serve(listener, state, dashboard, stop)
         .await
         .context("serving HTTP")
         .map_err(Failure::Environment)
