@@ -90,7 +90,7 @@ export function conditionChart(
   const svg = s('svg', { viewBox: `0 0 ${W} ${height}`, role: 'img', 'aria-label': 'Mean validation % by condition class', class: 'chart' });
   svg.append(s('title', {}, 'Mean validation % by condition class'));
   const x0 = 50;
-  const x = (pct: number) => left + ((Math.max(x0, pct) - x0) / (100 - x0)) * (W - left - M.right - 40);
+  const x = (pct: number) => left + ((Math.max(x0, pct) - x0) / (100 - x0)) * (W - left - 120);
   groups.forEach((g, gi) => {
     const top = M.top + gi * rowH;
     svg.append(s('text', { x: left - 8, y: top + rowH / 2 + 2, 'text-anchor': 'end', class: 'tick' }, g));
@@ -106,7 +106,7 @@ export function conditionChart(
     });
   });
   const axisY = M.top + groups.length * rowH + 4;
-  svg.append(s('line', { x1: left, x2: W - M.right - 40, y1: axisY, y2: axisY, class: 'axis' }));
+  svg.append(s('line', { x1: left, x2: W - 120, y1: axisY, y2: axisY, class: 'axis' }));
   for (let t = x0; t <= 100; t += 10) {
     svg.append(s('text', { x: x(t), y: axisY + 16, 'text-anchor': 'middle', class: 'tick' }, `${t}`));
   }

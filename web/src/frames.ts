@@ -39,8 +39,9 @@ export interface FrameProps {
 
 export type FrameFeature = GeoJSON.Feature<GeoJSON.Point, FrameProps>;
 
-/** More frames than this are not held in memory: the map then relies on vector tiles. */
-export const MEMORY_LIMIT = 200_000;
+/** More frames than this (an hour at 10 Hz is 36 000) are not held in memory: the map then
+ * relies on vector tiles alone, and exports come from the server. */
+export const MEMORY_LIMIT = 50_000;
 
 /** The frames.geojson of an evaluation. */
 export async function loadFrames(evaluation: string, signal?: AbortSignal): Promise<FrameFeature[]> {

@@ -591,7 +591,8 @@ async function showFrame(props: Record<string, unknown>): Promise<void> {
   const close = h('button', { type: 'button', class: 'close', 'aria-label': 'close' }, '×');
   close.addEventListener('click', () => (panel.hidden = true));
   const row = (k: string, v: string) => h('tr', {}, h('th', { scope: 'row' }, k), h('td', {}, v));
-  const pct = (v: unknown) => fmt(typeof v === 'number' ? v * (v <= 1 ? 100 : 1) : v, 1, ' %');
+  // Precision, IoU and coverage are fractions (crates/pipeline score.rs, frame.rs).
+  const pct = (v: unknown) => fmt(typeof v === 'number' ? v * 100 : v, 1, ' %');
   const stamp = typeof p.stamp_ns === 'number' ? new Date(p.stamp_ns / 1e6).toISOString().replace('T', ' ').replace('Z', ' UTC') : '–';
   const band = typeof p.band === 'number' ? p.band : 0;
   panel.replaceChildren(
@@ -603,7 +604,7 @@ async function showFrame(props: Record<string, unknown>): Promise<void> {
         p.unscored_reason ? row('unscored', String(p.unscored_reason)) : null,
         row('precision', pct(p.road_precision)),
         row('IoU', pct(p.road_iou)),
-        row('truth quality', `${fmt(p.lower_half_coverage != null ? p.lower_half_coverage * 100 : null, 0, ' %')} lower-half coverage, ${p.rings_used ?? '–'} rings, ${p.scans_accumulated ?? '–'} scans`),
+        row('truth quality', `${pct(p.lower_half_coverage)} lower-half coverage, ${p.rings_used ?? '–'} rings, ${p.scans_accumulated ?? '–'} scans`),
         row('exposure', `luma ${fmt(p.mean_luma, 0)}, over ${fmt(p.over_exposed_fraction != null ? p.over_exposed_fraction * 100 : null, 1, ' %')}, under ${fmt(p.under_exposed_fraction != null ? p.under_exposed_fraction * 100 : null, 1, ' %')}`),
         row('shadow', `${p.shadow_class ?? '–'} (spread ${fmt(p.shadow_spread, 2)})`),
         row('sun', `elevation ${fmt(p.sun_elevation_deg, 1, '°')}, azimuth ${fmt(p.sun_azimuth_deg, 1, '°')}${p.sun_in_view ? ', in view' : ''}`),
