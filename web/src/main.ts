@@ -135,7 +135,10 @@ async function enter(): Promise<void> {
     entered = true;
     mainMap = new FrameMap(byId('map'), state.config.basemap_style);
     drawer = new RegionDrawer(mainMap);
-    mainMap.onFrameClick = (props) => void showFrame(props);
+    mainMap.onFrameClick = (props, feature) => {
+      const [lon, lat] = (feature.geometry as GeoJSON.Point).coordinates;
+      void showFrame({ lon, lat, ...props });
+    };
     setUpUpload();
     setUpEvaluate();
     setUpFilters();
@@ -578,6 +581,23 @@ async function showOnMap(id: string): Promise<void> {
   updateFilterCount();
 }
 
+/** A frame's every field when the page does not hold the evaluation's frames (a large one on
+ * vector tiles, which carry only the band and score): the frames list around its point. */
+async function frameFromServer(evaluation: string, index: number, props: Record<string, unknown>): Promise<Partial<FrameProps> | null> {
+  const [lon, lat] = [Number(props.lon), Number(props.lat)];
+  const point = Number.isFinite(lon) && Number.isFinite(lat) ? [lon, lat] : null;
+  const centre = point ?? mainMap.map.getCenter().toArray();
+  const d = 0.0005;
+  const bbox = [centre[0] - d, centre[1] - d, centre[0] + d, centre[1] + d].map((v) => v.toFixed(7)).join(',');
+  try {
+    const page = await getJson<{ items: Record<string, unknown>[] }>(`${urls.frames(evaluation)}?bbox=${bbox}&limit=500`);
+    const item = page.items.map((i) => (i.properties ?? i) as Partial<FrameProps>).find((i) => i.frame_index === index);
+    return item ?? null;
+  } catch {
+    return null;
+  }
+}
+
 /** The side panel of one frame: the overlay triptych, metrics, conditions, time, position. */
 async function showFrame(props: Record<string, unknown>): Promise<void> {
   if (drawer.active() || !state.current) return;
@@ -585,7 +605,7 @@ async function showFrame(props: Record<string, unknown>): Promise<void> {
   const index = Number(props.frame_index);
   const panel = byId('frame-panel');
   const known = state.frames.get(evaluation)?.find((f) => f.properties.frame_index === index)?.properties;
-  const p: Partial<FrameProps> = known ?? (props as Partial<FrameProps>);
+  const p: Partial<FrameProps> = known ?? (await frameFromServer(evaluation, index, props)) ?? (props as Partial<FrameProps>);
   const img = h('img', { alt: `overlay of frame ${index}: camera, lidar road truth, model`, class: 'triptych' });
   const imgBox = h('div', { class: 'overlay-box' }, h('span', { class: 'muted small' }, 'loading the overlay…'));
   const close = h('button', { type: 'button', class: 'close', 'aria-label': 'close' }, '×');
