@@ -67,7 +67,10 @@ async function api(path, init = {}) {
 // The routes the server has, from its OpenAPI document (the tile route is outside /api/v1).
 const openapi = await (await api('/api/v1/openapi.json')).json();
 const routes = new Set(Object.keys(openapi.paths ?? {}));
-log('routes:', [...routes].join(' '));
+for (const [path, ops] of Object.entries(openapi.paths ?? {})) {
+  for (const method of Object.keys(ops)) routes.add(`${method.toUpperCase()} ${path}`);
+}
+log('routes:', [...routes].filter((r) => r.startsWith('/')).join(' '));
 
 const browser = await chromium.launch({
   executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium',
@@ -379,6 +382,21 @@ await step('the colour-blind palette recolours the map and the legend', async ()
   return counts;
 });
 
+await step('a recording\'s conditions and tags are edited on the page', async () => {
+  const id = evaluations[0].recording_id;
+  const item = page.locator(`li[data-recording="${id}"]`);
+  await item.locator('summary').click();
+  await item.locator('input[data-condition="direct_sunlight"]').check();
+  await item.locator('select[data-condition="shadow"]').selectOption('strong');
+  await item.locator('input.tags').fill('demo, week:51');
+  await item.locator('button', { hasText: 'Save' }).click();
+  await item.locator('.message', { hasText: 'saved' }).waitFor();
+  const stored = await (await api(`/api/v1/recordings/${id}`)).json();
+  assert(stored.conditions.direct_sunlight === true && stored.conditions.shadow === 'strong', `conditions stored: ${JSON.stringify(stored.conditions)}`);
+  assert(JSON.stringify(stored.tags) === JSON.stringify(['demo', 'week:51']), `tags stored: ${stored.tags}`);
+  return stored.conditions;
+}, { needs: ['PATCH /api/v1/recordings/{id}'] });
+
 // ------------------------------------------------------------------ upload and evaluate
 
 let uploaded = null;
@@ -406,7 +424,7 @@ await step('an evaluation starts from the page and its progress reaches the end'
   const bar = await page.evaluate((id) => document.querySelector(`li[data-evaluation="${id}"] progress`).value, id);
   assert(bar === 1, `the bar is full (${bar})`);
   return `${uploaded ? 'fresh' : 'existing (no upload route)'} evaluation ${id} succeeded`;
-}, { needs: ['/api/v1/evaluations/{id}/events'] });
+}, { needs: ['POST /api/v1/evaluations', '/api/v1/evaluations/{id}/events'] });
 
 // ------------------------------------------------------------------ performance (a figure, not a test)
 
