@@ -10,8 +10,9 @@ use axum::routing::get;
 use bytes::Bytes;
 use http_body_util::BodyExt;
 use roadtruth_objects::Objects;
+use roadtruth_server::assets::Dashboard;
 use roadtruth_server::auth::{Caller, RequireRole};
-use roadtruth_server::{AppState, app};
+use roadtruth_server::{AppState, app, app_with};
 use roadtruth_store::recordings::Indexed;
 use roadtruth_store::tokens::Role;
 use roadtruth_store::{
@@ -217,6 +218,67 @@ async fn a_request_without_a_token_is_refused_before_the_database_is_asked() {
 }
 
 #[tokio::test]
+#[allow(clippy::print_stderr, reason = "a skipped part says why")]
+async fn the_dashboard_and_its_settings_are_public_and_the_api_is_not() {
+    let app = app_with(
+        state_without_database(),
+        Dashboard {
+            basemap_style: Some("https://tiles.example/style.json".into()),
+            version: VERSION,
+        },
+    );
+    let page = send(&app, get_req("/", None)).await;
+    assert_eq!(page.status, StatusCode::OK);
+    assert_eq!(page.content_type(), "text/html; charset=utf-8");
+    assert_eq!(page.headers[header::CACHE_CONTROL], "no-cache");
+    let html = String::from_utf8_lossy(&page.body).into_owned();
+    assert!(html.contains("roadtruth"), "{html}");
+
+    let config = send(&app, get_req("/config.json", None)).await;
+    assert_eq!(config.status, StatusCode::OK);
+    assert_eq!(
+        config.json(),
+        json!({"basemap_style": "https://tiles.example/style.json", "version": VERSION})
+    );
+
+    // Only the built files: no way out of the embedded folder, whatever the path says.
+    for path in ["/assets/nothing.js", "/assets/../Cargo.toml", "/assets/%2e%2e/Cargo.toml"] {
+        send(&app, get_req(path, None))
+            .await
+            .problem(StatusCode::NOT_FOUND, "not-found");
+    }
+    send(&app, get_req("/api/v1/recordings", None))
+        .await
+        .problem(StatusCode::UNAUTHORIZED, "unauthorized");
+
+    // With the dashboard built (web/dist), the page's own script comes with its type, a year of
+    // cache, and 304 once the client has it.
+    let Some(script) = html
+        .split("src=\"")
+        .nth(1)
+        .and_then(|rest| rest.split('"').next())
+        .filter(|src| src.starts_with("/assets/"))
+    else {
+        eprintln!("SKIP (part): web/dist is not built, so / is the placeholder page");
+        return;
+    };
+    let asset = send(&app, get_req(script, None)).await;
+    assert_eq!(asset.status, StatusCode::OK);
+    assert_eq!(asset.content_type(), "text/javascript; charset=utf-8");
+    assert_eq!(
+        asset.headers[header::CACHE_CONTROL],
+        "public, max-age=31536000, immutable"
+    );
+    assert!(!asset.body.is_empty());
+    let etag = asset.headers[header::ETAG].clone();
+    let again = Request::get(script)
+        .header(header::IF_NONE_MATCH, etag)
+        .body(Body::empty())
+        .expect("request");
+    assert_eq!(send(&app, again).await.status, StatusCode::NOT_MODIFIED);
+}
+
+#[tokio::test]
 async fn serve_answers_on_its_listener_and_stops_on_shutdown() {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
@@ -227,6 +289,7 @@ async fn serve_answers_on_its_listener_and_stops_on_shutdown() {
     let server = tokio::spawn(roadtruth_server::serve(
         listener,
         state_without_database(),
+        Dashboard::default(),
         async move {
             let _ = stopped.await;
         },
