@@ -21,6 +21,7 @@ const CORE_STEPS: &[&str] = &[
     "the page loads nothing from outside the server (works offline)",
     "clicking a red point opens its panel with the overlay image",
     "the band filter hides the other bands",
+    "a drawn polygon gets the frames inside it",
     "a drawn rectangle gets statistics equal to the frames inside it",
     "exported GeoJSON and CSV are what is selected",
     "the histogram shows one series per charted evaluation",

@@ -317,6 +317,38 @@ await step('exported GeoJSON and CSV are what is selected', async () => {
   return `${selected} frames in both`;
 });
 
+await step('a drawn polygon gets the frames inside it', async () => {
+  const box = await mapRect();
+  const rendered = await page.evaluate(() => window.__roadtruth.renderedFrames().map((f) => ({ c: f.coordinates, p: window.__roadtruth.map.project(f.coordinates) })));
+  const xs = rendered.map((r) => r.p.x);
+  const ys = rendered.map((r) => r.p.y);
+  const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
+  // A triangle over part of the drive, corners off the points and inside the map.
+  const clamp = ([x, y]) => [Math.min(box.width - 60, Math.max(60, x)), Math.min(box.height - 60, Math.max(60, y))];
+  const [xm, ym] = [(x0 + x1) / 2, (y0 + y1) / 2];
+  const corners = [[x0 - 40, y0 - 40], [x1 + 40, y0 - 40], [xm + 40, ym + 40]].map(clamp);
+  await page.click('#draw-poly');
+  for (const [x, y] of corners.slice(0, 2)) await page.mouse.click(box.x + x, box.y + y);
+  await page.mouse.dblclick(box.x + corners[2][0], box.y + corners[2][1]);
+  await page.locator('#region-stats table').waitFor();
+  const shown = await page.evaluate(() => ({ region: window.__roadtruth.state.selection.region, frames: Number(document.querySelector('#region-stats tr[data-evaluation]').dataset.frames) }));
+  assert(shown.region.kind === 'polygon' && shown.region.ring.length === 3, `a triangle (${JSON.stringify(shown.region)})`);
+  // Which frames are inside, by the same projection the page drew with.
+  const ring = shown.region.ring;
+  const inside = ([x, y]) => {
+    let c = false;
+    for (let i = 0, j = ring.length - 1; i < ring.length; j = i++) {
+      const [xi, yi] = ring[i]; const [xj, yj] = ring[j];
+      if (yi > y !== yj > y && x < ((xj - xi) * (y - yi)) / (yj - yi) + xi) c = !c;
+    }
+    return c;
+  };
+  const want = geojsonOf.get(worst.id).features.filter((f) => inside(f.geometry.coordinates)).length;
+  assert(shown.frames === want && want > 0, `the page says ${shown.frames}, frames.geojson has ${want} inside`);
+  await page.click('#region-clear');
+  return `${want} frames inside`;
+});
+
 await step('the histogram shows one series per charted evaluation', async () => {
   for (const e of evaluations) await page.locator(`li[data-evaluation="${e.id}"] input[type=checkbox]`).check();
   await page.click('#tab-charts');
