@@ -775,17 +775,20 @@ async function regionStats(): Promise<void> {
     state.regionStats = { source: 'browser', evaluations: local };
   }
   const p = palette();
+  // Two rows per evaluation (its name, then its numbers and bands): the sidebar is narrow.
+  const rows = state.regionStats.evaluations.flatMap((st) => [
+    h('tr', { class: 'name' }, h('th', { colspan: 5, scope: 'rowgroup' }, label(st.evaluation))),
+    h('tr', { 'data-evaluation': st.evaluation, 'data-frames': st.frames_total },
+      h('td', { class: 'num' }, `${st.frames_scored}/${st.frames_total}`),
+      h('td', { class: 'num' }, fmt(st.mean_validation_pct, 1)),
+      h('td', { class: 'num' }, fmt(st.median_validation_pct, 1)),
+      h('td', { class: 'num' }, fmt(st.p10_validation_pct, 1)),
+      h('td', { class: 'bands-cell' }, ...BANDS.map((b) => h('span', { class: 'band-count', style: `border-color:${p[b]}`, title: `band ${b}: ${BAND_LABELS[b]}` }, String(st.band_counts[String(b)] ?? 0))))),
+  ]);
   out.replaceChildren(h('div', {},
     h('table', { class: 'stats', 'data-source': state.regionStats.source },
-      h('thead', {}, h('tr', {}, h('th', {}, 'evaluation'), h('th', { class: 'num' }, 'frames'), h('th', { class: 'num' }, 'mean'), h('th', { class: 'num' }, 'median'), h('th', { class: 'num' }, 'p10'), h('th', {}, 'bands'))),
-      h('tbody', {}, ...state.regionStats.evaluations.map((st) =>
-        h('tr', { 'data-evaluation': st.evaluation, 'data-frames': st.frames_total },
-          h('td', {}, label(st.evaluation)),
-          h('td', { class: 'num' }, `${st.frames_scored}/${st.frames_total}`),
-          h('td', { class: 'num' }, fmt(st.mean_validation_pct, 1)),
-          h('td', { class: 'num' }, fmt(st.median_validation_pct, 1)),
-          h('td', { class: 'num' }, fmt(st.p10_validation_pct, 1)),
-          h('td', {}, ...BANDS.map((b) => h('span', { class: 'band-count', style: `border-color:${p[b]}` }, String(st.band_counts[String(b)] ?? 0)))))))),
+      h('thead', {}, h('tr', {}, h('th', { class: 'num' }, 'frames'), h('th', { class: 'num' }, 'mean'), h('th', { class: 'num' }, 'median'), h('th', { class: 'num' }, 'p10'), h('th', {}, 'per band'))),
+      h('tbody', {}, ...rows)),
     state.regionStats.source === 'browser' ? h('p', { class: 'muted small' }, 'computed in the browser (the server has no region statistics route)') : null,
   ));
   if (!byId('view-charts').hidden) void renderCharts();
