@@ -1,9 +1,13 @@
 //! The service under faults, with real processes (SPEC §6, §9): `roadtruth work` processes
 //! against PostgreSQL, killed, outnumbered, and left without their database for a while; and
-//! `roadtruth demo` from start to a served result.
+//! `roadtruth demo` from start to a served result, and its map dashboard in a real browser:
+//! `web/tests/e2e.mjs` drives headless Chromium through the page with Playwright (sign in, the
+//! map by band, a frame's panel, drawn regions, charts, compare, exports, an upload and an
+//! evaluation) and writes its steps to `results.json`; steps that need a route the server
+//! does not have are skipped by the script, which says so.
 //!
 //! The database comes from `DATABASE_URL` (`make test` starts a throwaway cluster); each test
-//! makes a database of its own in it. The demo test runs the embedded cluster instead.
+//! makes a database of its own in it. The demo tests run the embedded cluster instead.
 #![allow(clippy::print_stderr, reason = "tests print why they skip")]
 
 use std::io::{BufRead as _, Read as _, Write as _};
@@ -411,21 +415,12 @@ fn get(address: &str, path: &str, token: Option<&str>) -> (u16, String) {
     (status, body.to_owned())
 }
 
-#[test]
-fn the_demo_serves_two_evaluated_models_within_minutes() {
-    if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
-        eprintln!("SKIP: PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)");
-        return;
-    }
-    let tmp = tempfile::tempdir().expect("tempdir");
-    std::fs::set_permissions(
-        tmp.path(),
-        std::os::unix::fs::PermissionsExt::from_mode(0o755),
-    )
-    .expect("chmod");
-    let data = tmp.path().join("data");
+/// `roadtruth demo` on a free loopback port with a 10 s drive, its data in `data` and its log
+/// in `log`: the process, the address it serves and the token it printed.
+fn start_demo(data: &Path, log: &Path) -> (Child, String, String) {
     let mut demo = roadtruth()
         .env_remove("DATABASE_URL")
+        .env_remove("ROADTRUTH_BASEMAP_STYLE")
         .args([
             "demo",
             "--listen",
@@ -434,9 +429,9 @@ fn the_demo_serves_two_evaluated_models_within_minutes() {
             "10",
             "--data-dir",
         ])
-        .arg(&data)
+        .arg(data)
         .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(tmp.path().join("demo.log")).expect("log"))
+        .stderr(std::fs::File::create(log).expect("log"))
         .spawn()
         .expect("demo starts");
     let mut lines = std::io::BufReader::new(demo.stdout.take().expect("stdout")).lines();
@@ -452,6 +447,23 @@ fn the_demo_serves_two_evaluated_models_within_minutes() {
         .strip_prefix("token: ")
         .expect("the token is printed")
         .to_owned();
+    (demo, address, token)
+}
+
+#[test]
+fn the_demo_serves_two_evaluated_models_within_minutes() {
+    if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
+        eprintln!("SKIP: PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)");
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("tempdir");
+    std::fs::set_permissions(
+        tmp.path(),
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .expect("chmod");
+    let data = tmp.path().join("data");
+    let (mut demo, address, token) = start_demo(&data, &tmp.path().join("demo.log"));
     assert_eq!(get(&address, "/healthz", None).0, 200);
     assert_eq!(get(&address, "/api/v1/evaluations", None).0, 401);
     let mut body = serde_json::Value::Null;
@@ -504,4 +516,126 @@ fn the_demo_serves_two_evaluated_models_within_minutes() {
         !data.join("postgres/data/postmaster.pid").exists(),
         "the embedded database was stopped"
     );
+}
+
+/// Steps that need only what every server has; they must pass, not be skipped.
+const CORE_STEPS: &[&str] = &[
+    "sign in with the token",
+    "the map shows the frames in the four band colours",
+    "the page loads nothing from outside the server (works offline)",
+    "clicking a red point opens its panel with the overlay image",
+    "the band filter hides the other bands",
+    "a drawn polygon gets the frames inside it",
+    "a drawn rectangle gets statistics equal to the frames inside it",
+    "exported GeoJSON and CSV are what is selected",
+    "the histogram shows one series per charted evaluation",
+    "two evaluations side by side on synced maps",
+    "the models × drives table marks the best model per drive",
+    "the colour-blind palette recolours the map and the legend",
+];
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn chromium() -> PathBuf {
+    std::env::var_os("CHROMIUM").map_or_else(|| PathBuf::from("/usr/bin/chromium"), PathBuf::from)
+}
+
+/// Why the test cannot run here, if it cannot.
+fn missing_prerequisite() -> Option<String> {
+    let web = root().join("web");
+    if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
+        return Some(
+            "PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)".into(),
+        );
+    }
+    if !chromium().exists() {
+        return Some(format!(
+            "{} is absent (apt-get install -y chromium)",
+            chromium().display()
+        ));
+    }
+    if Command::new("node").arg("--version").output().is_err() {
+        return Some("node is not on PATH (Node.js 20)".into());
+    }
+    if !web.join("dist/index.html").exists() {
+        return Some("web/dist is not built (cd web && npm ci && npm run build)".into());
+    }
+    if !web.join("node_modules/playwright-core").exists() {
+        return Some("web/node_modules has no playwright-core (cd web && npm ci)".into());
+    }
+    None
+}
+
+#[test]
+fn the_dashboard_shows_the_demo_drives_by_band_in_a_real_browser() {
+    if let Some(why) = missing_prerequisite() {
+        eprintln!("SKIP: {why}");
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("tempdir");
+    std::fs::set_permissions(
+        tmp.path(),
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .expect("chmod");
+    // A drive of its own to upload (another seed than the demo's, so not stored already).
+    let drive = simulate(tmp.path(), 4.0, 7);
+    let (demo, address, token) = start_demo(&tmp.path().join("data"), &tmp.path().join("demo.log"));
+    let url = format!("http://{address}");
+
+    let out = tmp.path().join("e2e");
+    let run = Command::new("node")
+        .arg(root().join("web/tests/e2e.mjs"))
+        .args([&url, &token])
+        .arg(&out)
+        .arg(&drive)
+        .env("CHROMIUM", chromium())
+        .current_dir(root().join("web"))
+        .status()
+        .expect("node runs");
+    stop(demo);
+
+    // The screenshots, for a person to look at (not committed).
+    let review = root().join("screenshots-review");
+    if std::fs::create_dir_all(&review).is_ok()
+        && let Ok(entries) = std::fs::read_dir(&out)
+    {
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if path.extension().is_some_and(|e| e == "png" || e == "json") {
+                let _ = std::fs::copy(&path, review.join(entry.file_name()));
+            }
+        }
+    }
+
+    let results: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("results.json")).expect("the script wrote its results"),
+    )
+    .expect("results.json is JSON");
+    let steps = results["steps"].as_array().expect("steps");
+    for s in steps {
+        eprintln!(
+            "{:>7}  {}  {}",
+            s["status"].as_str().unwrap_or("?"),
+            s["name"].as_str().unwrap_or("?"),
+            s["detail"]
+        );
+    }
+    eprintln!("performance: {}", results["perf"]);
+    let status_of = |name: &str| {
+        steps
+            .iter()
+            .find(|s| s["name"] == name)
+            .and_then(|s| s["status"].as_str())
+            .unwrap_or("absent")
+            .to_owned()
+    };
+    for name in CORE_STEPS {
+        assert_eq!(status_of(name), "passed", "step {name:?}");
+    }
+    let failed: Vec<_> = steps.iter().filter(|s| s["status"] == "failed").collect();
+    assert!(failed.is_empty(), "failed steps: {failed:#?}");
+    assert!(run.success(), "e2e.mjs exited with {run}");
 }

@@ -242,7 +242,11 @@ async fn the_dashboard_and_its_settings_are_public_and_the_api_is_not() {
     );
 
     // Only the built files: no way out of the embedded folder, whatever the path says.
-    for path in ["/assets/nothing.js", "/assets/../Cargo.toml", "/assets/%2e%2e/Cargo.toml"] {
+    for path in [
+        "/assets/nothing.js",
+        "/assets/../Cargo.toml",
+        "/assets/%2e%2e/Cargo.toml",
+    ] {
         send(&app, get_req(path, None))
             .await
             .problem(StatusCode::NOT_FOUND, "not-found");

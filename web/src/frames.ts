@@ -2,7 +2,7 @@
 // user makes of them: bands, condition class, time window, region. The same selection drives
 // the map's filter, the exports and the statistics computed in the browser.
 
-import { call, urls } from './api';
+import { type AreaStats, call, urls } from './api';
 import { bandOf, type Band } from './bands';
 
 /** The properties of one frame (every stored column; see migrations/0001 `frames`). */
@@ -131,16 +131,7 @@ export function regionGeometry(region: Region): GeoJSON.Polygon {
 }
 
 /** Statistics of frames, the shape of the API's `AreaStats` (computed in the browser). */
-export interface LocalStats {
-  frames_total: number;
-  frames_scored: number;
-  band_counts: Record<string, number>;
-  mean_validation_pct: number | null;
-  median_validation_pct: number | null;
-  p10_validation_pct: number | null;
-  histogram: number[];
-  unscored_by_reason: Record<string, number>;
-}
+export type LocalStats = Omit<AreaStats, 'evaluation'>;
 
 /** The same definitions as the server: 1 % bins with 100 % in the last, interpolated quantiles. */
 export function statsOf(frames: FrameProps[]): LocalStats {

@@ -264,13 +264,14 @@ async function loadTracks(): Promise<void> {
   mainMap.setTracks([...state.tracks.values()]);
 }
 
+/** Fills the list `id` with one item per element, or a line saying there are none. */
+function renderList<T>(id: string, items: T[], none: string, item: (x: T) => HTMLElement): void {
+  const list = byId(id);
+  list.replaceChildren(...(items.length > 0 ? items.map(item) : [h('li', { class: 'muted' }, none)]));
+}
+
 function renderRecordings(): void {
-  const list = byId('recordings');
-  if (state.recordings.length === 0) {
-    list.replaceChildren(h('li', { class: 'muted' }, 'No recordings yet: upload one above.'));
-    return;
-  }
-  list.replaceChildren(...state.recordings.map(recordingItem));
+  renderList('recordings', state.recordings, 'No recordings yet: upload one above.', recordingItem);
 }
 
 function recordingItem(r: Recording): HTMLElement {
@@ -435,12 +436,7 @@ function label(id: string): string {
 }
 
 function renderEvaluations(): void {
-  const list = byId('evaluations');
-  if (state.evaluations.length === 0) {
-    list.replaceChildren(h('li', { class: 'muted' }, 'No evaluations yet.'));
-    return;
-  }
-  list.replaceChildren(...state.evaluations.map(evaluationItem));
+  renderList('evaluations', state.evaluations, 'No evaluations yet.', evaluationItem);
 }
 
 function evaluationItem(e: Evaluation): HTMLElement {
