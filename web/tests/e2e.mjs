@@ -355,9 +355,12 @@ await step('the histogram shows one series per charted evaluation', async () => 
   await page.waitForFunction((n) => document.querySelectorAll('#histogram path[data-series]').length === n, evaluations.length);
   await page.waitForFunction(() => document.querySelectorAll('#conditions-chart rect').length > 0);
   await page.screenshot({ path: join(outDir, 'histogram.png') });
-  // The bars' heights follow the summaries: the tallest bin of each series reaches the top.
+  // The y axis runs to the tallest bin of the summaries' histograms.
+  const top = Math.max(...details.map((d) => Math.max(...d.summary.histogram)));
+  const ticks = await page.evaluate(() => [...document.querySelectorAll('#histogram text.tick[text-anchor=end]')].map((t) => Number(t.textContent)));
+  assert(Math.max(...ticks) === top, `the y axis tops at ${Math.max(...ticks)}, the tallest bin holds ${top}`);
   const tallest = details.map((d) => d.summary.histogram.indexOf(Math.max(...d.summary.histogram)));
-  return `series: ${evaluations.length}; modal bins ${tallest.join(', ')}`;
+  return `series: ${evaluations.length}; modal bins ${tallest.join(', ')}; tallest ${top}`;
 });
 
 await step('two evaluations side by side on synced maps', async () => {
