@@ -146,6 +146,7 @@ pub fn app(state: AppState) -> Router {
 /// Outermost first: a request id (`x-request-id`, kept when the client sent one), a trace span
 /// carrying it, the id echoed on the response, [`problem::finish_problems`], panics caught as
 /// internal errors. Per group: the token gate, a body cap and (but for streams) a timeout.
+#[must_use]
 pub fn app_with(state: AppState, dashboard: assets::Dashboard) -> Router {
     let request_id = HeaderName::from_static(REQUEST_ID);
     let mut router = Router::new();
