@@ -10,9 +10,8 @@ use axum::routing::get;
 use bytes::Bytes;
 use http_body_util::BodyExt;
 use roadtruth_objects::Objects;
-use roadtruth_server::assets::Dashboard;
 use roadtruth_server::auth::{Caller, RequireRole};
-use roadtruth_server::{AppState, app, app_with};
+use roadtruth_server::{AppState, app};
 use roadtruth_store::recordings::Indexed;
 use roadtruth_store::tokens::Role;
 use roadtruth_store::{
@@ -28,11 +27,11 @@ const VERSION: &str = "9.9.9-test";
 const PROBLEM: &str = "application/problem+json";
 
 fn state(store: Store) -> AppState {
-    AppState {
+    AppState::new(
         store,
-        objects: Objects::from_url("memory://").expect("memory object store"),
-        version: VERSION,
-    }
+        Objects::from_url("memory://").expect("memory object store"),
+        VERSION,
+    )
 }
 
 /// A state whose database is never there: a lazy pool to a closed loopback port.
@@ -139,6 +138,7 @@ async fn model(store: &Store, topic: &str) -> Uuid {
         })
         .await
         .expect("model stored")
+        .0
         .id
 }
 
@@ -220,13 +220,9 @@ async fn a_request_without_a_token_is_refused_before_the_database_is_asked() {
 #[tokio::test]
 #[allow(clippy::print_stderr, reason = "a skipped part says why")]
 async fn the_dashboard_and_its_settings_are_public_and_the_api_is_not() {
-    let app = app_with(
-        state_without_database(),
-        Dashboard {
-            basemap_style: Some("https://tiles.example/style.json".into()),
-            version: VERSION,
-        },
-    );
+    let mut state = state_without_database();
+    state.dashboard.basemap_style = Some("https://tiles.example/style.json".into());
+    let app = app(state);
     let page = send(&app, get_req("/", None)).await;
     assert_eq!(page.status, StatusCode::OK);
     assert_eq!(page.content_type(), "text/html; charset=utf-8");
@@ -293,7 +289,6 @@ async fn serve_answers_on_its_listener_and_stops_on_shutdown() {
     let server = tokio::spawn(roadtruth_server::serve(
         listener,
         state_without_database(),
-        Dashboard::default(),
         async move {
             let _ = stopped.await;
         },
@@ -815,7 +810,7 @@ async fn a_body_over_the_cap_and_a_wrong_method_are_problems(pool: PgPool) {
 
     let request = Request::builder()
         .method(Method::DELETE)
-        .uri("/api/v1/models")
+        .uri("/api/v1/recordings")
         .header(header::AUTHORIZATION, format!("Bearer {token}"))
         .body(Body::empty())
         .expect("request");
