@@ -288,11 +288,13 @@ function recordingItem(r: Recording): HTMLElement {
     h('div', {}, check('good_quality', 'good quality'), check('poor_exposure', 'poor exposure'), check('direct_sunlight', 'direct sunlight'), shadow),
     h('div', { class: 'row' }, h('span', { class: 'small' }, 'tags'), tags, save), message);
   save.addEventListener('click', async () => {
-    const conditions: Conditions = {};
+    // The conditions are a free JSON object: keep the keys this form does not know.
+    const conditions: Conditions & Record<string, unknown> = { ...(r.conditions ?? {}) };
     for (const box of editor.querySelectorAll<HTMLInputElement>('input[type=checkbox]')) {
-      (conditions as Record<string, boolean>)[box.dataset.condition as string] = box.checked;
+      conditions[box.dataset.condition as string] = box.checked;
     }
     if (shadow.value) conditions.shadow = shadow.value as Conditions['shadow'];
+    else delete conditions.shadow;
     const tagList = tags.value.split(',').map((t) => t.trim()).filter(Boolean);
     try {
       const updated = await sendJson<Recording>('PATCH', urls.recording(r.id), { tags: tagList, conditions });
