@@ -89,7 +89,9 @@ export function conditionChart(
   const left = 130;
   const svg = s('svg', { viewBox: `0 0 ${W} ${height}`, role: 'img', 'aria-label': 'Mean validation % by condition class', class: 'chart' });
   svg.append(s('title', {}, 'Mean validation % by condition class'));
-  const x0 = 50;
+  // From 50 % unless a mean is lower: a bar must never be cut to nothing.
+  const lowest = Math.min(...series.flatMap((x) => x.means.filter((m): m is number => m !== null)));
+  const x0 = Number.isFinite(lowest) ? Math.min(50, Math.floor(lowest / 10) * 10) : 50;
   const x = (pct: number) => left + ((Math.max(x0, pct) - x0) / (100 - x0)) * (W - left - 120);
   groups.forEach((g, gi) => {
     const top = M.top + gi * rowH;

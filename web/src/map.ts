@@ -179,7 +179,7 @@ export class FrameMap {
         ...(kind === 'tiles' ? { 'source-layer': 'frames' } : {}),
         paint: {
           'circle-color': bandColorExpression() as never,
-          'circle-radius': ['interpolate', ['linear'], ['zoom'], 10, 2.5, 16, 6, 20, 10],
+          'circle-radius': ['interpolate', ['linear'], ['zoom'], 10, 2.5, 16, 4.5, 19, 6, 22, 9],
           'circle-stroke-color': '#ffffff',
           'circle-stroke-width': ['interpolate', ['linear'], ['zoom'], 12, 0, 16, 1],
         },
@@ -237,7 +237,7 @@ export class FrameMap {
       s = Math.min(s, y);
       n = Math.max(n, y);
     }
-    this.map.fitBounds([[w, s], [e, n]] as LngLatBoundsLike, { padding: 40, duration: 0, maxZoom: 18 });
+    this.map.fitBounds([[w, s], [e, n]] as LngLatBoundsLike, { padding: 40, duration: 0, maxZoom: 19.5 });
   }
 
   /** The rendered frame features (tests read them through window.__roadtruth). */
