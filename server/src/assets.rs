@@ -45,7 +45,6 @@ const MISSING: &str = "<!doctype html><html lang=\"en\"><head><meta charset=\"ut
 roadtruth again. The API is at <a href=\"/api/v1/openapi.json\">/api/v1/openapi.json</a>.</p></body></html>\n";
 
 /// The public routes of the dashboard.
-#[must_use]
 pub fn routes<S: Clone + Send + Sync + 'static>(dashboard: Dashboard) -> Router<S> {
     Router::new()
         .route("/", get(index))

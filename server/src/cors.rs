@@ -109,7 +109,7 @@ impl Cors {
                     tus("upload-length"),
                     tus("x-request-id"),
                 ])
-                .max_age(Duration::from_secs(600)),
+                .max_age(Duration::from_mins(10)),
         )
     }
 }

@@ -24,4 +24,4 @@ pub const MODEL_LIMIT_BYTES: usize = 1 << 30;
 pub const MANIFEST_LIMIT_BYTES: usize = 1 << 20;
 
 /// How long storing a model may take (ONNX Runtime loads it and runs its golden cases).
-pub const MODEL_TIMEOUT: Duration = Duration::from_secs(300);
+pub const MODEL_TIMEOUT: Duration = Duration::from_mins(5);

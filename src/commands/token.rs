@@ -1,6 +1,7 @@
 //! `roadtruth token create|list|revoke`: API tokens. A token is printed once, at creation; the
 //! database keeps only its sha256.
 
+use std::fmt::Write as _;
 use std::io::Write as _;
 
 use anyhow::Context as _;
@@ -44,15 +45,16 @@ pub fn run(args: &TokenArgs) -> Result<(), Failure> {
                 t.map_or_else(|| "-".to_owned(), |t| t.format("%F %T").to_string())
             };
             for t in &tokens {
-                text.push_str(&format!(
-                    "{:<36}  {:<8}  {:<20}  {:<20}  {:<20}  {}\n",
+                let _ = writeln!(
+                    text,
+                    "{:<36}  {:<8}  {:<20}  {:<20}  {:<20}  {}",
                     t.id,
                     t.role,
                     when(Some(t.created_at)),
                     when(t.last_used_at),
                     when(t.revoked_at),
                     t.name
-                ));
+                );
             }
             print(&text)
         }),

@@ -1,5 +1,7 @@
 //! API tokens (SPEC §7, §11): random, shown once, stored as their sha256 only.
 
+use std::fmt::Write as _;
+
 use chrono::{DateTime, Utc};
 use serde::{Deserialize, Serialize};
 use uuid::Uuid;
@@ -66,7 +68,7 @@ impl Store {
         let mut token = String::with_capacity(TOKEN_PREFIX.len() + 64);
         token.push_str(TOKEN_PREFIX);
         for byte in secret {
-            token.push_str(&format!("{byte:02x}"));
+            let _ = write!(token, "{byte:02x}");
         }
         let id = Uuid::now_v7();
         sqlx::query(
