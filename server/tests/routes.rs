@@ -31,6 +31,7 @@ struct Fixture {
     finished: Uuid,
     /// A model no evaluation uses.
     spare_model: Uuid,
+    region: Uuid,
 }
 
 /// A label-topic model named after `name`.
@@ -99,12 +100,20 @@ async fn fixture(store: &Store, objects: &Objects) -> Fixture {
         .await
         .expect("evaluation stored");
     assert!(store.cancel_evaluation(finished.id).await.expect("cancel"));
+    let square =
+        json!({"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]]});
+    let shape = store.shape(&square).await.expect("a valid square");
+    let region = store
+        .add_region(&format!("region {}", recording.id), &shape)
+        .await
+        .expect("region stored");
     Fixture {
         recording: recording.id,
         model,
         evaluation: evaluation.id,
         finished: finished.id,
         spare_model: topic_model(store, &format!("{name}-spare")).await,
+        region: region.id,
     }
 }
 
@@ -170,6 +179,70 @@ fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
         "DELETE /api/v1/models/{id}" => (
             Method::DELETE,
             format!("/api/v1/models/{}", f.spare_model),
+            None,
+        ),
+        "GET /api/v1/evaluations/{id}/frames" => (
+            Method::GET,
+            format!("/api/v1/evaluations/{}/frames?band=1", f.evaluation),
+            None,
+        ),
+        "POST /api/v1/evaluations/{id}/frames/search" => (
+            Method::POST,
+            format!("/api/v1/evaluations/{}/frames/search", f.evaluation),
+            Some(json!({"bbox": [0, 0, 1, 1]})),
+        ),
+        "GET /api/v1/evaluations/{id}/frames.csv" => (
+            Method::GET,
+            format!("/api/v1/evaluations/{}/frames.csv", f.evaluation),
+            None,
+        ),
+        "GET /api/v1/evaluations/{id}/tiles.json" => (
+            Method::GET,
+            format!("/api/v1/evaluations/{}/tiles.json", f.evaluation),
+            None,
+        ),
+        "POST /api/v1/regions/stats" => (
+            Method::POST,
+            "/api/v1/regions/stats".into(),
+            Some(json!({"region": f.region, "evaluations": [f.evaluation]})),
+        ),
+        "GET /api/v1/regions" => (Method::GET, "/api/v1/regions".into(), None),
+        "POST /api/v1/regions" => (
+            Method::POST,
+            "/api/v1/regions".into(),
+            Some(json!({"name": format!("new {}", f.region), "geometry": {
+                "type": "Polygon", "coordinates": [[[0, 0], [2, 0], [2, 2], [0, 0]]]}})),
+        ),
+        "GET /api/v1/regions/{id}" => (Method::GET, format!("/api/v1/regions/{}", f.region), None),
+        "DELETE /api/v1/regions/{id}" => (
+            Method::DELETE,
+            format!("/api/v1/regions/{}", f.region),
+            None,
+        ),
+        "GET /api/v1/regions/{id}/frames.geojson" => (
+            Method::GET,
+            format!(
+                "/api/v1/regions/{}/frames.geojson?evaluation={}",
+                f.region, f.evaluation
+            ),
+            None,
+        ),
+        "GET /api/v1/compare" => (
+            Method::GET,
+            format!(
+                "/api/v1/compare?evaluations={0},{0}&bbox=0,0,1,1&cell_m=5000",
+                f.evaluation
+            ),
+            None,
+        ),
+        "GET /api/v1/comparisons/table" => (
+            Method::GET,
+            format!("/api/v1/comparisons/table?models={}", f.model),
+            None,
+        ),
+        "GET /tiles/{z}/{x}/{y}" => (
+            Method::GET,
+            format!("/tiles/0/0/0.mvt?evaluation={}", f.evaluation),
             None,
         ),
         _ => return None,
@@ -305,6 +378,7 @@ fn fixture_ids() -> Fixture {
         evaluation: Uuid::nil(),
         finished: Uuid::nil(),
         spare_model: Uuid::nil(),
+        region: Uuid::nil(),
     }
 }
 
