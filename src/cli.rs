@@ -132,9 +132,21 @@ pub struct ServeArgs {
     #[arg(long, env = "ROADTRUTH_LISTEN", default_value = "127.0.0.1:8080")]
     pub listen: String,
 
+    #[command(flatten)]
+    pub dashboard: DashboardArgs,
+
     /// Workers run inside the server process (0: none; run `roadtruth work` elsewhere).
     #[arg(long, env = "ROADTRUTH_WORKERS", default_value_t = 0)]
     pub workers: usize,
+
+    /// Origins whose pages may call the API from a browser (`https://host[:port]`, or `*`
+    /// for any; repeat or separate by commas). Default: none, same origin only.
+    #[arg(
+        long = "cors-origin",
+        env = "ROADTRUTH_CORS_ORIGINS",
+        value_delimiter = ','
+    )]
+    pub cors_origins: Vec<String>,
 
     #[command(flatten)]
     pub uploads: UploadArgs,
@@ -155,6 +167,16 @@ pub struct UploadArgs {
     pub upload_concurrency: usize,
 }
 
+/// The map dashboard's settings (`serve`, `demo`).
+#[derive(Debug, Clone, Args)]
+pub struct DashboardArgs {
+    /// A MapLibre style URL for the dashboard's basemap (e.g. OpenStreetMap raster tiles).
+    /// Without it the map draws frames and tracks on a plain background, which needs no
+    /// network.
+    #[arg(long, env = "ROADTRUTH_BASEMAP_STYLE")]
+    pub basemap_style: Option<String>,
+}
+
 /// `roadtruth demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
@@ -167,6 +189,9 @@ pub struct DemoArgs {
     /// Address to listen on (port 0: any free port).
     #[arg(long, env = "ROADTRUTH_LISTEN", default_value = "127.0.0.1:8080")]
     pub listen: String,
+
+    #[command(flatten)]
+    pub dashboard: DashboardArgs,
 
     /// Workers inside the demo process.
     #[arg(long, env = "ROADTRUTH_WORKERS", default_value_t = 2)]
@@ -223,6 +248,31 @@ pub struct TokenArgs {
 pub enum TokenCommand {
     /// Create a token and print it (it is shown only once).
     Create(TokenCreateArgs),
+    /// List the tokens: id, role, name, created, last used, revoked (never the token).
+    List(TokenListArgs),
+    /// Revoke a token by its id (from `token list`); requests with it get 401 from then on.
+    Revoke(TokenRevokeArgs),
+}
+
+/// `roadtruth token list`.
+#[derive(Debug, Args)]
+pub struct TokenListArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+
+    /// Print the list as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `roadtruth token revoke`.
+#[derive(Debug, Args)]
+pub struct TokenRevokeArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+
+    /// The token's id.
+    pub id: uuid::Uuid,
 }
 
 /// `roadtruth token create`.

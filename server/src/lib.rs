@@ -3,17 +3,24 @@
 //! `roadtruth-objects`.
 //!
 //! Start from [`app`] (the routes and the layers around them), then [`problem`] (every error a
-//! client sees, RFC 9457) and [`auth`] (the bearer-token gates). Not here: running jobs
+//! client sees, RFC 9457) and [`auth`] (the bearer-token gates); [`assets`] serves the map
+//! dashboard (the built `web/`). Not here: running jobs
 //! (`roadtruth-worker`) and the command line (the `roadtruth` binary, which calls [`serve`]).
 
+pub mod assets;
 pub mod auth;
+pub mod cors;
 pub mod evaluations;
+pub mod events;
+pub mod export;
 pub mod extract;
 pub mod frames;
+pub mod geo;
 pub mod health;
 pub mod limits;
 pub mod models;
 pub mod openapi;
+pub mod overlay;
 pub mod page;
 pub mod problem;
 pub mod recordings;
@@ -39,7 +46,8 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use crate::auth::RequireRole;
-use crate::limits::{BODY_LIMIT_BYTES, REQUEST_TIMEOUT};
+use crate::cors::Cors;
+use crate::limits::{BODY_LIMIT_BYTES, MODEL_LIMIT_BYTES, MODEL_TIMEOUT, REQUEST_TIMEOUT};
 use crate::problem::{ApiError, PanicAsProblem, REQUEST_ID};
 
 /// What every handler shares. Cloning is cheap (pools and `Arc`s).
@@ -51,6 +59,31 @@ pub struct AppState {
     pub version: &'static str,
     /// The upload routes' caps and locks.
     pub uploads: uploads::Uploads,
+    /// Which other origins' pages may call the API.
+    pub cors: Cors,
+    /// What the dashboard page is told (`/config.json`).
+    pub dashboard: assets::Dashboard,
+}
+
+impl AppState {
+    /// A state with the defaults for everything but the store and objects (no CORS).
+    #[must_use]
+    pub fn new(store: Store, objects: Objects, version: &'static str) -> Self {
+        Self {
+            store,
+            objects,
+            version,
+            cors: Cors::Off,
+            dashboard: assets::Dashboard {
+                basemap_style: None,
+                version,
+            },
+            uploads: uploads::Uploads::new(
+                limits::DEFAULT_MAX_UPLOAD_BYTES,
+                limits::DEFAULT_UPLOAD_CONCURRENCY,
+            ),
+        }
+    }
 }
 
 /// A group of routes that share a gate and layers. [`groups`] lists them all; [`app`] and
@@ -58,9 +91,9 @@ pub struct AppState {
 pub struct Group {
     /// The least role the routes need; `None` for the public health routes.
     pub role: Option<Role>,
-    /// Whether [`REQUEST_TIMEOUT`] bounds the response (not for streams that run as long as
-    /// the client reads; the store's acquire timeout bounds their first byte).
-    pub timeout: bool,
+    /// How long the response may take to start; `None` for streams that run as long as the
+    /// client reads (the store's acquire timeout bounds their first byte).
+    pub timeout: Option<std::time::Duration>,
     /// The largest body the routes read.
     pub body_limit: usize,
     /// Headers set on every response of the routes, the gate's refusals included.
@@ -83,7 +116,7 @@ impl Group {
     fn new(role: Option<Role>, routes: OpenApiRouter<AppState>) -> Self {
         Self {
             role,
-            timeout: true,
+            timeout: Some(REQUEST_TIMEOUT),
             body_limit: BODY_LIMIT_BYTES,
             response_headers: &[],
             routes,
@@ -91,14 +124,20 @@ impl Group {
     }
 
     fn streamed(mut self) -> Self {
-        self.timeout = false;
+        self.timeout = None;
+        self
+    }
+
+    fn with_limits(mut self, body_limit: usize, timeout: std::time::Duration) -> Self {
+        self.body_limit = body_limit;
+        self.timeout = Some(timeout);
         self
     }
 
     /// Upload routes: no timeout, and no body cap here (their handlers hold bodies to the
     /// upload's length and the server's `--max-upload-bytes`, which a static list cannot know).
     fn uploads(mut self) -> Self {
-        self.timeout = false;
+        self.timeout = None;
         self.body_limit = usize::MAX;
         self
     }
@@ -112,7 +151,7 @@ impl Group {
 /// Every route of the server, by gate.
 #[must_use]
 pub fn groups() -> Vec<Group> {
-    vec![
+    let mut groups = vec![
         Group::new(
             None,
             OpenApiRouter::new()
@@ -127,13 +166,33 @@ pub fn groups() -> Vec<Group> {
                 .routes(routes!(recordings::get))
                 .routes(routes!(evaluations::list))
                 .routes(routes!(evaluations::get))
-                .routes(routes!(models::list)),
+                .routes(routes!(overlay::overlay))
+                .routes(routes!(models::list))
+                .routes(routes!(models::get)),
         ),
         Group::new(
             Some(Role::Viewer),
-            OpenApiRouter::new().routes(routes!(frames::geojson)),
+            OpenApiRouter::new()
+                .routes(routes!(frames::geojson))
+                .routes(routes!(events::events)),
         )
         .streamed(),
+        Group::new(
+            Some(Role::Uploader),
+            OpenApiRouter::new()
+                .routes(routes!(evaluations::create))
+                .routes(routes!(evaluations::cancel))
+                .routes(routes!(recordings::update)),
+        ),
+        Group::new(
+            Some(Role::Uploader),
+            OpenApiRouter::new().routes(routes!(models::create)),
+        )
+        .with_limits(MODEL_LIMIT_BYTES + (2 << 20), MODEL_TIMEOUT),
+        Group::new(
+            Some(Role::Admin),
+            OpenApiRouter::new().routes(routes!(models::delete)),
+        ),
         Group::new(
             Some(Role::Uploader),
             OpenApiRouter::new()
@@ -152,7 +211,10 @@ pub fn groups() -> Vec<Group> {
             OpenApiRouter::new().routes(routes!(uploads::plain::create)),
         )
         .uploads(),
-    ]
+    ];
+    // Frames by place, regions, comparisons and tiles.
+    groups.extend(geo::groups());
+    groups
 }
 
 /// The OpenAPI document of [`groups`] (served by [`openapi::openapi_json`]).
@@ -167,7 +229,8 @@ pub fn openapi_document() -> utoipa::openapi::OpenApi {
     document
 }
 
-/// The whole application: [`groups`] behind their gates, and the layers every request passes.
+/// The whole application: [`groups`] behind their gates, the public dashboard
+/// ([`assets::routes`], not part of the API document), and the layers every request passes.
 ///
 /// Outermost first: a request id (`x-request-id`, kept when the client sent one), a trace span
 /// carrying it, the id echoed on the response, [`problem::finish_problems`], panics caught as
@@ -178,7 +241,12 @@ pub fn app(state: AppState) -> Router {
     for group in groups() {
         router = router.merge(layered(group, &state));
     }
+    // Outside the gates: a browser's preflight carries no token.
+    if let Some(cors) = state.cors.layer() {
+        router = router.layer(cors);
+    }
     router
+        .merge(assets::routes(state.dashboard.clone()))
         .fallback(not_found)
         .layer(
             ServiceBuilder::new()
@@ -202,10 +270,10 @@ pub fn app(state: AppState) -> Router {
 fn layered(group: Group, state: &AppState) -> Router<AppState> {
     let headers = group.response_headers;
     let (mut routes, _) = group.routes.split_for_parts();
-    if group.timeout {
+    if let Some(timeout) = group.timeout {
         routes = routes.route_layer(TimeoutLayer::with_status_code(
             StatusCode::GATEWAY_TIMEOUT,
-            REQUEST_TIMEOUT,
+            timeout,
         ));
     }
     if let Some(role) = group.role {

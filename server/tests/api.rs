@@ -27,12 +27,11 @@ const VERSION: &str = "9.9.9-test";
 const PROBLEM: &str = "application/problem+json";
 
 fn state(store: Store) -> AppState {
-    AppState {
+    AppState::new(
         store,
-        objects: Objects::from_url("memory://").expect("memory object store"),
-        version: VERSION,
-        uploads: roadtruth_server::uploads::Uploads::default(),
-    }
+        Objects::from_url("memory://").expect("memory object store"),
+        VERSION,
+    )
 }
 
 /// A state whose database is never there: a lazy pool to a closed loopback port.
@@ -139,6 +138,7 @@ async fn model(store: &Store, topic: &str) -> Uuid {
         })
         .await
         .expect("model stored")
+        .0
         .id
 }
 
@@ -215,6 +215,67 @@ async fn a_request_without_a_token_is_refused_before_the_database_is_asked() {
     a.problem(StatusCode::UNAUTHORIZED, "unauthorized");
     let challenge = a.headers.get(header::WWW_AUTHENTICATE).expect("challenge");
     assert!(challenge.to_str().is_ok_and(|c| c.starts_with("Bearer")));
+}
+
+#[tokio::test]
+#[allow(clippy::print_stderr, reason = "a skipped part says why")]
+async fn the_dashboard_and_its_settings_are_public_and_the_api_is_not() {
+    let mut state = state_without_database();
+    state.dashboard.basemap_style = Some("https://tiles.example/style.json".into());
+    let app = app(state);
+    let page = send(&app, get_req("/", None)).await;
+    assert_eq!(page.status, StatusCode::OK);
+    assert_eq!(page.content_type(), "text/html; charset=utf-8");
+    assert_eq!(page.headers[header::CACHE_CONTROL], "no-cache");
+    let html = String::from_utf8_lossy(&page.body).into_owned();
+    assert!(html.contains("roadtruth"), "{html}");
+
+    let config = send(&app, get_req("/config.json", None)).await;
+    assert_eq!(config.status, StatusCode::OK);
+    assert_eq!(
+        config.json(),
+        json!({"basemap_style": "https://tiles.example/style.json", "version": VERSION})
+    );
+
+    // Only the built files: no way out of the embedded folder, whatever the path says.
+    for path in [
+        "/assets/nothing.js",
+        "/assets/../Cargo.toml",
+        "/assets/%2e%2e/Cargo.toml",
+    ] {
+        send(&app, get_req(path, None))
+            .await
+            .problem(StatusCode::NOT_FOUND, "not-found");
+    }
+    send(&app, get_req("/api/v1/recordings", None))
+        .await
+        .problem(StatusCode::UNAUTHORIZED, "unauthorized");
+
+    // With the dashboard built (web/dist), the page's own script comes with its type, a year of
+    // cache, and 304 once the client has it.
+    let Some(script) = html
+        .split("src=\"")
+        .nth(1)
+        .and_then(|rest| rest.split('"').next())
+        .filter(|src| src.starts_with("/assets/"))
+    else {
+        eprintln!("SKIP (part): web/dist is not built, so / is the placeholder page");
+        return;
+    };
+    let asset = send(&app, get_req(script, None)).await;
+    assert_eq!(asset.status, StatusCode::OK);
+    assert_eq!(asset.content_type(), "text/javascript; charset=utf-8");
+    assert_eq!(
+        asset.headers[header::CACHE_CONTROL],
+        "public, max-age=31536000, immutable"
+    );
+    assert!(!asset.body.is_empty());
+    let etag = asset.headers[header::ETAG].clone();
+    let again = Request::get(script)
+        .header(header::IF_NONE_MATCH, etag)
+        .body(Body::empty())
+        .expect("request");
+    assert_eq!(send(&app, again).await.status, StatusCode::NOT_MODIFIED);
 }
 
 #[tokio::test]
@@ -749,7 +810,7 @@ async fn a_body_over_the_cap_and_a_wrong_method_are_problems(pool: PgPool) {
 
     let request = Request::builder()
         .method(Method::DELETE)
-        .uri("/api/v1/models")
+        .uri("/api/v1/recordings")
         .header(header::AUTHORIZATION, format!("Bearer {token}"))
         .body(Body::empty())
         .expect("request");

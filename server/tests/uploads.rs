@@ -56,12 +56,9 @@ async fn fixture(pool: PgPool, uploads: Uploads) -> Fixture {
         .create_token(Role::Uploader, "uploads test")
         .await
         .expect("token");
-    let app = app(AppState {
-        store: store.clone(),
-        objects: objects.clone(),
-        version: "test",
-        uploads,
-    });
+    let mut state = AppState::new(store.clone(), objects.clone(), "test");
+    state.uploads = uploads;
+    let app = app(state);
     Fixture {
         app,
         store,
@@ -342,12 +339,7 @@ async fn a_request_without_tus_resumable_is_412_and_every_answer_says_the_versio
         assert_eq!(a.header("tus-resumable"), Some("1.0.0"));
     }
     // Refusals of the gate carry it too.
-    let anonymous = app(AppState {
-        store: f.store.clone(),
-        objects: f.objects.clone(),
-        version: "test",
-        uploads: Uploads::default(),
-    })
+    let anonymous = app(AppState::new(f.store.clone(), f.objects.clone(), "test"))
     .oneshot(Request::head(&url).body(Body::empty()).expect("r"))
     .await
     .expect("infallible");
