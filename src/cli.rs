@@ -132,6 +132,9 @@ pub struct ServeArgs {
     #[arg(long, env = "ROADTRUTH_LISTEN", default_value = "127.0.0.1:8080")]
     pub listen: String,
 
+    #[command(flatten)]
+    pub dashboard: DashboardArgs,
+
     /// Workers run inside the server process (0: none; run `roadtruth work` elsewhere).
     #[arg(long, env = "ROADTRUTH_WORKERS", default_value_t = 0)]
     pub workers: usize,
@@ -144,6 +147,34 @@ pub struct ServeArgs {
         value_delimiter = ','
     )]
     pub cors_origins: Vec<String>,
+
+    #[command(flatten)]
+    pub uploads: UploadArgs,
+}
+
+/// The upload caps of the HTTP server (`serve`, `demo`).
+#[derive(Debug, Clone, Args)]
+pub struct UploadArgs {
+    /// The largest recording an upload may carry, bytes (tus `Upload-Length`, a plain POST's
+    /// body); larger ones are refused with 413.
+    #[arg(long, env = "ROADTRUTH_MAX_UPLOAD_BYTES",
+        default_value_t = roadtruth_server::limits::DEFAULT_MAX_UPLOAD_BYTES)]
+    pub max_upload_bytes: u64,
+
+    /// Upload requests streaming at once; more are refused with 503 and Retry-After.
+    #[arg(long, env = "ROADTRUTH_UPLOAD_CONCURRENCY",
+        default_value_t = roadtruth_server::limits::DEFAULT_UPLOAD_CONCURRENCY)]
+    pub upload_concurrency: usize,
+}
+
+/// The map dashboard's settings (`serve`, `demo`).
+#[derive(Debug, Clone, Args)]
+pub struct DashboardArgs {
+    /// A MapLibre style URL for the dashboard's basemap (e.g. OpenStreetMap raster tiles).
+    /// Without it the map draws frames and tracks on a plain background, which needs no
+    /// network.
+    #[arg(long, env = "ROADTRUTH_BASEMAP_STYLE")]
+    pub basemap_style: Option<String>,
 }
 
 /// `roadtruth demo`.
@@ -159,6 +190,9 @@ pub struct DemoArgs {
     #[arg(long, env = "ROADTRUTH_LISTEN", default_value = "127.0.0.1:8080")]
     pub listen: String,
 
+    #[command(flatten)]
+    pub dashboard: DashboardArgs,
+
     /// Workers inside the demo process.
     #[arg(long, env = "ROADTRUTH_WORKERS", default_value_t = 2)]
     pub workers: usize,
@@ -166,6 +200,9 @@ pub struct DemoArgs {
     /// Length of the simulated drive, seconds.
     #[arg(long, default_value_t = 30.0)]
     pub seconds: f64,
+
+    #[command(flatten)]
+    pub uploads: UploadArgs,
 }
 
 /// `roadtruth add`.

@@ -3,9 +3,11 @@
 //! `roadtruth-objects`.
 //!
 //! Start from [`app`] (the routes and the layers around them), then [`problem`] (every error a
-//! client sees, RFC 9457) and [`auth`] (the bearer-token gates). Not here: running jobs
+//! client sees, RFC 9457) and [`auth`] (the bearer-token gates); [`assets`] serves the map
+//! dashboard (the built `web/`). Not here: running jobs
 //! (`roadtruth-worker`) and the command line (the `roadtruth` binary, which calls [`serve`]).
 
+pub mod assets;
 pub mod auth;
 pub mod cors;
 pub mod evaluations;
@@ -22,6 +24,7 @@ pub mod overlay;
 pub mod page;
 pub mod problem;
 pub mod recordings;
+pub mod uploads;
 
 use std::future::Future;
 
@@ -54,8 +57,12 @@ pub struct AppState {
     pub objects: Objects,
     /// The server's version, reported by `/healthz`.
     pub version: &'static str,
+    /// The upload routes' caps and locks.
+    pub uploads: uploads::Uploads,
     /// Which other origins' pages may call the API.
     pub cors: Cors,
+    /// What the dashboard page is told (`/config.json`).
+    pub dashboard: assets::Dashboard,
 }
 
 impl AppState {
@@ -67,6 +74,14 @@ impl AppState {
             objects,
             version,
             cors: Cors::Off,
+            dashboard: assets::Dashboard {
+                basemap_style: None,
+                version,
+            },
+            uploads: uploads::Uploads::new(
+                limits::DEFAULT_MAX_UPLOAD_BYTES,
+                limits::DEFAULT_UPLOAD_CONCURRENCY,
+            ),
         }
     }
 }
@@ -81,6 +96,8 @@ pub struct Group {
     pub timeout: Option<std::time::Duration>,
     /// The largest body the routes read.
     pub body_limit: usize,
+    /// Headers set on every response of the routes, the gate's refusals included.
+    pub response_headers: &'static [(&'static str, &'static str)],
     pub routes: OpenApiRouter<AppState>,
 }
 
@@ -90,6 +107,7 @@ impl std::fmt::Debug for Group {
             .field("role", &self.role)
             .field("timeout", &self.timeout)
             .field("body_limit", &self.body_limit)
+            .field("response_headers", &self.response_headers)
             .finish_non_exhaustive()
     }
 }
@@ -100,6 +118,7 @@ impl Group {
             role,
             timeout: Some(REQUEST_TIMEOUT),
             body_limit: BODY_LIMIT_BYTES,
+            response_headers: &[],
             routes,
         }
     }
@@ -112,6 +131,19 @@ impl Group {
     fn with_limits(mut self, body_limit: usize, timeout: std::time::Duration) -> Self {
         self.body_limit = body_limit;
         self.timeout = Some(timeout);
+        self
+    }
+
+    /// Upload routes: no timeout, and no body cap here (their handlers hold bodies to the
+    /// upload's length and the server's `--max-upload-bytes`, which a static list cannot know).
+    fn uploads(mut self) -> Self {
+        self.timeout = None;
+        self.body_limit = usize::MAX;
+        self
+    }
+
+    fn with_headers(mut self, headers: &'static [(&'static str, &'static str)]) -> Self {
+        self.response_headers = headers;
         self
     }
 }
@@ -161,6 +193,24 @@ pub fn groups() -> Vec<Group> {
             Some(Role::Admin),
             OpenApiRouter::new().routes(routes!(models::delete)),
         ),
+        Group::new(
+            Some(Role::Uploader),
+            OpenApiRouter::new()
+                .routes(routes!(uploads::tus::options, uploads::tus::create))
+                .routes(routes!(
+                    uploads::tus::head,
+                    uploads::tus::status,
+                    uploads::tus::patch,
+                    uploads::tus::terminate
+                )),
+        )
+        .uploads()
+        .with_headers(uploads::tus::RESPONSE_HEADERS),
+        Group::new(
+            Some(Role::Uploader),
+            OpenApiRouter::new().routes(routes!(uploads::plain::create)),
+        )
+        .uploads(),
     ];
     // Frames by place, regions, comparisons and tiles.
     groups.extend(geo::groups());
@@ -179,7 +229,8 @@ pub fn openapi_document() -> utoipa::openapi::OpenApi {
     document
 }
 
-/// The whole application: [`groups`] behind their gates, and the layers every request passes.
+/// The whole application: [`groups`] behind their gates, the public dashboard
+/// ([`assets::routes`], not part of the API document), and the layers every request passes.
 ///
 /// Outermost first: a request id (`x-request-id`, kept when the client sent one), a trace span
 /// carrying it, the id echoed on the response, [`problem::finish_problems`], panics caught as
@@ -195,6 +246,7 @@ pub fn app(state: AppState) -> Router {
         router = router.layer(cors);
     }
     router
+        .merge(assets::routes(state.dashboard.clone()))
         .fallback(not_found)
         .layer(
             ServiceBuilder::new()
@@ -214,8 +266,9 @@ pub fn app(state: AppState) -> Router {
         .with_state(state)
 }
 
-/// The routes of `group` with its layers (innermost first: timeout, gate, body cap).
+/// The routes of `group` with its layers (innermost first: timeout, gate, body cap, headers).
 fn layered(group: Group, state: &AppState) -> Router<AppState> {
+    let headers = group.response_headers;
     let (mut routes, _) = group.routes.split_for_parts();
     if let Some(timeout) = group.timeout {
         routes = routes.route_layer(TimeoutLayer::with_status_code(
@@ -226,7 +279,21 @@ fn layered(group: Group, state: &AppState) -> Router<AppState> {
     if let Some(role) = group.role {
         routes = RequireRole(role).guard(routes, state);
     }
-    routes.route_layer(RequestBodyLimitLayer::new(group.body_limit))
+    routes = routes.route_layer(RequestBodyLimitLayer::new(group.body_limit));
+    if !headers.is_empty() {
+        routes = routes.route_layer(middleware::map_response(
+            move |mut response: axum::response::Response| async move {
+                for (name, value) in headers {
+                    response.headers_mut().insert(
+                        HeaderName::from_static(name),
+                        axum::http::HeaderValue::from_static(value),
+                    );
+                }
+                response
+            },
+        ));
+    }
+    routes
 }
 
 async fn not_found(request: Request) -> ApiError {

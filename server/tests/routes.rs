@@ -11,7 +11,9 @@ use http_body_util::BodyExt;
 use roadtruth_objects::{ObjectKey, Objects};
 use roadtruth_server::{AppState, app, openapi_document};
 use roadtruth_store::tokens::Role;
-use roadtruth_store::{FrameRow, ModelKind, NewEvaluation, NewModel, NewRecording, Store};
+use roadtruth_store::{
+    FrameRow, ModelKind, NewEvaluation, NewModel, NewRecording, NewUpload, Store,
+};
 use serde_json::{Value, json};
 use sqlx::PgPool;
 use tower::ServiceExt;
@@ -32,6 +34,7 @@ struct Fixture {
     /// A model no evaluation uses.
     spare_model: Uuid,
     region: Uuid,
+    upload: Uuid,
 }
 
 /// A label-topic model named after `name`.
@@ -107,6 +110,14 @@ async fn fixture(store: &Store, objects: &Objects) -> Fixture {
         .add_region(&format!("region {}", recording.id), &shape)
         .await
         .expect("region stored");
+    let upload = store
+        .create_upload(&NewUpload {
+            length_bytes: 1 << 20,
+            filename: "route-table.mcap".into(),
+            sha256_state: roadtruth_server::uploads::receive::empty_hasher_state(),
+        })
+        .await
+        .expect("upload stored");
     Fixture {
         recording: recording.id,
         model,
@@ -114,6 +125,7 @@ async fn fixture(store: &Store, objects: &Objects) -> Fixture {
         finished: finished.id,
         spare_model: topic_model(store, &format!("{name}-spare")).await,
         region: region.id,
+        upload: upload.id,
     }
 }
 
@@ -121,6 +133,9 @@ async fn fixture(store: &Store, objects: &Objects) -> Fixture {
 /// it succeeds for a caller with the right role; `None` for an operation this table does not
 /// know yet.
 fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
+    if let Some(request) = upload_request(operation, f) {
+        return Some(request);
+    }
     let (method, uri, body): (Method, String, Option<Value>) = match operation {
         "GET /healthz" => (Method::GET, "/healthz".into(), None),
         "GET /readyz" => (Method::GET, "/readyz".into(), None),
@@ -258,6 +273,37 @@ fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
     Some(builder.body(body).expect("request"))
 }
 
+/// The upload operations, which take tus headers and raw bodies (an MCAP's first bytes).
+fn upload_request(operation: &str, f: Fixture) -> Option<Request<Body>> {
+    const MCAP_HEAD: &[u8] = b"\x89MCAP0\r\n route-table bytes";
+    let upload = format!("/api/v1/uploads/{}", f.upload);
+    let tus = |method: Method, uri: &str| {
+        Request::builder()
+            .method(method)
+            .uri(uri)
+            .header("tus-resumable", "1.0.0")
+    };
+    let request = match operation {
+        "OPTIONS /api/v1/uploads" => tus(Method::OPTIONS, "/api/v1/uploads").body(Body::empty()),
+        "POST /api/v1/uploads" => tus(Method::POST, "/api/v1/uploads")
+            .header("upload-length", "100")
+            .body(Body::empty()),
+        "HEAD /api/v1/uploads/{id}" => tus(Method::HEAD, &upload).body(Body::empty()),
+        "GET /api/v1/uploads/{id}" => tus(Method::GET, &upload).body(Body::empty()),
+        "PATCH /api/v1/uploads/{id}" => tus(Method::PATCH, &upload)
+            .header("upload-offset", "0")
+            .header(header::CONTENT_TYPE, "application/offset+octet-stream")
+            .body(Body::from(MCAP_HEAD)),
+        "DELETE /api/v1/uploads/{id}" => tus(Method::DELETE, &upload).body(Body::empty()),
+        // The same bytes for every role: 201 the first time, 200 (stored before) after.
+        "POST /api/v1/recordings" => Request::post("/api/v1/recordings?name=route-table.mcap")
+            .header(header::CONTENT_TYPE, "application/octet-stream")
+            .body(Body::from(MCAP_HEAD)),
+        _ => return None,
+    };
+    Some(request.expect("request"))
+}
+
 /// Every `(METHOD path, role)` of the document; `None` for a public operation.
 fn operations() -> Vec<(String, Option<Role>)> {
     let document = serde_json::to_value(openapi_document()).expect("document as JSON");
@@ -379,6 +425,7 @@ fn fixture_ids() -> Fixture {
         finished: Uuid::nil(),
         spare_model: Uuid::nil(),
         region: Uuid::nil(),
+        upload: Uuid::nil(),
     }
 }
 

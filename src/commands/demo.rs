@@ -73,9 +73,11 @@ pub fn run(args: &DemoArgs) -> Result<(), Failure> {
         };
         super::serve::serve(
             &service,
+            &args.uploads,
             listener,
             shutdown,
             roadtruth_server::cors::Cors::Off,
+            &args.dashboard,
         )
         .await?;
         let _ = workers.await;

@@ -3,7 +3,7 @@
 use anyhow::Context as _;
 
 use super::service::{self, Service};
-use crate::cli::ServeArgs;
+use crate::cli::{DashboardArgs, ServeArgs, UploadArgs};
 use crate::exit::Failure;
 
 /// Runs the command until Ctrl-C or SIGTERM.
@@ -23,7 +23,7 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
                 let shutdown = shutdown.clone();
                 tokio::spawn(async move { w.run(shutdown).await })
             });
-        serve(&service, listener, shutdown, cors).await?;
+        serve(&service, &args.uploads, listener, shutdown, cors, &args.dashboard).await?;
         if let Some(w) = workers {
             let _ = w.await;
         }
@@ -42,12 +42,14 @@ pub async fn bind(address: &str) -> Result<tokio::net::TcpListener, Failure> {
         .map_err(Failure::Environment)
 }
 
-/// Serves the API until `shutdown` turns true.
+/// Serves the API and the dashboard until `shutdown` turns true.
 pub async fn serve(
     service: &Service,
+    uploads: &UploadArgs,
     listener: tokio::net::TcpListener,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
     cors: roadtruth_server::cors::Cors,
+    dashboard: &DashboardArgs,
 ) -> Result<(), Failure> {
     let mut state = roadtruth_server::AppState::new(
         service.store.clone(),
@@ -55,6 +57,12 @@ pub async fn serve(
         env!("CARGO_PKG_VERSION"),
     );
     state.cors = cors;
+    state
+        .dashboard
+        .basemap_style
+        .clone_from(&dashboard.basemap_style);
+    state.uploads =
+        roadtruth_server::uploads::Uploads::new(uploads.max_upload_bytes, uploads.upload_concurrency);
     let stop = async move {
         let _ = shutdown.wait_for(|stop| *stop).await;
     };

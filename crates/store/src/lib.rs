@@ -1,5 +1,6 @@
 //! The PostgreSQL/PostGIS store of the roadtruth service, and the only place with SQL
-//! (SPEC §5, §6): recordings, models, evaluations, their frames, API tokens, and the job queue.
+//! (SPEC §5, §6): recordings, models, evaluations, their frames, API tokens, resumable uploads,
+//! and the job queue.
 //!
 //! Start from [`Store`] (a pool and the migrations), then [`queue`] (claim, heartbeat, finish,
 //! retry) and [`frames`] (batched, idempotent writes of frame rows). Every statement is a
@@ -19,6 +20,7 @@ pub mod search;
 pub mod stats;
 pub mod tiles;
 pub mod tokens;
+pub mod uploads;
 
 use std::time::Duration;
 
@@ -30,6 +32,7 @@ pub use frames::FrameRow;
 pub use models::{Model, ModelDeletion, ModelKind, NewModel};
 pub use queue::{ClaimedJob, Heartbeat, JobKind, JobStatus, QueueConfig};
 pub use recordings::{NewRecording, Recording};
+pub use uploads::{NewUpload, Upload, UploadPart};
 pub use regions::Region;
 pub use search::FrameFilter;
 pub use stats::AreaStats;
