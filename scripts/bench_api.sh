@@ -27,7 +27,8 @@ if [[ "${BENCH_API_INNER:-0}" != 1 ]]; then
     command -v wrk >/dev/null || { echo "bench_api: wrk not found (apt-get install -y wrk)" >&2; exit 3; }
     command -v psql >/dev/null || { echo "bench_api: psql not found (postgresql-client)" >&2; exit 3; }
     command -v curl >/dev/null || { echo "bench_api: curl not found" >&2; exit 3; }
-    cargo build --release --locked -p roadtruth-server --example bench_api
+    # --workspace, not -p: the same features as every other build, so no dependency rebuilds.
+    cargo build --release --locked --workspace --example bench_api
     mkdir -p "$DATA"
     cp "$TARGET/release/examples/bench_api" "$DATA/bench_api"
     BENCH_API_INNER=1 exec scripts/with-test-db.sh "$SELF"

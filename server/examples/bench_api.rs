@@ -124,7 +124,7 @@ async fn fill(store: &Store) -> Result<Vec<Uuid>, Box<dyn Error>> {
     let mut models = Vec::new();
     for m in 0..MODELS {
         let name = format!("/segmentation/bench-{m}");
-        let model = store
+        let (model, _) = store
             .add_model(&NewModel {
                 name: name.clone(),
                 kind: ModelKind::LabelTopic,

@@ -52,9 +52,9 @@ fn sim_params(start: &str) -> SimParams {
 }
 
 /// The road pixels the simulator knows to be in strong shadow and saturated, per frame, as
-/// mean fractions of the drive's frames: what each model's failure depends on.
+/// mean fractions of the drive's road pixels: what each model misses.
 fn failure_measures(summary: &DriveSummary) -> (f64, f64) {
-    (summary.mean_shadowed_road, summary.mean_overexposed)
+    (summary.mean_shadowed_road, summary.mean_overexposed_road)
 }
 
 /// Evaluates `model` offline into `out`, returning the frame rows as the worker writes them.
@@ -177,7 +177,7 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
         let (shadow_mean, exposure_mean) = (mean(0), mean(1));
         println!(
             "{} {} {}: shadow_blind {shadow_mean:.2} %, overexposure_blind {exposure_mean:.2} %; \
-             simulator: road in strong shadow {:.3}, saturated pixels {:.3}; measured: {}",
+             simulator: road in strong shadow {:.4}, saturated road {:.4}; measured: {}",
             row["date"], row["start_time"], row["tags"], shadowed, overexposed, row["measured"]
         );
         let best: Vec<Uuid> = row["best"]

@@ -494,12 +494,7 @@ async fn a_client_file_name_is_only_a_display_name_never_a_path(pool: PgPool) {
     let objects = Objects::from_url(&dir.path().join("objects").display().to_string()).expect("local");
     let (_, token) = store.create_token(Role::Uploader, "t").await.expect("token");
     let f = Fixture {
-        app: app(AppState {
-            store: store.clone(),
-            objects: objects.clone(),
-            version: "test",
-            uploads: Uploads::default(),
-        }),
+        app: app(AppState::new(store.clone(), objects.clone(), "test")),
         store,
         objects,
         token,

@@ -69,8 +69,10 @@ pub struct FrameStats {
     pub mean_luma: f64,
     /// Fraction of pixels with every channel ≥ 250.
     pub overexposed: f64,
-    /// Fraction of road pixels in strong shadow.
+    /// Fraction of road pixels in strong shadow (what `shadow_blind` misses).
     pub shadowed_road: f64,
+    /// Fraction of road pixels that are saturated (what `overexposure_blind` misses).
+    pub overexposed_road: f64,
     /// Fraction of pixels that are road.
     pub road: f64,
     /// The sun is visible from the camera.
@@ -241,6 +243,16 @@ pub fn render(
         .iter()
         .filter(|s| s.class == road && s.strong_shadow)
         .count();
+    let saturated_road = (0..w * h)
+        .filter(|&p| truth[p] == road && saturated(p))
+        .count();
+    let of_road = |count: usize| {
+        if road_px == 0 {
+            0.0
+        } else {
+            count as f64 / road_px as f64
+        }
+    };
     let stats = FrameStats {
         exposure: e,
         mean_luma: rgb
@@ -249,11 +261,8 @@ pub fn render(
             .sum::<f64>()
             / n,
         overexposed: (0..w * h).filter(|&p| saturated(p)).count() as f64 / n,
-        shadowed_road: if road_px == 0 {
-            0.0
-        } else {
-            shadowed as f64 / road_px as f64
-        },
+        shadowed_road: of_road(shadowed),
+        overexposed_road: of_road(saturated_road),
         road: road_px as f64 / n,
         sun_visible,
         next_exposure: next,

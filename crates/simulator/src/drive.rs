@@ -329,6 +329,8 @@ pub struct DriveSummary {
     pub mean_shadowed_road: f64,
     /// Mean over frames of the fraction of saturated pixels.
     pub mean_overexposed: f64,
+    /// Mean over frames of the fraction of road pixels that are saturated.
+    pub mean_overexposed_road: f64,
     /// Per frame: stamp and the camera's numbers.
     pub frame_stats: Vec<(i64, FrameStats)>,
 }
@@ -560,6 +562,7 @@ pub fn write_drive(
         sun_at_start: sim.sun(0.0)?,
         mean_shadowed_road: frame_stats.iter().map(|f| f.1.shadowed_road).sum::<f64>() / n,
         mean_overexposed: frame_stats.iter().map(|f| f.1.overexposed).sum::<f64>() / n,
+        mean_overexposed_road: frame_stats.iter().map(|f| f.1.overexposed_road).sum::<f64>() / n,
         frame_stats,
     })
 }

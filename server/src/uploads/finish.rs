@@ -125,25 +125,30 @@ async fn compose(
     parts: &Parts<'_>,
     writer: &mut ObjectWriter,
 ) -> Result<(), UploadError> {
-    let all = parts.recorded.iter().chain(parts.pending);
-    let mut reads = futures::stream::iter(all.map(|part| {
+    // Owned keys and sizes: futures that borrowed the parts would not be `Send` for every
+    // lifetime, which axum's handlers must be.
+    let all: Vec<(String, i64)> = parts
+        .recorded
+        .iter()
+        .chain(parts.pending)
+        .map(|part| (part.object_key.clone(), part.size_bytes))
+        .collect();
+    let mut reads = futures::stream::iter(all.into_iter().map(|(object_key, size_bytes)| {
         let objects = objects.clone();
         async move {
-            let key = ObjectKey::new(part.object_key.as_str())?;
+            let key = ObjectKey::new(object_key.as_str())?;
             let bytes = objects.get_bytes(&key).await?;
-            Ok::<_, UploadError>((part, bytes))
+            Ok::<_, UploadError>((object_key, size_bytes, bytes))
         }
     }))
     .buffered(PARTS_READ_AHEAD);
     let mut head: Vec<u8> = Vec::with_capacity(MAGIC_BYTES);
     while let Some(read) = reads.next().await {
-        let (part, bytes) = read?;
-        if bytes.len() as u64 != part.size_bytes as u64 {
+        let (object_key, size_bytes, bytes) = read?;
+        if bytes.len() as u64 != size_bytes as u64 {
             return Err(ApiError::Internal(format!(
-                "part {} of an upload holds {} bytes, not the {} recorded",
-                part.object_key,
+                "part {object_key} of an upload holds {} bytes, not the {size_bytes} recorded",
                 bytes.len(),
-                part.size_bytes
             ))
             .into());
         }

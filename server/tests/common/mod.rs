@@ -46,11 +46,11 @@ impl Api {
             token(Role::Uploader).await,
             token(Role::Admin).await,
         );
-        let app = app(AppState {
-            store: store.clone(),
-            objects: Objects::from_url("memory://").expect("memory object store"),
-            version: "test",
-        });
+        let app = app(AppState::new(
+            store.clone(),
+            Objects::from_url("memory://").expect("memory object store"),
+            "test",
+        ));
         Self {
             app,
             store,
@@ -177,6 +177,7 @@ pub async fn model(store: &Store, topic: &str) -> Uuid {
         })
         .await
         .expect("model stored")
+        .0
         .id
 }
 
