@@ -162,6 +162,9 @@ fn schemathesis_finds_no_server_error_and_no_response_outside_the_document() {
             "--report-ndjson-path",
         ])
         .arg(&report)
+        // tests/schemathesis_hooks.py: bytes for tus PATCH bodies (application/offset+octet-stream).
+        .env("SCHEMATHESIS_HOOKS", "schemathesis_hooks")
+        .env("PYTHONPATH", concat!(env!("CARGO_MANIFEST_DIR"), "/tests"))
         // Its cache and reports go to the temp dir, not the checkout.
         .current_dir(tmp.path())
         .stdout(Stdio::piped())
@@ -169,7 +172,6 @@ fn schemathesis_finds_no_server_error_and_no_response_outside_the_document() {
         .output()
         .expect("schemathesis runs");
     let out = String::from_utf8_lossy(&run.stdout);
-    let _ = std::fs::copy(tmp.path().join("demo.log"), "/tmp/schemathesis-demo.log");
     let (requests, server_errors) = count_requests(&report);
     eprintln!("schemathesis: {requests} requests, {server_errors} with a 5xx");
     eprintln!(

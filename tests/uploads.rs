@@ -282,6 +282,7 @@ fn a_2_gib_recording_uploaded_with_tuspy_survives_two_cut_connections_and_is_sto
         );
         std::thread::sleep(Duration::from_millis(100));
     }
+    let idle_kb = rss_kb(server.id()).unwrap_or(0);
     let sampler = RssSampler::start(server.id());
     let t = Instant::now();
     let out = succeed(
@@ -378,9 +379,10 @@ fn a_2_gib_recording_uploaded_with_tuspy_survives_two_cut_connections_and_is_sto
     eprintln!(
         "uploads: {mib:.0} MiB; with two cuts {first_s:.1} s, again uninterrupted {again_s:.1} s \
          ({:.0} MiB/s, finishing included); script total {wall_s:.1} s (hashlib {:.1} s); \
-         server peak RSS {:.1} MB; cuts {}",
+         server RSS idle {:.1} MB, peak {:.1} MB; cuts {}",
         mib / again_s,
         report["hash_seconds"].as_f64().unwrap_or(f64::NAN),
+        idle_kb as f64 / 1024.0,
         peak_kb as f64 / 1024.0,
         serde_json::Value::Array(cuts.clone()),
     );

@@ -797,6 +797,10 @@ async fn an_internal_error_is_a_500_problem_with_the_request_id_and_no_internals
 async fn a_body_over_the_cap_and_a_wrong_method_are_problems(pool: PgPool) {
     let store = Store::from_pool(pool);
     let token = viewer(&store).await;
+    let (_, admin) = store
+        .create_token(Role::Admin, "admin")
+        .await
+        .expect("token");
     let app = app(state(store));
     let big = vec![b' '; roadtruth_server::limits::BODY_LIMIT_BYTES + 1];
     let request = Request::get("/api/v1/models")
@@ -808,18 +812,25 @@ async fn a_body_over_the_cap_and_a_wrong_method_are_problems(pool: PgPool) {
         .await
         .problem(StatusCode::PAYLOAD_TOO_LARGE, "payload-too-large");
 
+    // An admin passes every gate on the path (GET is viewer's, POST uploader's), so the
+    // method is what is wrong. (A viewer gets the uploader gate's 403 first: both groups
+    // answer for the path.)
     let request = Request::builder()
         .method(Method::DELETE)
         .uri("/api/v1/recordings")
-        .header(header::AUTHORIZATION, format!("Bearer {token}"))
+        .header(header::AUTHORIZATION, format!("Bearer {admin}"))
         .body(Body::empty())
         .expect("request");
     let a = send(&app, request).await;
     a.problem(StatusCode::METHOD_NOT_ALLOWED, "method-not-allowed");
+    let allow = a
+        .headers
+        .get(header::ALLOW)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
     assert!(
-        a.headers
-            .get(header::ALLOW)
-            .is_some_and(|v| v.to_str().is_ok_and(|v| v.contains("GET")))
+        allow.contains("GET") && allow.contains("POST"),
+        "Allow: {allow:?}"
     );
 }
 

@@ -557,7 +557,7 @@ async fn a_file_that_is_no_recording_or_the_wrong_media_type_is_415(pool: PgPool
     assert_eq!(plain.status, StatusCode::UNSUPPORTED_MEDIA_TYPE);
     // A first request too short to tell is taken; the whole file, once complete, is not.
     let url = f.create(40, "short.mcap").await;
-    let a = f.patch(&url, 0, Body::from(&b"\x89MC"[..]), None).await;
+    let a = f.patch(&url, 0, Body::from(&b"\x89MCA"[..]), None).await;
     assert_eq!(a.offset(), 4);
     let a = f.patch(&url, 4, Body::from(vec![b'x'; 36]), None).await;
     assert_eq!(a.status, StatusCode::UNPROCESSABLE_ENTITY);
