@@ -6,7 +6,10 @@
 //!
 //! Needs `DATABASE_URL` (`make test` starts a throwaway cluster) and a Python with `tuspy`
 //! (`ROADTRUTH_PYTHON`, else `.venv`); SKIPs without them. About 2.1 GB of disk in a tempdir.
-#![allow(clippy::print_stderr, reason = "tests print why they skip, and the figures")]
+#![allow(
+    clippy::print_stderr,
+    reason = "tests print why they skip, and the figures"
+)]
 
 use std::io::{BufWriter, Write as _};
 use std::path::{Path, PathBuf};
@@ -94,7 +97,14 @@ fn big_mcap(dir: &Path, padding: u64) -> PathBuf {
     succeed(
         roadtruth()
             .args([
-                "simulate", "--seconds", "2", "--width", "320", "--height", "200", "--out",
+                "simulate",
+                "--seconds",
+                "2",
+                "--width",
+                "320",
+                "--height",
+                "200",
+                "--out",
             ])
             .arg(&small)
             .stdout(Stdio::null()),
@@ -260,7 +270,14 @@ fn a_2_gib_recording_uploaded_with_tuspy_survives_two_cut_connections_and_is_sto
 
     let token = succeed(
         roadtruth()
-            .args(["token", "create", "--role", "uploader", "--database-url", &url])
+            .args([
+                "token",
+                "create",
+                "--role",
+                "uploader",
+                "--database-url",
+                &url,
+            ])
             .arg("--data-dir")
             .arg(&data),
     )
@@ -268,7 +285,14 @@ fn a_2_gib_recording_uploaded_with_tuspy_survives_two_cut_connections_and_is_sto
     .to_owned();
     let address = format!("127.0.0.1:{}", free_port());
     let server = roadtruth()
-        .args(["serve", "--listen", &address, "--database-url", &url, "--data-dir"])
+        .args([
+            "serve",
+            "--listen",
+            &address,
+            "--database-url",
+            &url,
+            "--data-dir",
+        ])
         .arg(&data)
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(tmp.path().join("serve.log")).expect("log"))
@@ -277,7 +301,7 @@ fn a_2_gib_recording_uploaded_with_tuspy_survives_two_cut_connections_and_is_sto
     let started = Instant::now();
     while !healthy(&address) {
         assert!(
-            started.elapsed() < Duration::from_secs(60),
+            started.elapsed() < Duration::from_mins(1),
             "the server did not come up"
         );
         std::thread::sleep(Duration::from_millis(100));
@@ -325,7 +349,10 @@ fn a_2_gib_recording_uploaded_with_tuspy_survives_two_cut_connections_and_is_sto
             cut["seen"].as_u64().unwrap_or(u64::MAX),
             cut["resumed_at"].as_u64().unwrap_or(0),
         );
-        assert!(resumed >= seen, "resumed at {resumed} after {seen} was stored: {cut}");
+        assert!(
+            resumed >= seen,
+            "resumed at {resumed} after {seen} was stored: {cut}"
+        );
         assert!(resumed < length, "{cut}");
         let fraction = cut["cut"].as_f64().unwrap_or(0.0);
         assert!(seen as f64 >= fraction * length as f64, "{cut}");
@@ -347,7 +374,14 @@ fn a_2_gib_recording_uploaded_with_tuspy_survives_two_cut_connections_and_is_sto
 
     // A worker indexes it: the file is a recording the readers accept.
     let worker = roadtruth()
-        .args(["work", "--poll-s", "0.5", "--database-url", &url, "--data-dir"])
+        .args([
+            "work",
+            "--poll-s",
+            "0.5",
+            "--database-url",
+            &url,
+            "--data-dir",
+        ])
         .arg(&data)
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(tmp.path().join("work.log")).expect("log"))

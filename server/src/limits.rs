@@ -52,7 +52,7 @@ pub const DEFAULT_UPLOAD_CONCURRENCY: usize = 4;
 
 /// How long an upload's body may stall before the server takes the connection for dropped
 /// (and, for a tus PATCH, keeps what arrived).
-pub const UPLOAD_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
+pub const UPLOAD_IDLE_TIMEOUT: Duration = Duration::from_mins(1);
 
 /// Seconds a client is told to wait when every upload slot is taken.
 pub const UPLOAD_RETRY_AFTER_S: u32 = 10;

@@ -153,7 +153,7 @@ async fn all_pages(api: &Api, path: &str, limit: u32) -> Vec<u64> {
     for _ in 0..1000 {
         let mut url = format!("{path}&limit={limit}");
         if let Some(a) = &after {
-            url.push_str(&format!("&after={a}"));
+            url = format!("{url}&after={a}");
         }
         let page = api.get(&url).await.ok();
         let items = page["items"].as_array().expect("items");
@@ -173,6 +173,7 @@ async fn all_pages(api: &Api, path: &str, limit: u32) -> Vec<u64> {
 
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn filtered_frame_pages_concatenate_to_the_frames_that_pass(pool: PgPool) {
+    type Keep = Box<dyn Fn(&FrameRow) -> bool>;
     let store = Store::from_pool(pool);
     let rows = rows(300, 0);
     let e = stored(&store, "drive", &rows).await;
@@ -181,7 +182,6 @@ async fn filtered_frame_pages_concatenate_to_the_frames_that_pass(pool: PgPool) 
     let ring = quad();
     let quad_json = polygon(&ring).to_string();
 
-    type Keep = Box<dyn Fn(&FrameRow) -> bool>;
     let located = |r: &FrameRow| f64_of(r, "lon").zip(f64_of(r, "lat"));
     let (w, s, east, n) = (
         LON0 + 50.5 * 1.3e-5,
@@ -190,7 +190,7 @@ async fn filtered_frame_pages_concatenate_to_the_frames_that_pass(pool: PgPool) 
         LAT0 + 180.5e-5,
     );
     let cases: Vec<(String, Keep)> = vec![
-        ("".into(), Box::new(|_| true)),
+        (String::new(), Box::new(|_| true)),
         (
             format!("bbox={w},{s},{east},{n}"),
             Box::new(move |r| {
@@ -912,20 +912,17 @@ async fn a_tile_holds_the_frames_inside_it_with_their_properties_and_revalidates
         assert_eq!(f.geom_type, 1, "a point");
         let i = f.properties["frame_index"].as_f64().expect("index") as usize;
         let row = &rows[i];
-        match f64_of(row, "validation_pct") {
-            Some(pct) => {
-                assert_eq!(f.properties["validation_pct"].as_f64(), Some(pct));
-                assert_eq!(f.properties["band"].as_f64(), Some(f64::from(band(pct))));
-                assert!(!f.properties.contains_key("unscored_reason"));
-            }
-            None => {
-                assert_eq!(f.properties["band"].as_f64(), Some(0.0));
-                assert!(!f.properties.contains_key("validation_pct"));
-                assert_eq!(
-                    f.properties["unscored_reason"],
-                    MvtValue::String(str_of(row, "unscored_reason").expect("reason").to_owned())
-                );
-            }
+        if let Some(pct) = f64_of(row, "validation_pct") {
+            assert_eq!(f.properties["validation_pct"].as_f64(), Some(pct));
+            assert_eq!(f.properties["band"].as_f64(), Some(f64::from(band(pct))));
+            assert!(!f.properties.contains_key("unscored_reason"));
+        } else {
+            assert_eq!(f.properties["band"].as_f64(), Some(0.0));
+            assert!(!f.properties.contains_key("validation_pct"));
+            assert_eq!(
+                f.properties["unscored_reason"],
+                MvtValue::String(str_of(row, "unscored_reason").expect("reason").to_owned())
+            );
         }
         // The point is where the frame is, to a tile unit.
         let (mx, my) = mercator(

@@ -104,7 +104,11 @@ impl Fixture {
         Answer {
             status: parts.status,
             headers: parts.headers,
-            body: body.collect().await.map(|b| b.to_bytes()).unwrap_or_default(),
+            body: body
+                .collect()
+                .await
+                .map(http_body_util::Collected::to_bytes)
+                .unwrap_or_default(),
         }
     }
 
@@ -191,21 +195,31 @@ impl Fixture {
 }
 
 fn upload_id(url: &str) -> Uuid {
-    url.rsplit('/').next().and_then(|s| s.parse().ok()).expect("an upload id in the URL")
+    url.rsplit('/')
+        .next()
+        .and_then(|s| s.parse().ok())
+        .expect("an upload id in the URL")
 }
 
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn a_tus_upload_in_several_patches_becomes_one_recording_with_its_index_job(pool: PgPool) {
     let f = fixture(pool, Uploads::default()).await;
     let options = f
-        .send(Fixture::tus(Method::OPTIONS, "/api/v1/uploads", &[]).body(Body::empty()).expect("r"))
+        .send(
+            Fixture::tus(Method::OPTIONS, "/api/v1/uploads", &[])
+                .body(Body::empty())
+                .expect("r"),
+        )
         .await;
     assert_eq!(options.status, StatusCode::NO_CONTENT);
     assert_eq!(options.header("tus-version"), Some("1.0.0"));
     assert_eq!(options.header("tus-checksum-algorithm"), Some("sha256"));
     let extensions = options.header("tus-extension").unwrap_or("");
     for extension in ["creation", "termination", "checksum"] {
-        assert!(extensions.split(',').any(|e| e == extension), "{extensions}");
+        assert!(
+            extensions.split(',').any(|e| e == extension),
+            "{extensions}"
+        );
     }
     assert_eq!(options.header("tus-max-size"), Some("68719476736"));
 
@@ -215,7 +229,10 @@ async fn a_tus_upload_in_several_patches_becomes_one_recording_with_its_index_jo
     let head = f.head(&url).await;
     assert_eq!(head.status, StatusCode::OK);
     assert_eq!(head.offset(), 0);
-    assert_eq!(head.header("upload-length"), Some(bytes.len().to_string().as_str()));
+    assert_eq!(
+        head.header("upload-length"),
+        Some(bytes.len().to_string().as_str())
+    );
     assert_eq!(head.header("cache-control"), Some("no-store"));
     assert_eq!(head.header("tus-resumable"), Some("1.0.0"));
 
@@ -225,14 +242,18 @@ async fn a_tus_upload_in_several_patches_becomes_one_recording_with_its_index_jo
         let piece = bytes[pair[0]..pair[1]].to_vec();
         // One piece checksummed, the others not.
         let checksum = (i == 2).then(|| format!("sha256 {}", sha256_b64(&piece)));
-        let a = f.patch(&url, pair[0] as u64, Body::from(piece), checksum).await;
+        let a = f
+            .patch(&url, pair[0] as u64, Body::from(piece), checksum)
+            .await;
         assert_eq!(a.status, StatusCode::NO_CONTENT, "piece {i}: {:?}", a.body);
         assert_eq!(a.offset(), pair[1] as u64);
         assert_eq!(a.header("tus-resumable"), Some("1.0.0"));
         recording = a.header("roadtruth-recording").map(str::to_owned);
         assert_eq!(recording.is_some(), pair[1] == bytes.len(), "piece {i}");
     }
-    let recording: Uuid = recording.and_then(|r| r.parse().ok()).expect("a recording id");
+    let recording: Uuid = recording
+        .and_then(|r| r.parse().ok())
+        .expect("a recording id");
 
     let status = f
         .send(Request::get(&url).body(Body::empty()).expect("r"))
@@ -244,7 +265,12 @@ async fn a_tus_upload_in_several_patches_becomes_one_recording_with_its_index_jo
     let sha256 = roadtruth_store::sha256_hex(&bytes);
     assert_eq!(status["sha256"], sha256);
 
-    let stored = f.store.recording(recording).await.expect("read").expect("the recording");
+    let stored = f
+        .store
+        .recording(recording)
+        .await
+        .expect("read")
+        .expect("the recording");
     assert_eq!(stored.name, "drive.mcap");
     assert_eq!(stored.sha256, sha256);
     assert_eq!(stored.size_bytes, bytes.len() as i64);
@@ -256,7 +282,8 @@ async fn a_tus_upload_in_several_patches_becomes_one_recording_with_its_index_jo
         .expect("the recording's object");
     assert!(object == bytes, "the stored object is the uploaded file");
     assert_eq!(
-        f.count("SELECT count(*) FROM jobs WHERE kind = 'index' AND status = 'queued'").await,
+        f.count("SELECT count(*) FROM jobs WHERE kind = 'index' AND status = 'queued'")
+            .await,
         1
     );
     // The parts are gone, in the store and in the database.
@@ -265,7 +292,10 @@ async fn a_tus_upload_in_several_patches_becomes_one_recording_with_its_index_jo
     // A repeat of the last request (its answer lost) names the recording again.
     let again = f.patch(&url, bytes.len() as u64, Body::empty(), None).await;
     assert_eq!(again.status, StatusCode::NO_CONTENT);
-    assert_eq!(again.header("roadtruth-recording"), Some(recording.to_string().as_str()));
+    assert_eq!(
+        again.header("roadtruth-recording"),
+        Some(recording.to_string().as_str())
+    );
 }
 
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
@@ -273,12 +303,19 @@ async fn a_patch_at_the_wrong_offset_is_409_and_names_the_stored_one(pool: PgPoo
     let f = fixture(pool, Uploads::default()).await;
     let bytes = recording_bytes(3 * MIB, 1);
     let url = f.create(bytes.len(), "a.mcap").await;
-    let a = f.patch(&url, 0, Body::from(bytes[..MIB].to_vec()), None).await;
+    let a = f
+        .patch(&url, 0, Body::from(bytes[..MIB].to_vec()), None)
+        .await;
     assert_eq!(a.offset(), MIB as u64);
     for wrong in [0, MIB as u64 - 1, MIB as u64 + 1] {
-        let a = f.patch(&url, wrong, Body::from(bytes[MIB..].to_vec()), None).await;
+        let a = f
+            .patch(&url, wrong, Body::from(bytes[MIB..].to_vec()), None)
+            .await;
         assert_eq!(a.status, StatusCode::CONFLICT);
-        assert_eq!(a.problem_type(), "https://roadtruth.invalid/problems/conflict");
+        assert_eq!(
+            a.problem_type(),
+            "https://roadtruth.invalid/problems/conflict"
+        );
         assert_eq!(a.offset(), MIB as u64);
     }
     assert_eq!(f.head(&url).await.offset(), MIB as u64);
@@ -290,27 +327,44 @@ async fn a_wrong_checksum_is_460_and_nothing_of_its_body_is_stored(pool: PgPool)
     let bytes = recording_bytes(20 * MIB, 2);
     let url = f.create(bytes.len(), "a.mcap").await;
     let id = upload_id(&url);
-    let first = f.patch(&url, 0, Body::from(bytes[..MIB].to_vec()), None).await;
+    let first = f
+        .patch(&url, 0, Body::from(bytes[..MIB].to_vec()), None)
+        .await;
     assert_eq!(first.offset(), MIB as u64);
     let parts_before = f.objects_under(&format!("uploads/{id}")).await;
     assert_eq!(parts_before.len(), 1);
     // 10 MiB (more than a part) whose checksum is another body's.
     let body = bytes[MIB..11 * MIB].to_vec();
     let wrong = format!("sha256 {}", sha256_b64(&bytes[..10 * MIB]));
-    let a = f.patch(&url, MIB as u64, Body::from(body.clone()), Some(wrong)).await;
+    let a = f
+        .patch(&url, MIB as u64, Body::from(body.clone()), Some(wrong))
+        .await;
     assert_eq!(a.status.as_u16(), 460, "{:?}", a.body);
-    assert_eq!(a.problem_type(), "https://roadtruth.invalid/problems/checksum-mismatch");
+    assert_eq!(
+        a.problem_type(),
+        "https://roadtruth.invalid/problems/checksum-mismatch"
+    );
     assert_eq!(f.head(&url).await.offset(), MIB as u64);
-    assert_eq!(f.objects_under(&format!("uploads/{id}")).await, parts_before);
+    assert_eq!(
+        f.objects_under(&format!("uploads/{id}")).await,
+        parts_before
+    );
     assert_eq!(f.count("SELECT count(*) FROM upload_parts").await, 1);
     // Another algorithm is not understood: 400.
     let sha1 = f
-        .patch(&url, MIB as u64, Body::from(body.clone()), Some("sha1 AAAA".into()))
+        .patch(
+            &url,
+            MIB as u64,
+            Body::from(body.clone()),
+            Some("sha1 AAAA".into()),
+        )
         .await;
     assert_eq!(sha1.status, StatusCode::BAD_REQUEST);
     // The right checksum is taken.
     let right = format!("sha256 {}", sha256_b64(&body));
-    let a = f.patch(&url, MIB as u64, Body::from(body), Some(right)).await;
+    let a = f
+        .patch(&url, MIB as u64, Body::from(body), Some(right))
+        .await;
     assert_eq!(a.status, StatusCode::NO_CONTENT);
     assert_eq!(a.offset(), 11 * MIB as u64);
 }
@@ -320,7 +374,9 @@ async fn a_request_without_tus_resumable_is_412_and_every_answer_says_the_versio
     let f = fixture(pool, Uploads::default()).await;
     let url = f.create(100, "a.mcap").await;
     let requests = [
-        Request::post("/api/v1/uploads").header("upload-length", "100").body(Body::empty()),
+        Request::post("/api/v1/uploads")
+            .header("upload-length", "100")
+            .body(Body::empty()),
         Request::head(&url).body(Body::empty()),
         Request::patch(&url)
             .header("upload-offset", "0")
@@ -340,12 +396,15 @@ async fn a_request_without_tus_resumable_is_412_and_every_answer_says_the_versio
     }
     // Refusals of the gate carry it too.
     let anonymous = app(AppState::new(f.store.clone(), f.objects.clone(), "test"))
-    .oneshot(Request::head(&url).body(Body::empty()).expect("r"))
-    .await
-    .expect("infallible");
+        .oneshot(Request::head(&url).body(Body::empty()).expect("r"))
+        .await
+        .expect("infallible");
     assert_eq!(anonymous.status(), StatusCode::UNAUTHORIZED);
     assert_eq!(
-        anonymous.headers().get("tus-resumable").and_then(|v| v.to_str().ok()),
+        anonymous
+            .headers()
+            .get("tus-resumable")
+            .and_then(|v| v.to_str().ok()),
         Some("1.0.0")
     );
     assert_eq!(f.head(&url).await.offset(), 0, "nothing was stored");
@@ -356,13 +415,20 @@ async fn more_bytes_than_the_upload_or_the_server_takes_are_413(pool: PgPool) {
     let f = fixture(pool, Uploads::new(10 * MIB as u64, 4)).await;
     let over_cap = f
         .send(
-            Fixture::tus(Method::POST, "/api/v1/uploads", &[("upload-length", (10 * MIB + 1).to_string())])
-                .body(Body::empty())
-                .expect("r"),
+            Fixture::tus(
+                Method::POST,
+                "/api/v1/uploads",
+                &[("upload-length", (10 * MIB + 1).to_string())],
+            )
+            .body(Body::empty())
+            .expect("r"),
         )
         .await;
     assert_eq!(over_cap.status, StatusCode::PAYLOAD_TOO_LARGE);
-    assert_eq!(over_cap.problem_type(), "https://roadtruth.invalid/problems/payload-too-large");
+    assert_eq!(
+        over_cap.problem_type(),
+        "https://roadtruth.invalid/problems/payload-too-large"
+    );
 
     let bytes = recording_bytes(MIB, 3);
     let url = f.create(bytes.len(), "a.mcap").await;
@@ -375,15 +441,24 @@ async fn more_bytes_than_the_upload_or_the_server_takes_are_413(pool: PgPool) {
         .chunks(64 * 1024)
         .map(|c| Ok(Bytes::copy_from_slice(c)))
         .collect();
-    let a = f.patch(&url, 0, Body::from_stream(futures::stream::iter(chunks)), None).await;
+    let a = f
+        .patch(
+            &url,
+            0,
+            Body::from_stream(futures::stream::iter(chunks)),
+            None,
+        )
+        .await;
     assert_eq!(a.status, StatusCode::PAYLOAD_TOO_LARGE);
     assert_eq!(f.head(&url).await.offset(), 0);
     assert!(f.objects_under("uploads").await.is_empty());
 
     // A plain POST over the cap.
     let big = recording_bytes(10 * MIB + 1, 4);
-    let chunks: Vec<Result<Bytes, io::Error>> =
-        big.chunks(MIB).map(|c| Ok(Bytes::copy_from_slice(c))).collect();
+    let chunks: Vec<Result<Bytes, io::Error>> = big
+        .chunks(MIB)
+        .map(|c| Ok(Bytes::copy_from_slice(c)))
+        .collect();
     let a = f
         .send(
             Request::post("/api/v1/recordings")
@@ -401,17 +476,30 @@ async fn termination_deletes_the_upload_and_every_part(pool: PgPool) {
     let f = fixture(pool, Uploads::default()).await;
     let bytes = recording_bytes(30 * MIB, 5);
     let url = f.create(bytes.len(), "a.mcap").await;
-    let a = f.patch(&url, 0, Body::from(bytes[..17 * MIB].to_vec()), None).await;
+    let a = f
+        .patch(&url, 0, Body::from(bytes[..17 * MIB].to_vec()), None)
+        .await;
     assert_eq!(a.offset(), 17 * MIB as u64);
     // Two full parts and the request's tail.
     assert_eq!(f.objects_under("uploads").await.len(), 3);
     let deleted = f
-        .send(Fixture::tus(Method::DELETE, &url, &[]).body(Body::empty()).expect("r"))
+        .send(
+            Fixture::tus(Method::DELETE, &url, &[])
+                .body(Body::empty())
+                .expect("r"),
+        )
         .await;
     assert_eq!(deleted.status, StatusCode::NO_CONTENT);
     assert_eq!(deleted.header("tus-resumable"), Some("1.0.0"));
     assert_eq!(f.head(&url).await.status, StatusCode::NOT_FOUND);
-    let gone = f.patch(&url, 17 * MIB as u64, Body::from(bytes[17 * MIB..].to_vec()), None).await;
+    let gone = f
+        .patch(
+            &url,
+            17 * MIB as u64,
+            Body::from(bytes[17 * MIB..].to_vec()),
+            None,
+        )
+        .await;
     assert_eq!(gone.status, StatusCode::NOT_FOUND);
     assert!(f.objects_under("uploads").await.is_empty());
     assert_eq!(f.count("SELECT count(*) FROM uploads").await, 0);
@@ -430,14 +518,31 @@ async fn a_body_that_breaks_off_keeps_every_byte_received_and_resumes_there(pool
         .map(|c| Ok(Bytes::copy_from_slice(c)))
         .collect();
     chunks.push(Err(io::Error::new(io::ErrorKind::ConnectionReset, "cut")));
-    let a = f.patch(&url, 0, Body::from_stream(futures::stream::iter(chunks)), None).await;
+    let a = f
+        .patch(
+            &url,
+            0,
+            Body::from_stream(futures::stream::iter(chunks)),
+            None,
+        )
+        .await;
     assert!(a.status.is_client_error(), "{}", a.status);
     let head = f.head(&url).await;
     assert_eq!(head.offset(), cut as u64, "HEAD counts every byte received");
-    let a = f.patch(&url, cut as u64, Body::from(bytes[cut..].to_vec()), None).await;
+    let a = f
+        .patch(&url, cut as u64, Body::from(bytes[cut..].to_vec()), None)
+        .await;
     assert_eq!(a.status, StatusCode::NO_CONTENT, "{:?}", a.body);
-    let recording: Uuid = a.header("roadtruth-recording").and_then(|r| r.parse().ok()).expect("id");
-    let stored = f.store.recording(recording).await.expect("read").expect("recording");
+    let recording: Uuid = a
+        .header("roadtruth-recording")
+        .and_then(|r| r.parse().ok())
+        .expect("id");
+    let stored = f
+        .store
+        .recording(recording)
+        .await
+        .expect("read")
+        .expect("recording");
     assert_eq!(stored.sha256, roadtruth_store::sha256_hex(&bytes));
 
     // A checksummed body that breaks off counts for nothing.
@@ -449,15 +554,26 @@ async fn a_body_that_breaks_off_keeps_every_byte_received_and_resumes_there(pool
     chunks.push(Err(io::Error::new(io::ErrorKind::ConnectionReset, "cut")));
     let checksum = format!("sha256 {}", sha256_b64(&bytes));
     let a = f
-        .patch(&url, 0, Body::from_stream(futures::stream::iter(chunks)), Some(checksum))
+        .patch(
+            &url,
+            0,
+            Body::from_stream(futures::stream::iter(chunks)),
+            Some(checksum),
+        )
         .await;
     assert!(a.status.is_client_error(), "{}", a.status);
     assert_eq!(f.head(&url).await.offset(), 0);
-    assert!(f.objects_under(&format!("uploads/{}", upload_id(&url))).await.is_empty());
+    assert!(
+        f.objects_under(&format!("uploads/{}", upload_id(&url)))
+            .await
+            .is_empty()
+    );
 }
 
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
-async fn the_same_bytes_by_plain_post_and_by_tus_are_one_recording_with_no_orphan_objects(pool: PgPool) {
+async fn the_same_bytes_by_plain_post_and_by_tus_are_one_recording_with_no_orphan_objects(
+    pool: PgPool,
+) {
     let f = fixture(pool, Uploads::default()).await;
     let bytes = recording_bytes(9 * MIB + 7, 8);
     let post = |name: &str| {
@@ -469,7 +585,10 @@ async fn the_same_bytes_by_plain_post_and_by_tus_are_one_recording_with_no_orpha
     let first = f.send(post("drive.bag")).await;
     assert_eq!(first.status, StatusCode::CREATED, "{:?}", first.body);
     let id = first.json()["id"].as_str().expect("id").to_owned();
-    assert_eq!(first.header("location"), Some(format!("/api/v1/recordings/{id}").as_str()));
+    assert_eq!(
+        first.header("location"),
+        Some(format!("/api/v1/recordings/{id}").as_str())
+    );
     assert_eq!(first.json()["sha256"], roadtruth_store::sha256_hex(&bytes));
     assert_eq!(first.json()["name"], "drive.bag");
     let second = f.send(post("again.bag")).await;
@@ -483,16 +602,27 @@ async fn the_same_bytes_by_plain_post_and_by_tus_are_one_recording_with_no_orpha
 
     assert_eq!(f.count("SELECT count(*) FROM recordings").await, 1);
     assert_eq!(f.count("SELECT count(*) FROM jobs").await, 1);
-    assert_eq!(f.objects_under("recordings").await.len(), 1, "no orphan recording objects");
-    assert!(f.objects_under("uploads").await.is_empty(), "no orphan parts");
+    assert_eq!(
+        f.objects_under("recordings").await.len(),
+        1,
+        "no orphan recording objects"
+    );
+    assert!(
+        f.objects_under("uploads").await.is_empty(),
+        "no orphan parts"
+    );
 }
 
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn a_client_file_name_is_only_a_display_name_never_a_path(pool: PgPool) {
     let store = Store::from_pool(pool);
     let dir = tempfile::tempdir().expect("tempdir");
-    let objects = Objects::from_url(&dir.path().join("objects").display().to_string()).expect("local");
-    let (_, token) = store.create_token(Role::Uploader, "t").await.expect("token");
+    let objects =
+        Objects::from_url(&dir.path().join("objects").display().to_string()).expect("local");
+    let (_, token) = store
+        .create_token(Role::Uploader, "t")
+        .await
+        .expect("token");
     let f = Fixture {
         app: app(AppState::new(store.clone(), objects.clone(), "test")),
         store,
@@ -500,13 +630,31 @@ async fn a_client_file_name_is_only_a_display_name_never_a_path(pool: PgPool) {
         token,
     };
     let bytes = recording_bytes(MIB, 9);
-    let url = f.create(bytes.len(), "../../../../tmp/evil/../passwd.mcap").await;
+    let url = f
+        .create(bytes.len(), "../../../../tmp/evil/../passwd.mcap")
+        .await;
     let a = f.patch(&url, 0, Body::from(bytes.clone()), None).await;
-    let recording: Uuid = a.header("roadtruth-recording").and_then(|r| r.parse().ok()).expect("id");
-    let stored = f.store.recording(recording).await.expect("read").expect("recording");
+    let recording: Uuid = a
+        .header("roadtruth-recording")
+        .and_then(|r| r.parse().ok())
+        .expect("id");
+    let stored = f
+        .store
+        .recording(recording)
+        .await
+        .expect("read")
+        .expect("recording");
     assert_eq!(stored.name, "passwd.mcap");
-    assert!(stored.object_key.starts_with("recordings/"), "{}", stored.object_key);
-    assert!(stored.object_key.ends_with("/passwd.mcap"), "{}", stored.object_key);
+    assert!(
+        stored.object_key.starts_with("recordings/"),
+        "{}",
+        stored.object_key
+    );
+    assert!(
+        stored.object_key.ends_with("/passwd.mcap"),
+        "{}",
+        stored.object_key
+    );
     assert!(!stored.object_key.contains(".."), "{}", stored.object_key);
 
     let plain = f
@@ -536,13 +684,23 @@ async fn a_file_that_is_no_recording_or_the_wrong_media_type_is_415(pool: PgPool
     let url = f.create(zip.len(), "drive.zip").await;
     let a = f.patch(&url, 0, Body::from(zip.clone()), None).await;
     assert_eq!(a.status, StatusCode::UNSUPPORTED_MEDIA_TYPE);
-    assert_eq!(a.problem_type(), "https://roadtruth.invalid/problems/not-a-recording");
+    assert_eq!(
+        a.problem_type(),
+        "https://roadtruth.invalid/problems/not-a-recording"
+    );
     assert_eq!(f.head(&url).await.offset(), 0);
     let wrong_type = f
         .send(
-            Fixture::tus(Method::PATCH, &url, &[("upload-offset", "0".into()), ("content-type", "application/json".into())])
-                .body(Body::from(MCAP_MAGIC))
-                .expect("r"),
+            Fixture::tus(
+                Method::PATCH,
+                &url,
+                &[
+                    ("upload-offset", "0".into()),
+                    ("content-type", "application/json".into()),
+                ],
+            )
+            .body(Body::from(MCAP_MAGIC))
+            .expect("r"),
         )
         .await;
     assert_eq!(wrong_type.status, StatusCode::UNSUPPORTED_MEDIA_TYPE);
@@ -561,7 +719,11 @@ async fn a_file_that_is_no_recording_or_the_wrong_media_type_is_415(pool: PgPool
     assert_eq!(a.offset(), 4);
     let a = f.patch(&url, 4, Body::from(vec![b'x'; 36]), None).await;
     assert_eq!(a.status, StatusCode::UNPROCESSABLE_ENTITY);
-    assert_eq!(f.head(&url).await.status, StatusCode::NOT_FOUND, "the upload is deleted");
+    assert_eq!(
+        f.head(&url).await.status,
+        StatusCode::NOT_FOUND,
+        "the upload is deleted"
+    );
     assert!(f.objects_under("uploads").await.is_empty());
     assert!(f.objects_under("recordings").await.is_empty());
 }
@@ -572,13 +734,19 @@ async fn uploads_over_the_concurrency_limit_are_503_with_retry_after(pool: PgPoo
     let url = f.create(4 * MIB, "a.mcap").await;
     // The first PATCH holds the only slot while its body trickles in.
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, io::Error>>(1);
-    tx.send(Ok(Bytes::from_static(MCAP_MAGIC))).await.expect("send");
-    let stream = futures::stream::unfold(rx, |mut rx| async move { rx.recv().await.map(|c| (c, rx)) });
+    tx.send(Ok(Bytes::from_static(MCAP_MAGIC)))
+        .await
+        .expect("send");
+    let stream =
+        futures::stream::unfold(rx, |mut rx| async move { rx.recv().await.map(|c| (c, rx)) });
     let slow = {
         let request = Fixture::tus(
             Method::PATCH,
             &url,
-            &[("upload-offset", "0".into()), ("content-type", "application/offset+octet-stream".into())],
+            &[
+                ("upload-offset", "0".into()),
+                ("content-type", "application/offset+octet-stream".into()),
+            ],
         )
         .header(header::AUTHORIZATION, format!("Bearer {}", f.token))
         .body(Body::from_stream(stream))
@@ -590,7 +758,9 @@ async fn uploads_over_the_concurrency_limit_are_503_with_retry_after(pool: PgPoo
     let mut busy = None;
     for _ in 0..200 {
         let other = f.create(4 * MIB, "b.mcap").await;
-        let a = f.patch(&other, 0, Body::from(recording_bytes(MIB, 1)), None).await;
+        let a = f
+            .patch(&other, 0, Body::from(recording_bytes(MIB, 1)), None)
+            .await;
         if a.status == StatusCode::SERVICE_UNAVAILABLE {
             busy = Some(a);
             break;
@@ -600,7 +770,10 @@ async fn uploads_over_the_concurrency_limit_are_503_with_retry_after(pool: PgPoo
     }
     let busy = busy.expect("a second upload is refused while the first streams");
     assert_eq!(busy.header("retry-after"), Some("10"));
-    assert_eq!(busy.problem_type(), "https://roadtruth.invalid/problems/unavailable");
+    assert_eq!(
+        busy.problem_type(),
+        "https://roadtruth.invalid/problems/unavailable"
+    );
     drop(tx);
     let done = slow.await.expect("task").expect("infallible");
     assert_eq!(done.status(), StatusCode::NO_CONTENT);

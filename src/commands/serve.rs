@@ -23,7 +23,15 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
                 let shutdown = shutdown.clone();
                 tokio::spawn(async move { w.run(shutdown).await })
             });
-        serve(&service, &args.uploads, listener, shutdown, cors, &args.dashboard).await?;
+        serve(
+            &service,
+            &args.uploads,
+            listener,
+            shutdown,
+            cors,
+            &args.dashboard,
+        )
+        .await?;
         if let Some(w) = workers {
             let _ = w.await;
         }
@@ -61,8 +69,10 @@ pub async fn serve(
         .dashboard
         .basemap_style
         .clone_from(&dashboard.basemap_style);
-    state.uploads =
-        roadtruth_server::uploads::Uploads::new(uploads.max_upload_bytes, uploads.upload_concurrency);
+    state.uploads = roadtruth_server::uploads::Uploads::new(
+        uploads.max_upload_bytes,
+        uploads.upload_concurrency,
+    );
     let stop = async move {
         let _ = shutdown.wait_for(|stop| *stop).await;
     };

@@ -28,8 +28,8 @@ export const urls = {
   regionStats: '/api/v1/regions/stats',
   compare: (a: string, b: string, bbox: number[], cellM: number) =>
     `/api/v1/compare?evaluations=${enc(a)},${enc(b)}&bbox=${bbox.map((v) => v.toFixed(7)).join(',')}&cell_m=${cellM}`,
-  table: (models: string[], tag?: string) =>
-    `/api/v1/comparisons/table?models=${models.map(enc).join(',')}${tag ? `&tag=${enc(tag)}` : ''}`,
+  table: (models: string[], utcOffset: string, tag?: string) =>
+    `/api/v1/comparisons/table?models=${models.map(enc).join(',')}&utc_offset=${enc(utcOffset)}${tag ? `&tag=${enc(tag)}` : ''}`,
 };
 
 function enc(s: string): string {

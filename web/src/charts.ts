@@ -115,9 +115,13 @@ export function conditionChart(
   return svg;
 }
 
-/** Table II: rows = recordings (date, start, conditions), columns = models, best marked. */
-export function comparisonTable(t: ComparisonTable): HTMLTableElement {
-  const head = h('tr', {}, h('th', { scope: 'col' }, 'recording'), h('th', { scope: 'col' }, 'date'), h('th', { scope: 'col' }, 'start'), h('th', { scope: 'col' }, 'conditions'),
+/**
+ * Table II: rows = recordings (date, start, conditions), columns = models, best marked. Dates
+ * and start times are at `utcOffset` (the browser's), which the header says.
+ */
+export function comparisonTable(t: ComparisonTable, utcOffset: string): HTMLTableElement {
+  const zone = `UTC${utcOffset}`;
+  const head = h('tr', {}, h('th', { scope: 'col' }, 'recording'), h('th', { scope: 'col' }, `date (${zone})`), h('th', { scope: 'col' }, `start (${zone})`), h('th', { scope: 'col' }, 'conditions'),
     ...t.models.map((m) => h('th', { scope: 'col', class: 'num' }, m.name)));
   const rows = t.rows.map((r) => {
     const conditions = Object.entries(r.conditions ?? {})
@@ -137,13 +141,4 @@ export function comparisonTable(t: ComparisonTable): HTMLTableElement {
       ));
   });
   return h('table', { class: 'table2' }, h('thead', {}, head), h('tbody', {}, ...rows));
-}
-
-/** Marks the best (highest mean) cell of each row, as the server does. */
-export function markBest(t: ComparisonTable): ComparisonTable {
-  for (const r of t.rows) {
-    const best = Math.max(...r.cells.map((c) => c?.mean_validation_pct ?? -Infinity));
-    for (const c of r.cells) if (c) c.best = Number.isFinite(best) && c.mean_validation_pct === best;
-  }
-  return t;
 }

@@ -24,7 +24,7 @@ import {
   urls,
 } from './api';
 import { BANDS, BAND_LABELS, UNSCORED, onPaletteChange, palette, paletteName, setPalette, type PaletteName } from './bands';
-import { comparisonTable, conditionChart, histogramChart, legend, markBest } from './charts';
+import { comparisonTable, conditionChart, histogramChart, legend } from './charts';
 import { bytes, byId, download, fmt, h } from './dom';
 import { RegionDrawer } from './draw';
 import {
@@ -741,8 +741,7 @@ function setUpRegion(): void {
   byId('region-clear').addEventListener('click', () => done(null));
 }
 
-/** The region's statistics per evaluation shown or charted, from the API (computed in the
- * browser when the server has no region route). */
+/** The region's statistics per evaluation shown or charted, from the API. */
 async function regionStats(): Promise<void> {
   const out = byId('region-stats');
   const region = state.selection.region;
@@ -762,15 +761,8 @@ async function regionStats(): Promise<void> {
     const r = await sendJson<{ evaluations: AreaStats[] }>('POST', urls.regionStats, body);
     state.regionStats = { source: 'api', evaluations: r.evaluations };
   } catch (err) {
-    if (!(err instanceof ApiError && (err.status === 404 || err.status === 405))) {
-      out.textContent = `Could not compute the statistics: ${String(err)}`;
-      return;
-    }
-    const local = await Promise.all(ids.map(async (id) => ({
-      evaluation: id,
-      ...statsOf((await framesOf(id)).filter((f) => inRegion(f.geometry.coordinates as [number, number], region)).map((f) => f.properties)),
-    })));
-    state.regionStats = { source: 'browser', evaluations: local };
+    out.textContent = `Could not compute the statistics: ${err instanceof Error ? err.message : String(err)}`;
+    return;
   }
   const p = palette();
   // Two rows per evaluation (its name, then its numbers and bands): the sidebar is narrow.
@@ -787,7 +779,6 @@ async function regionStats(): Promise<void> {
     h('table', { class: 'stats', 'data-source': state.regionStats.source },
       h('thead', {}, h('tr', {}, h('th', { class: 'num' }, 'frames'), h('th', { class: 'num' }, 'mean'), h('th', { class: 'num' }, 'median'), h('th', { class: 'num' }, 'p10'), h('th', {}, 'per band'))),
       h('tbody', {}, ...rows)),
-    state.regionStats.source === 'browser' ? h('p', { class: 'muted small' }, 'computed in the browser (the server has no region statistics route)') : null,
   ));
   if (!byId('view-charts').hidden) void renderCharts();
 }
@@ -948,42 +939,16 @@ async function renderTable(): Promise<void> {
   const tag = byId<HTMLInputElement>('table-tag').value.trim();
   const message = byId('table-message');
   if (models.length === 0) return void (message.textContent = 'Tick at least one model.');
+  const offset = browserUtcOffset();
   let table: ComparisonTable;
   try {
-    table = await getJson<ComparisonTable>(urls.table(models, tag || undefined));
+    table = await getJson<ComparisonTable>(urls.table(models, offset, tag || undefined));
     message.textContent = '';
   } catch (err) {
-    if (!(err instanceof ApiError && err.status === 404 && err.message.includes('route'))) {
-      message.textContent = `Could not build the table: ${err instanceof Error ? err.message : String(err)}`;
-      return;
-    }
-    table = await tableInBrowser(models, tag);
-    message.textContent = 'built in the browser from the evaluations (the server has no table route)';
+    message.textContent = `Could not build the table: ${err instanceof Error ? err.message : String(err)}`;
+    return;
   }
-  byId('table').replaceChildren(comparisonTable(table));
-}
-
-/** Table II from the evaluations list and their summaries. */
-async function tableInBrowser(models: string[], tag: string): Promise<ComparisonTable> {
-  const recordings = state.recordings.filter((r) => !tag || r.tags.includes(tag));
-  const rows = await Promise.all(recordings.map(async (r) => ({
-    recording: r.id,
-    name: r.name,
-    date: r.start_time?.slice(0, 10) ?? null,
-    start_time: r.start_time?.slice(11, 19) ?? null,
-    tags: r.tags,
-    conditions: r.conditions,
-    cells: await Promise.all(models.map(async (m) => {
-      const e = state.evaluations.find((x) => x.recording_id === r.id && x.model_id === m && x.status === 'succeeded');
-      if (!e) return null;
-      const d = await evaluationDetails(e.id);
-      return { model: m, evaluation: e.id, mean_validation_pct: d.summary?.mean_validation_pct ?? null, best: false };
-    })),
-  })));
-  return markBest({
-    models: models.map((id) => ({ id, name: state.models.find((m) => m.id === id)?.name ?? id })),
-    rows: rows.filter((r) => r.cells.some((c) => c !== null)),
-  });
+  byId('table').replaceChildren(comparisonTable(table, offset));
 }
 
 // ---------------------------------------------------------------- test hooks
@@ -998,6 +963,14 @@ function exposeForTests(): void {
     compareMaps: () => compareMaps?.map((m) => m.map) ?? [],
     palette: () => palette(),
   };
+}
+
+/** This browser's offset from UTC now, as the table route takes it (`+10:00`, `-05:30`). */
+function browserUtcOffset(): string {
+  const minutes = -new Date().getTimezoneOffset();
+  const abs = Math.abs(minutes);
+  const pad = (n: number) => String(n).padStart(2, '0');
+  return `${minutes < 0 ? '-' : '+'}${pad(Math.floor(abs / 60))}:${pad(abs % 60)}`;
 }
 
 function sleep(ms: number): Promise<void> {

@@ -12,9 +12,7 @@ use roadtruth_evaluate::Model as ModelSpec;
 use roadtruth_ingest::{IngestError, StoredRecording};
 use roadtruth_objects::{ObjectKey, Objects};
 use roadtruth_pipeline::params::Params;
-use roadtruth_store::{
-    Evaluation, Model, ModelKind, NewEvaluation, NewModel, Recording, Store,
-};
+use roadtruth_store::{Evaluation, Model, ModelKind, NewEvaluation, NewModel, Recording, Store};
 use uuid::Uuid;
 
 /// Why something could not be submitted.

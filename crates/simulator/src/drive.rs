@@ -562,7 +562,11 @@ pub fn write_drive(
         sun_at_start: sim.sun(0.0)?,
         mean_shadowed_road: frame_stats.iter().map(|f| f.1.shadowed_road).sum::<f64>() / n,
         mean_overexposed: frame_stats.iter().map(|f| f.1.overexposed).sum::<f64>() / n,
-        mean_overexposed_road: frame_stats.iter().map(|f| f.1.overexposed_road).sum::<f64>() / n,
+        mean_overexposed_road: frame_stats
+            .iter()
+            .map(|f| f.1.overexposed_road)
+            .sum::<f64>()
+            / n,
         frame_stats,
     })
 }

@@ -276,6 +276,10 @@ mod tests {
     use serde_json::json;
 
     #[test]
+    #[allow(
+        clippy::float_cmp,
+        reason = "the parsed values must be exactly the text's"
+    )]
     fn a_bbox_parses_and_refuses_min_above_max_and_out_of_range_values() {
         let b: Bbox = "151.1,-33.9,151.2,-33.8".parse().expect("bbox");
         assert_eq!(b.corners(), [151.1, -33.9, 151.2, -33.8]);

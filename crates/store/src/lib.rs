@@ -32,10 +32,10 @@ pub use frames::FrameRow;
 pub use models::{Model, ModelDeletion, ModelKind, NewModel};
 pub use queue::{ClaimedJob, Heartbeat, JobKind, JobStatus, QueueConfig};
 pub use recordings::{NewRecording, Recording};
-pub use uploads::{NewUpload, Upload, UploadPart};
 pub use regions::Region;
 pub use search::FrameFilter;
 pub use stats::AreaStats;
+pub use uploads::{NewUpload, Upload, UploadPart};
 
 /// The migrations of `migrations/`, embedded in the binary.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");

@@ -47,7 +47,9 @@ pub enum UploadError {
     )]
     Checksum { expected: String },
     /// Every upload slot is taken.
-    #[error("{limit} uploads are streaming already, the most this server takes at once; retry later")]
+    #[error(
+        "{limit} uploads are streaming already, the most this server takes at once; retry later"
+    )]
     Busy { limit: usize },
 }
 
@@ -81,7 +83,11 @@ impl UploadError {
     /// answers as the API does).
     fn parts(&self) -> (StatusCode, &'static str, &'static str) {
         match self {
-            Self::Api(_) => (StatusCode::INTERNAL_SERVER_ERROR, "internal", "Internal error"),
+            Self::Api(_) => (
+                StatusCode::INTERNAL_SERVER_ERROR,
+                "internal",
+                "Internal error",
+            ),
             Self::TusVersion { .. } => (
                 StatusCode::PRECONDITION_FAILED,
                 "tus-version",

@@ -93,7 +93,11 @@ impl Uploads {
     /// conditional offset update keeps two writers from both appending.
     async fn lock(&self, id: Uuid) -> Held {
         let (slot, wanted) = {
-            let mut locks = self.inner.locks.lock().unwrap_or_else(|p| p.into_inner());
+            let mut locks = self
+                .inner
+                .locks
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
             let slot = locks
                 .entry(id)
                 .or_insert_with(|| {
@@ -148,7 +152,7 @@ impl Drop for Held {
                 .inner
                 .locks
                 .lock()
-                .unwrap_or_else(|p| p.into_inner());
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
             // Only the map's reference and ours: nobody is waiting, forget the upload.
             if Arc::strong_count(&slot) == 2 {
                 locks.remove(&self.id);

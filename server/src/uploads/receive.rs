@@ -76,7 +76,7 @@ pub(crate) enum Received {
     /// The upload is stored up to `offset`; more is to come.
     Partial { offset: u64 },
     /// The last byte arrived: the recording is stored (or was, with the same content).
-    Finished { recording: Recording },
+    Finished { recording: Box<Recording> },
 }
 
 /// How a body ended.
@@ -183,7 +183,9 @@ pub(crate) async fn receive(patch: Patch<'_>, body: Body) -> Result<Received, Up
     }
     if writer.stored_to() == length {
         let recording = writer.finish(&upload).await?;
-        return Ok(Received::Finished { recording });
+        return Ok(Received::Finished {
+            recording: Box::new(recording),
+        });
     }
     writer.record_pending().await?;
     match end {

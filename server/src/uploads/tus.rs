@@ -42,7 +42,10 @@ pub const RECORDING_HEADER: &str = "roadtruth-recording";
 const UNNAMED: &str = "upload";
 
 fn header_str<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
-    headers.get(name).and_then(|v| v.to_str().ok()).map(str::trim)
+    headers
+        .get(name)
+        .and_then(|v| v.to_str().ok())
+        .map(str::trim)
 }
 
 /// `Tus-Resumable: 1.0.0`, or 412.
@@ -61,7 +64,8 @@ fn bad(message: impl Into<String>) -> UploadError {
 
 /// A non-negative decimal header (`Upload-Length`, `Upload-Offset`).
 fn number(headers: &HeaderMap, name: &'static str) -> Result<u64, UploadError> {
-    let raw = header_str(headers, name).ok_or_else(|| bad(format!("the {name} header is missing")))?;
+    let raw =
+        header_str(headers, name).ok_or_else(|| bad(format!("the {name} header is missing")))?;
     if raw.is_empty() || !raw.bytes().all(|b| b.is_ascii_digit()) {
         return Err(bad(format!("{name} {raw:?} is not a non-negative integer")));
     }
@@ -85,7 +89,10 @@ fn metadata_filename(headers: &HeaderMap) -> Result<String, UploadError> {
         let decoded = base64::engine::general_purpose::STANDARD
             .decode(value.trim())
             .map_err(|e| bad(format!("Upload-Metadata {key}: not base64 ({e})")))?;
-        if found.as_ref().is_none_or(|(was_preferred, _)| preferred && !was_preferred) {
+        if found
+            .as_ref()
+            .is_none_or(|(was_preferred, _)| preferred && !was_preferred)
+        {
             found = Some((preferred, decoded));
         }
     }
@@ -173,10 +180,7 @@ pub async fn options(State(state): State<AppState>) -> Response {
         "tus-checksum-algorithm",
         HeaderValue::from_static(TUS_CHECKSUM_ALGORITHMS),
     );
-    headers.insert(
-        "tus-max-size",
-        HeaderValue::from(state.uploads.max_bytes()),
-    );
+    headers.insert("tus-max-size", HeaderValue::from(state.uploads.max_bytes()));
     response
 }
 
