@@ -8,7 +8,8 @@
 #     copied out of the PostgreSQL log), then the server restarts without it;
 #  3. wrk (Debian `wrk`) with 16 connections for 30 s on each of: region statistics of a
 #     500 m polygon (4 evaluations), a zoom-16 tile, a filtered frames page; p50 and p99 from
-#     --latency, and the load average.
+#     --latency, and the load average;
+#  4. the dashboard (web/tests/perf.mjs, headless Chromium) at city zoom over that database.
 # Results land in $DATA (plans.txt, wrk-*.txt, results.md).
 #
 # Environment: API_BENCH_DATA (default target/bench-api), BENCH_DURATION (30s),
@@ -133,3 +134,12 @@ run frames "$(field frames_path)"
     echo
     echo "$(nproc) cores; uptime: $(uptime)"
 } | tee "$DATA/results.md"
+
+# 4: the dashboard at city zoom over the same database (web/tests/perf.mjs, headless Chromium).
+if command -v node >/dev/null && [[ -d web/node_modules/playwright-core ]] && command -v chromium >/dev/null; then
+    echo "== dashboard at city zoom (web/tests/perf.mjs)"
+    (cd web && node tests/perf.mjs "$base" "$token" "$(field evaluation)" "$DATA/dashboard") \
+        | tee "$DATA/dashboard.json"
+else
+    echo "== dashboard: SKIP (needs node, web/node_modules from npm ci, and chromium)"
+fi

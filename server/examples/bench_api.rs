@@ -258,6 +258,7 @@ async fn main() -> Result<(), Box<dyn Error>> {
     let spec = json!({
         "base": format!("http://127.0.0.1:{port}"),
         "token": token,
+        "evaluation": evaluations[0],
         "stats_body": {"polygon": square(100.0, 100.0, 500.0), "evaluations": one_drive},
         "tile_path": format!("/tiles/16/{tx}/{ty}.mvt?evaluation={}", evaluations[0]),
         "frames_path": format!(

@@ -91,6 +91,12 @@ const browser = await chromium.launch({
 const context = await browser.newContext({ viewport: { width: 1366, height: 800 }, acceptDownloads: true });
 const page = await context.newPage();
 const foreign = [];
+// Tile requests as the network sees them (MapLibre fetches tiles in its workers, which the
+// page's Performance API does not list).
+const tileRequests = [];
+page.on('requestfinished', (r) => {
+  if (r.url().includes('/tiles/')) tileRequests.push(r.timing().responseEnd);
+});
 page.on('request', (r) => {
   const u = r.url();
   if (!u.startsWith(origin) && !u.startsWith('blob:') && !u.startsWith('data:')) foreign.push(u);
@@ -465,16 +471,17 @@ await step('an evaluation starts from the page and its progress reaches the end'
 
 await step('performance: the map at city zoom', async () => {
   await page.click('#tab-map');
-  await page.evaluate(() => performance.clearResourceTimings());
+  const before = tileRequests.length;
   const t = await page.evaluate(async () => {
     const m = window.__roadtruth.map;
     const t0 = performance.now();
+    const idle = new Promise((r) => m.once('idle', r));
     m.jumpTo({ zoom: 13 });
-    await new Promise((r) => m.once('idle', r));
-    const t1 = performance.now();
-    const tiles = performance.getEntriesByType('resource').filter((e) => e.name.includes('/tiles/'));
-    return { idle_ms: t1 - t0, tile_requests: tiles.length, tile_ms_max: Math.max(0, ...tiles.map((e) => e.duration)), rendered: window.__roadtruth.renderedFrames().length, source: window.__roadtruth.source() };
+    await idle;
+    return { idle_ms: Math.round(performance.now() - t0), rendered: window.__roadtruth.renderedFrames().length, source: window.__roadtruth.source() };
   });
+  const fetched = tileRequests.slice(before);
+  Object.assign(t, { tile_requests: fetched.length, tile_ms_max: Math.round(Math.max(0, ...fetched)) });
   Object.assign(perf, { city_zoom: t });
   return t;
 });

@@ -1,0 +1,105 @@
+// The map at city zoom over a large database, in headless Chromium (Playwright): how long the
+// dashboard takes from choosing an evaluation to MapLibre's 'idle' (every tile loaded and
+// drawn), and again after a pan to a part of the city it has not seen. A figure for
+// BENCHMARKS.md, not a test: scripts/bench_api.sh runs it against server/examples/bench_api.rs
+// (1 M frames over 20 evaluations).
+//
+//   node web/tests/perf.mjs URL TOKEN EVALUATION OUTDIR
+//
+// Prints one JSON object and writes OUTDIR/perf.json and OUTDIR/perf-city.png.
+
+import { chromium } from 'playwright-core';
+import { mkdirSync, writeFileSync } from 'node:fs';
+import { join } from 'node:path';
+
+const [url, token, evaluation, outDir] = process.argv.slice(2);
+if (!url || !token || !evaluation || !outDir) {
+  console.error('usage: node web/tests/perf.mjs URL TOKEN EVALUATION OUTDIR');
+  process.exit(2);
+}
+mkdirSync(outDir, { recursive: true });
+
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
+  args: [
+    '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+    '--disable-background-networking', '--disable-component-update', '--disable-sync',
+    '--use-gl=angle', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
+  ],
+});
+const page = await browser.newPage({ viewport: { width: 1366, height: 800 } });
+// Tile requests, counted from the network (MapLibre fetches them in its workers, which the
+// page's Performance API does not see).
+const tiles = [];
+page.on('requestfinished', async (request) => {
+  if (!request.url().includes('/tiles/')) return;
+  const timing = request.timing();
+  const response = await request.response();
+  tiles.push({ at: Date.now(), ms: timing.responseEnd, status: response?.status() ?? 0 });
+});
+
+await page.goto(url);
+await page.fill('#signin-token', token);
+await page.press('#signin-token', 'Enter');
+await page.locator('#signin').waitFor({ state: 'hidden' });
+await page.waitForFunction(() => document.getElementById('map-status')?.dataset.evaluation);
+
+/** Runs `action` in the page, then waits for the map's 'idle'; milliseconds by the page's clock. */
+async function timed(action) {
+  const before = tiles.length;
+  const started = Date.now();
+  const ms = await page.evaluate(async (action) => {
+    const m = window.__roadtruth.map;
+    const t0 = performance.now();
+    const idle = new Promise((r) => m.once('idle', r));
+    if (action.kind === 'jump') m.jumpTo(action.camera);
+    await idle;
+    return performance.now() - t0;
+  }, action);
+  const fetched = tiles.slice(before);
+  return {
+    idle_ms: Math.round(ms),
+    wall_ms: Date.now() - started,
+    tile_requests: fetched.length,
+    tile_ms_max: Math.round(Math.max(0, ...fetched.map((t) => t.ms))),
+    tile_statuses: [...new Set(fetched.map((t) => t.status))],
+    rendered: await page.evaluate(() => window.__roadtruth.renderedFrames().length),
+  };
+}
+
+// 1. Choose the evaluation: the page fits the map to it (city zoom for a city-sized drive).
+const before = tiles.length;
+const t0 = Date.now();
+await page.locator(`li[data-evaluation="${evaluation}"] input[type=radio]`).check();
+await page.waitForFunction((id) => document.getElementById('map-status')?.dataset.evaluation === id, evaluation);
+await page.evaluate(() => new Promise((r) => {
+  const m = window.__roadtruth.map;
+  if (m.loaded() && m.areTilesLoaded() && !m.isMoving()) r();
+  else m.once('idle', r);
+}));
+const camera = await page.evaluate(() => {
+  const m = window.__roadtruth.map;
+  return { center: m.getCenter().toArray(), zoom: m.getZoom() };
+});
+const fetched = tiles.slice(before);
+const first = {
+  wall_ms: Date.now() - t0,
+  zoom: Number(camera.zoom.toFixed(2)),
+  tile_requests: fetched.length,
+  tile_ms_max: Math.round(Math.max(0, ...fetched.map((t) => t.ms))),
+  rendered: await page.evaluate(() => window.__roadtruth.renderedFrames().length),
+  source: await page.evaluate(() => window.__roadtruth.source()),
+};
+
+// 2. City zoom (13) at the centre, then a pan of half a screen: tiles it has not loaded.
+const city = await timed({ kind: 'jump', camera: { center: camera.center, zoom: 13 } });
+const [lon, lat] = camera.center;
+const panned = await timed({ kind: 'jump', camera: { center: [lon + 0.02, lat + 0.01], zoom: 13 } });
+await page.evaluate((c) => window.__roadtruth.map.jumpTo({ center: c, zoom: 13 }), camera.center);
+await page.evaluate(() => new Promise((r) => window.__roadtruth.map.once('idle', r)));
+await page.screenshot({ path: join(outDir, 'perf-city.png') });
+await browser.close();
+
+const result = { evaluation, first_show: first, city_zoom: city, city_zoom_panned: panned };
+writeFileSync(join(outDir, 'perf.json'), JSON.stringify(result, null, 2));
+console.log(JSON.stringify(result));
