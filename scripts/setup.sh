@@ -29,7 +29,7 @@ if ! command -v ogrinfo >/dev/null; then
 fi
 
 # Independent Python references used by tests and benchmarks (pinned versions).
-if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import rosbags, mcap, mcap_ros2, numpy, onnxruntime, pypatchworkpp, moto, moto.server, schemathesis' 2>/dev/null; then
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import rosbags, mcap, mcap_ros2, numpy, onnxruntime, pypatchworkpp, moto, moto.server, schemathesis, tusclient' 2>/dev/null; then
   say "creating .venv with the Python references (rosbags, mcap, numpy, onnxruntime: its libonnxruntime.so is the one roadtruth loads)"
   python3 -m venv .venv
   .venv/bin/pip install -q --disable-pip-version-check -r scripts/requirements.txt
