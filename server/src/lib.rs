@@ -63,6 +63,8 @@ pub struct AppState {
     pub cors: Cors,
     /// What the dashboard page is told (`/config.json`).
     pub dashboard: assets::Dashboard,
+    /// Tiles of finished evaluations, in memory.
+    pub tiles: geo::tile_cache::TileCache,
 }
 
 impl AppState {
@@ -82,6 +84,7 @@ impl AppState {
                 limits::DEFAULT_MAX_UPLOAD_BYTES,
                 limits::DEFAULT_UPLOAD_CONCURRENCY,
             ),
+            tiles: geo::tile_cache::TileCache::default(),
         }
     }
 }

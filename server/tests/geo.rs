@@ -800,6 +800,67 @@ async fn ogrinfo_reads_frames_geojson_and_a_regions_frames_geojson(pool: PgPool)
     check_with_ogrinfo(&part.body, inside_count, "region.geojson");
 }
 
+/// A finished evaluation's tile is kept in memory (the same bytes again); running the
+/// evaluation again gives a new ETag, so the kept tile is never served for new frames.
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn a_kept_tile_is_never_served_after_its_evaluation_changes(pool: PgPool) {
+    let store = Store::from_pool(pool.clone());
+    let e = stored(&store, "kept", &rows(300, 0)).await;
+    let finish = |at: &'static str| {
+        let pool = pool.clone();
+        async move {
+            sqlx::query(
+                "UPDATE evaluations SET status = 'succeeded', started_at = $2::timestamptz, \
+                 finished_at = $2::timestamptz WHERE id = $1",
+            )
+            .bind(e)
+            .bind(at)
+            .execute(&pool)
+            .await
+            .expect("succeeded");
+        }
+    };
+    finish("2026-12-21T10:00:00Z").await;
+    let api = Api::new(store.clone()).await;
+    let path = format!("/tiles/0/0/0.mvt?evaluation={e}");
+    let points = |body: &[u8]| {
+        mvt::decode(body)
+            .iter()
+            .find(|l| l.name == "frames")
+            .map_or(0, |l| l.features.len())
+    };
+    let first = api.get(&path).await;
+    assert_eq!(first.status, StatusCode::OK);
+    assert_eq!(points(&first.body), LOCATED as usize);
+    let again = api.get(&path).await;
+    assert_eq!(again.body, first.body);
+    assert_eq!(again.header(header::ETAG), first.header(header::ETAG));
+
+    // Run again: 100 more located frames, finished later.
+    sqlx::query("UPDATE evaluations SET status = 'running' WHERE id = $1")
+        .bind(e)
+        .execute(&pool)
+        .await
+        .expect("running");
+    let more: Vec<FrameRow> = (0..100)
+        .map(|j| {
+            let mut r = frame(j, 0);
+            r.insert("frame_index".into(), json!(300 + j));
+            r
+        })
+        .collect();
+    store.write_frames(e, &more).await.expect("more frames");
+    finish("2026-12-21T11:00:00Z").await;
+    let rerun = api.get(&path).await;
+    assert_eq!(rerun.status, StatusCode::OK);
+    assert_ne!(rerun.header(header::ETAG), first.header(header::ETAG));
+    assert!(
+        points(&rerun.body) > LOCATED as usize,
+        "the re-run's tile has the new frames: {} points",
+        points(&rerun.body)
+    );
+}
+
 const EARTH_M: f64 = 6_378_137.0;
 
 fn mercator(lon: f64, lat: f64) -> (f64, f64) {

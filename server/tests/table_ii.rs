@@ -1,9 +1,11 @@
-//! The paper's Table II on simulated drives: four drives of the campus loop at the dates and
-//! hours of the paper's weeks (winter in Sydney, morning to afternoon), each evaluated offline
-//! (`roadtruth-evaluate`) with two label models that fail in documented ways — `shadow_blind`
-//! misses road in strong shadow, `overexposure_blind` misses saturated road — and stored as
-//! the worker stores them. The table's best model per row follows the light: where the
-//! simulator saw more road in shadow than saturated, the shadow-blind model loses.
+//! The paper's Table II on simulated drives: four drives of the campus loop in the weeks of the
+//! paper (winter in Sydney): three at its start times (09:19, 11:01, 14:14), when long shadows
+//! lie on the road, and one at dusk (16:58, the sun 2° up: no strong shadow, but glare and the
+//! washed-out exit of the car park). Each is evaluated offline (`roadtruth-evaluate`) with two
+//! label models that fail in documented ways — `shadow_blind` misses road in strong shadow,
+//! `overexposure_blind` misses saturated road — and stored as the worker stores them. The
+//! table's best model per row follows the light: the model that misses the larger share of the
+//! road, by the simulator's own count, loses the row.
 //!
 //! The same drives check frames.csv: the server's export of an evaluation is byte for byte
 //! the offline `frames.csv` of that evaluation.
@@ -30,12 +32,14 @@ use uuid::Uuid;
 const SHADOW_BLIND: &str = "/segmentation/shadow_blind";
 const OVEREXPOSURE_BLIND: &str = "/segmentation/overexposure_blind";
 
-/// The drives: the paper's weeks 12, 14, 17 and 18 (June–July), at its start times.
+/// The drives: the paper's weeks 12, 14 and 17 (June–July) at its start times, and week 18 at
+/// dusk. (Measured with these parameters, road in strong shadow: 0.69, 0.27, 0.38 and 0 of the
+/// road per frame; saturated road: 0.006, 0.006, 0.004 and 0.006.)
 const DRIVES: [(&str, &str); 4] = [
     ("week:12", "2026-06-16T09:19:00+10:00"),
     ("week:14", "2026-06-30T11:01:00+10:00"),
     ("week:17", "2026-07-21T14:14:00+10:00"),
-    ("week:18", "2026-07-28T15:52:00+10:00"),
+    ("week:18", "2026-07-28T16:58:00+10:00"),
 ];
 
 /// A drive short enough for CI yet long enough to pass the car park (a dark roof, then a
@@ -77,10 +81,6 @@ fn evaluate_offline(drive: &Path, model: &str, out: &Path) -> Vec<FrameRow> {
     rows
 }
 
-// Ignored until its drives are tuned: it has not yet been seen to pass, and it took over
-// five minutes on the loaded 2-core machine. Run it with `cargo nextest run --run-ignored all
-// -E 'binary(table_ii)'`.
-#[ignore = "not yet tuned: the drives' failure modes and runtime are unchecked"]
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
     let store = Store::from_pool(pool.clone());
@@ -193,6 +193,18 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
         };
         assert_eq!(best, [expected], "the best of the row is its highest mean");
         assert_eq!(row["cells"][0]["best"], json!(expected == shadow));
+        // The model that misses more of the road loses the row.
+        let implied = if shadowed > overexposed {
+            exposure
+        } else {
+            shadow
+        };
+        assert_eq!(
+            expected, implied,
+            "{}: road in strong shadow {shadowed:.4}, saturated road {overexposed:.4}, \
+             shadow_blind {shadow_mean:.2} %, overexposure_blind {exposure_mean:.2} %",
+            row["name"]
+        );
         winners.push(expected);
     }
     // The light decides: the model that fails in shadow loses the drive with the most road in

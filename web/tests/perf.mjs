@@ -72,11 +72,13 @@ const before = tiles.length;
 const t0 = Date.now();
 await page.locator(`li[data-evaluation="${evaluation}"] input[type=radio]`).check();
 await page.waitForFunction((id) => document.getElementById('map-status')?.dataset.evaluation === id, evaluation);
-await page.evaluate(() => new Promise((r) => {
+// Two frames for the new source's first tile requests, then until every tile is in and drawn
+// (MapLibre's own condition for 'idle', polled: the event may have passed already).
+await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+await page.waitForFunction(() => {
   const m = window.__roadtruth.map;
-  if (m.loaded() && m.areTilesLoaded() && !m.isMoving()) r();
-  else m.once('idle', r);
-}));
+  return m.loaded() && m.areTilesLoaded() && !m.isMoving();
+}, null, { polling: 'raf', timeout: 60_000 });
 const camera = await page.evaluate(() => {
   const m = window.__roadtruth.map;
   return { center: m.getCenter().toArray(), zoom: m.getZoom() };

@@ -63,7 +63,14 @@ impl Store {
             .max_connections(max_connections.max(1))
             .acquire_timeout(Duration::from_secs(10))
             .test_before_acquire(true)
-            .connect_with(options.application_name("roadtruth"))
+            // No parallel query: its worker start-up (5–20 ms measured under load) is longer
+            // than the API's indexed statements themselves (region statistics over 1 M
+            // frames, a Gather of 20 ms around a 2 ms scan; BENCHMARKS.md).
+            .connect_with(
+                options
+                    .application_name("roadtruth")
+                    .options([("max_parallel_workers_per_gather", "0")]),
+            )
             .await?;
         Ok(Self { pool })
     }

@@ -9,6 +9,7 @@
 pub mod compare;
 pub mod frames;
 pub mod regions;
+pub mod tile_cache;
 pub mod tiles;
 
 use std::str::FromStr;

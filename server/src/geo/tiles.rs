@@ -6,6 +6,7 @@ use axum::Json;
 use axum::extract::State;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use bytes::Bytes;
 use roadtruth_store::Evaluation;
 use roadtruth_store::tiles::{MAX_ZOOM, TileId};
 use serde::Deserialize;
@@ -65,7 +66,8 @@ pub async fn tile(
         .await?
         .ok_or_else(|| ApiError::not_found("evaluation", query.evaluation))?;
     let etag = etag(&evaluation, tile);
-    let cache = if evaluation.status == "succeeded" {
+    let finished = evaluation.status == "succeeded";
+    let cache = if finished {
         "private, max-age=300"
     } else {
         "private, no-cache"
@@ -79,7 +81,18 @@ pub async fn tile(
     if matches_etag(&headers, &etag) {
         return Ok((StatusCode::NOT_MODIFIED, common).into_response());
     }
-    let bytes = state.store.tile(evaluation.id, tile).await?;
+    // A finished evaluation's tile is the same bytes until it runs again (which changes the
+    // ETag, the cache's key).
+    let bytes = match finished.then(|| state.tiles.get(&etag)).flatten() {
+        Some(kept) => kept,
+        None => {
+            let made = Bytes::from(state.store.tile(evaluation.id, tile).await?);
+            if finished {
+                state.tiles.put(etag, made.clone());
+            }
+            made
+        }
+    };
     Ok((
         common,
         [(header::CONTENT_TYPE, HeaderValue::from_static(MVT))],
