@@ -44,18 +44,27 @@ await page.press('#signin-token', 'Enter');
 await page.locator('#signin').waitFor({ state: 'hidden' });
 await page.waitForFunction(() => document.getElementById('map-status')?.dataset.evaluation);
 
-/** Runs `action` in the page, then waits for the map's 'idle'; milliseconds by the page's clock. */
-async function timed(action) {
+/** Until every tile of the view is in and drawn: MapLibre's own condition for 'idle', polled
+ * every frame (waiting for the event itself can miss it), after two frames for the first
+ * requests to go out. */
+async function settled() {
+  await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+  await page.waitForFunction(() => {
+    const m = window.__roadtruth.map;
+    return m.loaded() && m.areTilesLoaded() && !m.isMoving();
+  }, null, { polling: 'raf', timeout: 60_000 });
+}
+
+/** Moves the camera, then waits until the map has settled; milliseconds by the page's clock. */
+async function timed(camera) {
   const before = tiles.length;
   const started = Date.now();
-  const ms = await page.evaluate(async (action) => {
-    const m = window.__roadtruth.map;
-    const t0 = performance.now();
-    const idle = new Promise((r) => m.once('idle', r));
-    if (action.kind === 'jump') m.jumpTo(action.camera);
-    await idle;
-    return performance.now() - t0;
-  }, action);
+  const t0 = await page.evaluate((camera) => {
+    window.__roadtruth.map.jumpTo(camera);
+    return performance.now();
+  }, camera);
+  await settled();
+  const ms = (await page.evaluate(() => performance.now())) - t0;
   const fetched = tiles.slice(before);
   return {
     idle_ms: Math.round(ms),
@@ -72,13 +81,7 @@ const before = tiles.length;
 const t0 = Date.now();
 await page.locator(`li[data-evaluation="${evaluation}"] input[type=radio]`).check();
 await page.waitForFunction((id) => document.getElementById('map-status')?.dataset.evaluation === id, evaluation);
-// Two frames for the new source's first tile requests, then until every tile is in and drawn
-// (MapLibre's own condition for 'idle', polled: the event may have passed already).
-await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
-await page.waitForFunction(() => {
-  const m = window.__roadtruth.map;
-  return m.loaded() && m.areTilesLoaded() && !m.isMoving();
-}, null, { polling: 'raf', timeout: 60_000 });
+await settled();
 const camera = await page.evaluate(() => {
   const m = window.__roadtruth.map;
   return { center: m.getCenter().toArray(), zoom: m.getZoom() };
@@ -94,11 +97,10 @@ const first = {
 };
 
 // 2. City zoom (13) at the centre, then a pan of half a screen: tiles it has not loaded.
-const city = await timed({ kind: 'jump', camera: { center: camera.center, zoom: 13 } });
+const city = await timed({ center: camera.center, zoom: 13 });
 const [lon, lat] = camera.center;
-const panned = await timed({ kind: 'jump', camera: { center: [lon + 0.02, lat + 0.01], zoom: 13 } });
-await page.evaluate((c) => window.__roadtruth.map.jumpTo({ center: c, zoom: 13 }), camera.center);
-await page.evaluate(() => new Promise((r) => window.__roadtruth.map.once('idle', r)));
+const panned = await timed({ center: [lon + 0.02, lat + 0.01], zoom: 13 });
+await timed({ center: camera.center, zoom: 13 });
 await page.screenshot({ path: join(outDir, 'perf-city.png') });
 await browser.close();
 
