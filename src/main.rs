@@ -28,8 +28,14 @@ fn main() -> std::process::ExitCode {
         Command::Labels(args) => commands::labels::run(&args),
         Command::Migrate(args) => commands::migrate::run(&args),
         Command::Work(args) => commands::work::run(&args),
-        Command::Serve(args) => commands::serve::run(&args),
-        Command::Demo(args) => commands::demo::run(&args),
+        Command::Serve(args) => {
+            large_buffers_from_mmap();
+            commands::serve::run(&args)
+        }
+        Command::Demo(args) => {
+            large_buffers_from_mmap();
+            commands::demo::run(&args)
+        }
         Command::Add(args) => commands::add::run(&args),
         Command::Token(args) => commands::token::run(&args),
     };
@@ -57,3 +63,25 @@ fn init_logging(json: bool) {
         builder.without_time().init();
     }
 }
+
+/// For the HTTP server (`serve`, `demo`): uploads and object-store parts are buffers of
+/// megabytes. glibc serves those
+/// from `mmap` at first, but its dynamic threshold then rises to the size of the first one
+/// freed, and later ones come from the per-thread heaps, which keep freed memory: a 2 GiB
+/// upload took the server from 22 MB to 208 MB resident. A fixed threshold of 1 MiB keeps every
+/// large buffer in its own mapping, returned when it is dropped. (Not for `eval` and `work`,
+/// whose per-frame image buffers would then each cost a fresh mapping; not measured.)
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn large_buffers_from_mmap() {
+    #[allow(
+        unsafe_code,
+        reason = "mallopt has no preconditions; it runs before the server starts any thread"
+    )]
+    // SAFETY: a plain C call with constant arguments, before the program starts any thread.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn large_buffers_from_mmap() {}
