@@ -83,15 +83,19 @@ pub async fn tile(
     }
     // A finished evaluation's tile is the same bytes until it runs again (which changes the
     // ETag, the cache's key).
-    let bytes = match finished.then(|| state.tiles.get(&etag)).flatten() {
-        Some(kept) => kept,
-        None => {
-            let made = Bytes::from(state.store.tile(evaluation.id, tile).await?);
-            if finished {
-                state.tiles.put(etag, made.clone());
-            }
-            made
+    let kept = if finished {
+        state.tiles.get(&etag)
+    } else {
+        None
+    };
+    let bytes = if let Some(kept) = kept {
+        kept
+    } else {
+        let made = Bytes::from(state.store.tile(evaluation.id, tile).await?);
+        if finished {
+            state.tiles.put(etag, made.clone());
         }
+        made
     };
     Ok((
         common,
