@@ -10,52 +10,18 @@
 //! makes a database of its own in it. The demo tests run the embedded cluster instead.
 #![allow(clippy::print_stderr, reason = "tests print why they skip")]
 
-use std::io::{BufRead as _, Read as _, Write as _};
+use std::io::BufRead as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use sqlx::{Connection as _, PgConnection};
+use support::{fresh_database, get, roadtruth, rt};
+
+mod support;
 
 const TRUTH: &str = "label-topic:/segmentation/truth";
 const SHADOW_BLIND: &str = "label-topic:/segmentation/shadow_blind";
-
-fn roadtruth() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_roadtruth"));
-    c.env("RUST_LOG", "info").env_remove("ROADTRUTH_DATA_DIR");
-    c
-}
-
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .expect("runtime")
-}
-
-/// A fresh database on the test cluster, or `None` (SKIP) without one.
-fn fresh_database(name: &str) -> Option<String> {
-    let Ok(base) = std::env::var("DATABASE_URL") else {
-        eprintln!("SKIP: DATABASE_URL is not set (run through `make test`)");
-        return None;
-    };
-    let db = format!("e2e_{name}_{}", std::process::id());
-    rt().block_on(async {
-        let mut c = PgConnection::connect(&base).await.expect("test cluster");
-        let drop = format!("DROP DATABASE IF EXISTS \"{db}\" WITH (FORCE)");
-        sqlx::raw_sql(sqlx::AssertSqlSafe(drop))
-            .execute(&mut c)
-            .await
-            .expect("drop");
-        let create = format!("CREATE DATABASE \"{db}\"");
-        sqlx::raw_sql(sqlx::AssertSqlSafe(create))
-            .execute(&mut c)
-            .await
-            .expect("create");
-    });
-    let (prefix, _) = base.rsplit_once('/').expect("a URL with a database");
-    Some(format!("{prefix}/{db}"))
-}
 
 /// One SQL query's rows as JSON objects.
 fn query(url: &str, sql: &'static str) -> Vec<serde_json::Value> {
@@ -395,24 +361,6 @@ fn workers_carry_on_when_the_database_restarts_mid_run() {
         "the outage was seen:\n{log}"
     );
     drop(cluster);
-}
-
-/// GET over HTTP/1.0 (no chunking), returning (status, body).
-fn get(address: &str, path: &str, token: Option<&str>) -> (u16, String) {
-    let mut s = std::net::TcpStream::connect(address).expect("connect");
-    let auth = token
-        .map(|t| format!("Authorization: Bearer {t}\r\n"))
-        .unwrap_or_default();
-    write!(s, "GET {path} HTTP/1.0\r\nHost: {address}\r\n{auth}\r\n").expect("request");
-    let mut response = String::new();
-    s.read_to_string(&mut response).expect("response");
-    let (head, body) = response.split_once("\r\n\r\n").expect("headers");
-    let status = head
-        .split_whitespace()
-        .nth(1)
-        .and_then(|c| c.parse().ok())
-        .expect("status");
-    (status, body.to_owned())
 }
 
 /// `roadtruth demo` on a free loopback port with a 10 s drive, its data in `data` and its log

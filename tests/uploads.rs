@@ -19,45 +19,12 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use sqlx::{Connection as _, PgConnection};
+use support::{fresh_database, roadtruth, rt};
+
+mod support;
 
 /// The padding attachment: with the 2 s drive, the file is a little over 2 GiB.
 const PADDING_BYTES: u64 = 2 * 1024 * 1024 * 1024 + 12_345;
-
-fn roadtruth() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_roadtruth"));
-    c.env("RUST_LOG", "info").env_remove("ROADTRUTH_DATA_DIR");
-    c
-}
-
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .expect("runtime")
-}
-
-/// A fresh database on the test cluster, or `None` (SKIP) without one.
-fn fresh_database(name: &str) -> Option<String> {
-    let Ok(base) = std::env::var("DATABASE_URL") else {
-        eprintln!("SKIP: DATABASE_URL is not set (run through `make test`)");
-        return None;
-    };
-    let db = format!("e2e_{name}_{}", std::process::id());
-    rt().block_on(async {
-        let mut c = PgConnection::connect(&base).await.expect("test cluster");
-        for sql in [
-            format!("DROP DATABASE IF EXISTS \"{db}\" WITH (FORCE)"),
-            format!("CREATE DATABASE \"{db}\""),
-        ] {
-            sqlx::raw_sql(sqlx::AssertSqlSafe(sql))
-                .execute(&mut c)
-                .await
-                .expect("database");
-        }
-    });
-    let (prefix, _) = base.rsplit_once('/').expect("a URL with a database");
-    Some(format!("{prefix}/{db}"))
-}
 
 /// The venv's Python with tuspy, or `None` (SKIP).
 fn python_with_tuspy() -> Option<PathBuf> {

@@ -1,0 +1,65 @@
+//! Helpers shared by the end-to-end tests of this folder (each binary uses some of them).
+#![allow(dead_code, reason = "each test binary uses a part of these")]
+#![allow(clippy::print_stderr, reason = "they say why a test skips")]
+
+use std::io::{Read as _, Write as _};
+use std::process::Command;
+
+use sqlx::{Connection as _, PgConnection};
+
+/// The `roadtruth` binary, logging at info, not reading a data directory from the environment.
+pub fn roadtruth() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_roadtruth"));
+    c.env("RUST_LOG", "info").env_remove("ROADTRUTH_DATA_DIR");
+    c
+}
+
+/// A single-threaded runtime for a test's few async calls.
+pub fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
+/// A fresh database on the test cluster, or `None` (SKIP) without one.
+pub fn fresh_database(name: &str) -> Option<String> {
+    let Ok(base) = std::env::var("DATABASE_URL") else {
+        eprintln!("SKIP: DATABASE_URL is not set (run through `make test`)");
+        return None;
+    };
+    let db = format!("e2e_{name}_{}", std::process::id());
+    rt().block_on(async {
+        let mut c = PgConnection::connect(&base).await.expect("test cluster");
+        let drop = format!("DROP DATABASE IF EXISTS \"{db}\" WITH (FORCE)");
+        sqlx::raw_sql(sqlx::AssertSqlSafe(drop))
+            .execute(&mut c)
+            .await
+            .expect("drop");
+        let create = format!("CREATE DATABASE \"{db}\"");
+        sqlx::raw_sql(sqlx::AssertSqlSafe(create))
+            .execute(&mut c)
+            .await
+            .expect("create");
+    });
+    let (prefix, _) = base.rsplit_once('/').expect("a URL with a database");
+    Some(format!("{prefix}/{db}"))
+}
+
+/// GET over HTTP/1.0 (no chunking), returning (status, body).
+pub fn get(address: &str, path: &str, token: Option<&str>) -> (u16, String) {
+    let mut s = std::net::TcpStream::connect(address).expect("connect");
+    let auth = token
+        .map(|t| format!("Authorization: Bearer {t}\r\n"))
+        .unwrap_or_default();
+    write!(s, "GET {path} HTTP/1.0\r\nHost: {address}\r\n{auth}\r\n").expect("request");
+    let mut response = String::new();
+    s.read_to_string(&mut response).expect("response");
+    let (head, body) = response.split_once("\r\n\r\n").expect("headers");
+    let status = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .expect("status");
+    (status, body.to_owned())
+}
