@@ -8,12 +8,11 @@
     reason = "tests print why they skip and what they measured"
 )]
 
-use std::io::BufRead as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use support::get;
+use support::{get, start_demo, stop};
 
 mod support;
 
@@ -74,36 +73,7 @@ fn schemathesis_finds_no_server_error_and_no_response_outside_the_document() {
     )
     .expect("chmod");
     let data = tmp.path().join("data");
-    let mut demo = Command::new(env!("CARGO_BIN_EXE_roadtruth"))
-        .env_remove("DATABASE_URL")
-        .env_remove("ROADTRUTH_DATA_DIR")
-        .env("RUST_LOG", "warn")
-        .args([
-            "demo",
-            "--listen",
-            "127.0.0.1:0",
-            "--seconds",
-            "6",
-            "--data-dir",
-        ])
-        .arg(&data)
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(tmp.path().join("demo.log")).expect("log"))
-        .spawn()
-        .expect("demo starts");
-    let mut lines = std::io::BufReader::new(demo.stdout.take().expect("stdout")).lines();
-    let first = lines.next().expect("a line").expect("utf8");
-    let address = first
-        .split("http://")
-        .nth(1)
-        .expect("the URL is printed")
-        .trim()
-        .to_owned();
-    let token_line = lines.next().expect("a line").expect("utf8");
-    let token = token_line
-        .strip_prefix("token: ")
-        .expect("the token is printed")
-        .to_owned();
+    let (demo, address, token) = start_demo(&data, &tmp.path().join("demo.log"), 6);
     let start = Instant::now();
     loop {
         let (status, text) = get(&address, "/api/v1/evaluations", Some(&token));
@@ -172,11 +142,7 @@ fn schemathesis_finds_no_server_error_and_no_response_outside_the_document() {
             .collect::<Vec<_>>()
             .join("\n")
     );
-    let _ = Command::new("kill")
-        .arg("-TERM")
-        .arg(demo.id().to_string())
-        .status();
-    let _ = demo.wait();
+    stop(demo);
     assert!(
         run.status.success(),
         "schemathesis failed:\n{out}\n{}",

@@ -10,13 +10,12 @@
 //! makes a database of its own in it. The demo tests run the embedded cluster instead.
 #![allow(clippy::print_stderr, reason = "tests print why they skip")]
 
-use std::io::BufRead as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use sqlx::{Connection as _, PgConnection};
-use support::{fresh_database, get, roadtruth, rt};
+use support::{fresh_database, get, roadtruth, rt, start_demo, stop};
 
 mod support;
 
@@ -112,22 +111,6 @@ fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
         assert!(start.elapsed() < timeout, "timed out waiting for {what}");
         std::thread::sleep(Duration::from_millis(250));
     }
-}
-
-fn stop(mut child: Child) {
-    let _ = Command::new("kill")
-        .arg("-TERM")
-        .arg(child.id().to_string())
-        .status();
-    let start = Instant::now();
-    while start.elapsed() < Duration::from_secs(20) {
-        if let Ok(Some(_)) = child.try_wait() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
 }
 
 /// `frames.csv` of an offline evaluation, as (header, rows).
@@ -363,41 +346,6 @@ fn workers_carry_on_when_the_database_restarts_mid_run() {
     drop(cluster);
 }
 
-/// `roadtruth demo` on a free loopback port with a 10 s drive, its data in `data` and its log
-/// in `log`: the process, the address it serves and the token it printed.
-fn start_demo(data: &Path, log: &Path) -> (Child, String, String) {
-    let mut demo = roadtruth()
-        .env_remove("DATABASE_URL")
-        .env_remove("ROADTRUTH_BASEMAP_STYLE")
-        .args([
-            "demo",
-            "--listen",
-            "127.0.0.1:0",
-            "--seconds",
-            "10",
-            "--data-dir",
-        ])
-        .arg(data)
-        .stdout(Stdio::piped())
-        .stderr(std::fs::File::create(log).expect("log"))
-        .spawn()
-        .expect("demo starts");
-    let mut lines = std::io::BufReader::new(demo.stdout.take().expect("stdout")).lines();
-    let first = lines.next().expect("a line").expect("utf8");
-    let address = first
-        .split("http://")
-        .nth(1)
-        .expect("the URL is printed")
-        .trim()
-        .to_owned();
-    let token_line = lines.next().expect("a line").expect("utf8");
-    let token = token_line
-        .strip_prefix("token: ")
-        .expect("the token is printed")
-        .to_owned();
-    (demo, address, token)
-}
-
 #[test]
 fn the_demo_serves_two_evaluated_models_within_minutes() {
     if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
@@ -411,7 +359,7 @@ fn the_demo_serves_two_evaluated_models_within_minutes() {
     )
     .expect("chmod");
     let data = tmp.path().join("data");
-    let (mut demo, address, token) = start_demo(&data, &tmp.path().join("demo.log"));
+    let (mut demo, address, token) = start_demo(&data, &tmp.path().join("demo.log"), 10);
     assert_eq!(get(&address, "/healthz", None).0, 200);
     assert_eq!(get(&address, "/api/v1/evaluations", None).0, 401);
     let mut body = serde_json::Value::Null;
@@ -530,7 +478,8 @@ fn the_dashboard_shows_the_demo_drives_by_band_in_a_real_browser() {
     .expect("chmod");
     // A drive of its own to upload (another seed than the demo's, so not stored already).
     let drive = simulate(tmp.path(), 4.0, 7);
-    let (demo, address, token) = start_demo(&tmp.path().join("data"), &tmp.path().join("demo.log"));
+    let (demo, address, token) =
+        start_demo(&tmp.path().join("data"), &tmp.path().join("demo.log"), 10);
     let url = format!("http://{address}");
 
     let out = tmp.path().join("e2e");

@@ -2,8 +2,10 @@
 #![allow(dead_code, reason = "each test binary uses a part of these")]
 #![allow(clippy::print_stderr, reason = "they say why a test skips")]
 
-use std::io::{Read as _, Write as _};
-use std::process::Command;
+use std::io::{BufRead as _, Read as _, Write as _};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 use sqlx::{Connection as _, PgConnection};
 
@@ -62,4 +64,56 @@ pub fn get(address: &str, path: &str, token: Option<&str>) -> (u16, String) {
         .and_then(|c| c.parse().ok())
         .expect("status");
     (status, body.to_owned())
+}
+
+/// Ends `child` with SIGTERM, then SIGKILL after 20 s.
+pub fn stop(mut child: Child) {
+    let _ = Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status();
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(20) {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// `roadtruth demo` on a free loopback port with a drive of `seconds`, its data in `data` and its log
+/// in `log`: the process, the address it serves and the token it printed.
+pub fn start_demo(data: &Path, log: &Path, seconds: u32) -> (Child, String, String) {
+    let mut demo = roadtruth()
+        .env_remove("DATABASE_URL")
+        .env_remove("ROADTRUTH_BASEMAP_STYLE")
+        .args([
+            "demo",
+            "--listen",
+            "127.0.0.1:0",
+            "--seconds",
+            &seconds.to_string(),
+            "--data-dir",
+        ])
+        .arg(data)
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(log).expect("log"))
+        .spawn()
+        .expect("demo starts");
+    let mut lines = std::io::BufReader::new(demo.stdout.take().expect("stdout")).lines();
+    let first = lines.next().expect("a line").expect("utf8");
+    let address = first
+        .split("http://")
+        .nth(1)
+        .expect("the URL is printed")
+        .trim()
+        .to_owned();
+    let token_line = lines.next().expect("a line").expect("utf8");
+    let token = token_line
+        .strip_prefix("token: ")
+        .expect("the token is printed")
+        .to_owned();
+    (demo, address, token)
 }
