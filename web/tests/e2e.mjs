@@ -459,10 +459,11 @@ await step('an evaluation starts from the page and its progress reaches the end'
   await page.selectOption('#eval-recording', recording);
   await page.selectOption('#eval-model', models[0].id);
   await page.click('#eval-start');
-  await page.waitForFunction(() => document.getElementById('eval-message').dataset.evaluation);
-  const id = await page.evaluate(() => document.getElementById('eval-message').dataset.evaluation);
+  // Read through waitForFunction: the evaluations list is rebuilt on every progress event, so
+  // an element can be missing for a moment between two renders.
+  const id = await (await page.waitForFunction(() => document.getElementById('eval-message')?.dataset.evaluation)).jsonValue();
   await page.waitForFunction((id) => document.querySelector(`li[data-evaluation="${id}"]`)?.dataset.status === 'succeeded', id, { timeout: 180_000 });
-  const bar = await page.evaluate((id) => document.querySelector(`li[data-evaluation="${id}"] progress`).value, id);
+  const bar = await (await page.waitForFunction((id) => document.querySelector(`li[data-evaluation="${id}"] progress`)?.value, id, { timeout: 10_000 })).jsonValue();
   assert(bar === 1, `the bar is full (${bar})`);
   return `${uploaded ? 'fresh' : 'existing (no upload route)'} evaluation ${id} succeeded`;
 }, { needs: ['POST /api/v1/evaluations', '/api/v1/evaluations/{id}/events'] });
