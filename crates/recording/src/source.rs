@@ -94,7 +94,7 @@ pub struct Channel {
 pub enum Bytes<'a> {
     Borrowed(&'a [u8]),
     Shared {
-        buf: Arc<[u8]>,
+        buf: Arc<Vec<u8>>,
         start: usize,
         end: usize,
     },

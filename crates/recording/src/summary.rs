@@ -182,6 +182,57 @@ impl Summary {
         Self::of_with(recording, params, progress, &mut |_, _| {})
     }
 
+    /// The summary of the first `seconds` of `recording` (from its first message), for
+    /// discovering the topics' roles without reading a long drive twice: counts, rates and
+    /// health warnings cover that span only. A role whose topics sent nothing in the span
+    /// (a GNSS receiver still without a fix, say) goes to a declared channel of its type,
+    /// first by name, so a late topic is not lost.
+    pub fn sampled(recording: &Recording, seconds: f64) -> Result<Self> {
+        let params = SummaryParams {
+            max_seconds: Some(seconds),
+            ..SummaryParams::default()
+        };
+        let mut summary = Self::of(recording, params)?;
+        let declared = |role: TypeRole| {
+            summary
+                .topics
+                .iter()
+                .find(|t| TypeRole::of(&t.message_type) == Some(role))
+                .map(|t| t.name.clone())
+        };
+        let roles = Roles {
+            lidar: summary
+                .roles
+                .lidar
+                .clone()
+                .or_else(|| declared(TypeRole::Lidar)),
+            gnss: summary
+                .roles
+                .gnss
+                .clone()
+                .or_else(|| declared(TypeRole::Gnss)),
+            odometry: summary
+                .roles
+                .odometry
+                .clone()
+                .or_else(|| declared(TypeRole::Odometry)),
+            imu: summary
+                .roles
+                .imu
+                .clone()
+                .or_else(|| declared(TypeRole::Imu)),
+            camera: summary.roles.camera.clone().or_else(|| {
+                declared(TypeRole::Image).map(|image| CameraRole {
+                    camera_info: camera_info_for(&summary.topics, &image),
+                    image,
+                })
+            }),
+            tf: summary.roles.tf.clone(),
+        };
+        summary.roles = roles;
+        Ok(summary)
+    }
+
     /// [`Summary::of_with_progress`], also handing every decoded GNSS fix to `on_gnss` with
     /// its topic, in the recording's order: the summary decodes them anyway, so a caller that
     /// wants the track (the service's index job) need not read the recording a second time.
@@ -383,14 +434,9 @@ fn discover_roles(topics: &[TopicSummary]) -> Roles {
             .max_by(|a, b| a.count.cmp(&b.count).then_with(|| b.name.cmp(&a.name)))
             .map(|t| t.name.clone())
     };
-    let camera = busiest(TypeRole::Image).map(|image| {
-        let ns = camera_namespace(&image);
-        let camera_info = topics
-            .iter()
-            .filter(|t| TypeRole::of(&t.message_type) == Some(TypeRole::CameraInfo))
-            .find(|t| camera_namespace(&t.name) == ns)
-            .map(|t| t.name.clone());
-        CameraRole { image, camera_info }
+    let camera = busiest(TypeRole::Image).map(|image| CameraRole {
+        camera_info: camera_info_for(topics, &image),
+        image,
     });
     Roles {
         lidar: busiest(TypeRole::Lidar),
@@ -404,6 +450,16 @@ fn discover_roles(topics: &[TopicSummary]) -> Roles {
             .map(|t| t.name.clone())
             .collect(),
     }
+}
+
+/// The camera-info topic in the namespace of the image topic `image`.
+fn camera_info_for(topics: &[TopicSummary], image: &str) -> Option<String> {
+    let ns = camera_namespace(image);
+    topics
+        .iter()
+        .filter(|t| TypeRole::of(&t.message_type) == Some(TypeRole::CameraInfo))
+        .find(|t| camera_namespace(&t.name) == ns)
+        .map(|t| t.name.clone())
 }
 
 /// `/cam/image_raw/compressed` and `/cam/camera_info` both give `/cam`.

@@ -168,3 +168,77 @@ fn a_message_that_fails_to_decode_names_the_file_topic_offset_and_field() {
         assert!(text.contains(needle), "{needle:?} missing from: {text}");
     }
 }
+
+#[test]
+fn a_sampled_summary_finds_roles_from_the_first_seconds_and_keeps_late_topics() {
+    use roadtruth_recording::Encoding;
+    use roadtruth_recording::fixtures::{T0, encode_payload};
+    use roadtruth_recording::ros1::{BagWriter, BagWriterOptions};
+    use roadtruth_types::Stamp;
+
+    let payload = |topic: &str| {
+        sample_payloads()
+            .into_iter()
+            .find(|(t, ..)| *t == topic)
+            .map(|(_, ros1_type, _, p)| (ros1_type, encode_payload(Encoding::Ros1, &p)))
+            .expect("a sample of that topic")
+    };
+    let mut bag = BagWriter::new(
+        std::io::Cursor::new(Vec::new()),
+        BagWriterOptions {
+            compression: Compression::Lz4,
+            chunk_threshold: 4096,
+        },
+    )
+    .expect("in memory");
+    let (lidar_type, lidar) = payload("/lidar");
+    let (image_type, image) = payload("/cam/image_raw");
+    let (gnss_type, gnss) = payload("/gnss/fix");
+    let lidar_conn = bag.add_connection("/lidar", lidar_type, "*", "");
+    let cam = bag.add_connection("/cam/image_raw", image_type, "*", "");
+    // A second camera that is busier over the whole drive but silent in its first seconds, and
+    // a GNSS receiver that gets its first fix after 30 s.
+    let late_cam = bag.add_connection("/late/image_raw", image_type, "*", "");
+    let gnss_conn = bag.add_connection("/gnss/fix", gnss_type, "*", "");
+    let second = 1_000_000_000i64;
+    for s in 0..60 {
+        bag.write(lidar_conn, Stamp(T0 + s * second), &lidar)
+            .expect("in range");
+        bag.write(cam, Stamp(T0 + s * second + 1), &image)
+            .expect("in range");
+        if s >= 30 {
+            for k in 0..3 {
+                bag.write(late_cam, Stamp(T0 + s * second + 2 + k), &image)
+                    .expect("in range");
+            }
+            bag.write(gnss_conn, Stamp(T0 + s * second + 5), &gnss)
+                .expect("in range");
+        }
+    }
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("late.bag");
+    std::fs::write(&path, bag.finish().expect("in memory").into_inner()).expect("save");
+
+    let rec = Recording::open(&path).expect("open");
+    let full = Summary::of(&rec, SummaryParams::default()).expect("summary");
+    let sampled = Summary::sampled(&rec, 10.0).expect("sampled summary");
+    let count =
+        |s: &Summary, topic: &str| s.topics.iter().find(|t| t.name == topic).map(|t| t.count);
+    // The sample read the first 10 s only, and still lists every declared topic.
+    assert_eq!(count(&full, "/lidar"), Some(60));
+    assert_eq!(count(&sampled, "/lidar"), Some(11));
+    assert_eq!(count(&sampled, "/gnss/fix"), Some(0));
+    // The late GNSS topic keeps its role; the camera is the one busy in the sample (the full
+    // summary picks the busiest over the whole drive).
+    assert_eq!(sampled.roles.gnss.as_deref(), Some("/gnss/fix"));
+    assert_eq!(full.roles.gnss.as_deref(), Some("/gnss/fix"));
+    assert_eq!(sampled.roles.lidar.as_deref(), Some("/lidar"));
+    assert_eq!(
+        sampled.roles.camera.as_ref().map(|c| c.image.as_str()),
+        Some("/cam/image_raw")
+    );
+    assert_eq!(
+        full.roles.camera.as_ref().map(|c| c.image.as_str()),
+        Some("/late/image_raw")
+    );
+}

@@ -177,7 +177,7 @@ impl McapSource {
                     return Plan::Decompress(Box::new(move || {
                         match records::decompress(&path, &map, &chunk)? {
                             ChunkData::Shared(buf) => Ok(buf),
-                            ChunkData::Borrowed(b) => Ok(Arc::from(b)),
+                            ChunkData::Borrowed(b) => Ok(Arc::new(b.to_vec())),
                         }
                     }));
                 }
@@ -192,7 +192,7 @@ impl McapSource {
     fn parse_chunk(
         &self,
         chunk_offset: u64,
-        shared: &Arc<[u8]>,
+        shared: &Arc<Vec<u8>>,
         selected: &[bool],
     ) -> Result<Vec<SourceMessage<'static>>> {
         let mut out = Vec::new();
@@ -346,7 +346,7 @@ impl merge::Chunked for McapSource {
     fn parse_decompressed(
         &self,
         block: &Block,
-        buf: &Arc<[u8]>,
+        buf: &Arc<Vec<u8>>,
         selected: &[bool],
     ) -> Result<Vec<SourceMessage<'static>>> {
         let offset = match block.kind {

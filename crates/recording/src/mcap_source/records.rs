@@ -280,7 +280,7 @@ pub(super) fn parse_footer(body: &[u8]) -> Option<FooterRecord> {
 #[derive(Debug, Clone)]
 pub(super) enum ChunkData<'a> {
     Borrowed(&'a [u8]),
-    Shared(Arc<[u8]>),
+    Shared(Arc<Vec<u8>>),
 }
 
 impl ChunkData<'_> {
@@ -380,7 +380,12 @@ fn plausible_ratio(declared: u64, compressed: usize) -> bool {
 /// zstd straight into the chunk's final shared buffer: one allocation of the declared size and
 /// no copy (the hot path of zstd MCAP reading). Output that does not fill the buffer exactly is
 /// an error, as with [`read_exactly`].
-fn zstd_in_place(path: &Path, offset: u64, compressed: &[u8], declared: u64) -> Result<Arc<[u8]>> {
+fn zstd_in_place(
+    path: &Path,
+    offset: u64,
+    compressed: &[u8],
+    declared: u64,
+) -> Result<Arc<Vec<u8>>> {
     let size = usize::try_from(declared).map_err(|_| RecordingError::TooLarge {
         path: path.to_owned(),
         what: "MCAP chunk uncompressed_size",
@@ -388,10 +393,10 @@ fn zstd_in_place(path: &Path, offset: u64, compressed: &[u8], declared: u64) -> 
         declared,
         limit: MAX_CHUNK_BYTES,
     })?;
-    let mut buf: Arc<[u8]> = std::iter::repeat_n(0u8, size).collect();
-    let dest = Arc::get_mut(&mut buf).expect("a freshly built Arc has no other owner");
+    // Written into the spare capacity: no zeroing of a buffer about to be overwritten.
+    let mut buf = Vec::with_capacity(size);
     let n = zstd::bulk::Decompressor::new()
-        .and_then(|mut d| d.decompress_to_buffer(compressed, dest))
+        .and_then(|mut d| d.decompress_to_buffer(compressed, &mut buf))
         .map_err(|e| decompress_error(path, offset, "zstd", &e))?;
     if n != size {
         return Err(RecordingError::Decompress {
@@ -401,7 +406,7 @@ fn zstd_in_place(path: &Path, offset: u64, compressed: &[u8], declared: u64) -> 
             why: format!("decompressed to {n} bytes, the chunk declares {declared}"),
         });
     }
-    Ok(buf)
+    Ok(Arc::new(buf))
 }
 
 /// Reads exactly the declared number of bytes from a decoder. The buffer grows with what the
@@ -412,7 +417,7 @@ fn read_exactly(
     compression: &'static str,
     decoder: impl Read,
     chunk: &ChunkRecord,
-) -> Result<Arc<[u8]>> {
+) -> Result<Arc<Vec<u8>>> {
     let declared = chunk.uncompressed_size;
     // Typical sensor chunks compress 2–4×; start there and let the Vec grow beyond.
     let hint = declared.min((chunk.data.len() as u64).saturating_mul(4));
@@ -438,7 +443,7 @@ fn read_exactly(
             ),
         });
     }
-    Ok(Arc::from(out))
+    Ok(Arc::new(out))
 }
 
 fn decompress_error(

@@ -126,7 +126,7 @@ impl Ros1Bag {
     fn parse_chunk(
         &self,
         offset: u64,
-        buf: &Arc<[u8]>,
+        buf: &Arc<Vec<u8>>,
         selected: &[bool],
     ) -> Result<Vec<SourceMessage<'static>>> {
         let wanted = |conn| self.selected_channel(conn, selected);
@@ -224,7 +224,7 @@ impl merge::Chunked for Ros1Bag {
     fn parse_decompressed(
         &self,
         block: &Block,
-        buf: &Arc<[u8]>,
+        buf: &Arc<Vec<u8>>,
         selected: &[bool],
     ) -> Result<Vec<SourceMessage<'static>>> {
         let offset = match &block.kind {
@@ -293,7 +293,7 @@ fn decompress(
     compression: Compression,
     size: u64,
     stored: &[u8],
-) -> Result<Arc<[u8]>> {
+) -> Result<Arc<Vec<u8>>> {
     let fail = |why: String| RecordingError::Decompress {
         path: path.to_owned(),
         offset,
@@ -329,7 +329,7 @@ fn decompress(
             out.len()
         )));
     }
-    Ok(Arc::from(out))
+    Ok(Arc::new(out))
 }
 
 /// Channels from connection records: one per distinct (topic, type), ids dense in order of the
