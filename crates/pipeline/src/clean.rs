@@ -31,6 +31,8 @@ pub fn remove_outliers(
         .iter()
         .map(|r| r.iter().map(|&i| points[i as usize]).collect())
         .collect();
+    // Squared distances: their order is that of the distances, so only the nearest few are
+    // square-rooted.
     let mut candidates: Vec<f32> = Vec::with_capacity(2 * m + 2);
     for (k, ring) in rings.rings.iter().enumerate() {
         let n = ring.len();
@@ -52,8 +54,11 @@ pub fn remove_outliers(
             }
             candidates.clear();
             for d in 1..=m {
-                candidates.push(dist(p, pts[(j + d) % n]));
-                candidates.push(dist(p, pts[(j + n - d) % n]));
+                // j ± d around the ring (d < n, so one wrap at most).
+                let ahead = if j + d >= n { j + d - n } else { j + d };
+                let behind = if j >= d { j - d } else { j + n - d };
+                candidates.push(dist2(p, pts[ahead]));
+                candidates.push(dist2(p, pts[behind]));
             }
             let a = azimuths[k][j];
             for (slot, &o) in neighbours.iter().enumerate() {
@@ -63,19 +68,22 @@ pub fn remove_outliers(
                     *c += 1;
                 }
                 // The nearest in azimuth is just before or at the cursor (the ring is a loop).
-                let after = *c % az.len();
-                let before = (*c + az.len() - 1) % az.len();
+                let after = if *c == az.len() { 0 } else { *c };
+                let before = if *c == 0 { az.len() - 1 } else { *c - 1 };
                 let gap = |q: usize| crate::sensor::wrap_pi(az[q] - a).abs();
                 let q = if gap(before) < gap(after) {
                     before
                 } else {
                     after
                 };
-                candidates.push(dist(p, positions[o][q]));
+                candidates.push(dist2(p, positions[o][q]));
             }
-            candidates.sort_unstable_by(f32::total_cmp);
             let take = (m + 1).min(candidates.len());
-            score[i as usize] = candidates[..take].iter().sum::<f32>() / take as f32 / range;
+            // A handful of values: insertion sort beats the general sorts here. Summed nearest
+            // first, as before.
+            insertion_sort(&mut candidates);
+            let nearest: f32 = candidates[..take].iter().map(|d2| d2.sqrt()).sum();
+            score[i as usize] = nearest / take as f32 / range;
         }
     }
     let finite: Vec<f64> = score
@@ -134,8 +142,21 @@ fn norm(p: [f32; 3]) -> f32 {
     (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()
 }
 
-fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
-    norm([a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+fn insertion_sort(v: &mut [f32]) {
+    for i in 1..v.len() {
+        let x = v[i];
+        let mut j = i;
+        while j > 0 && v[j - 1].total_cmp(&x).is_gt() {
+            v[j] = v[j - 1];
+            j -= 1;
+        }
+        v[j] = x;
+    }
+}
+
+fn dist2(a: [f32; 3], b: [f32; 3]) -> f32 {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
 }
 
 #[cfg(test)]

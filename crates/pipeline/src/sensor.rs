@@ -178,7 +178,12 @@ pub fn point_times(cloud: &PointCloud, rings: &Rings, params: &SensorParams) -> 
 /// An angle wrapped into (−π, π].
 #[must_use]
 pub fn wrap_pi(a: f32) -> f32 {
-    let mut a = a % std::f32::consts::TAU;
+    // `%` is a libm call; within one turn it would return `a` unchanged, so skip it there.
+    let mut a = if a.abs() < std::f32::consts::TAU {
+        a
+    } else {
+        a % std::f32::consts::TAU
+    };
     if a > std::f32::consts::PI {
         a -= std::f32::consts::TAU;
     } else if a <= -std::f32::consts::PI {

@@ -158,7 +158,7 @@ fn crossing(points: &[[f32; 3]], ring: &[u32], path: &[[f64; 3]]) -> Option<(usi
         p[1].atan2(p[0])
     };
     for q in path {
-        let rho = q[0].hypot(q[1]);
+        let rho = planar(q[0], q[1]);
         if rho < 0.5 {
             continue;
         }
@@ -173,7 +173,7 @@ fn crossing(points: &[[f32; 3]], ring: &[u32], path: &[[f64; 3]]) -> Option<(usi
             j
         };
         let p = points[ring[pick] as usize];
-        let ring_rho = f64::from(p[0]).hypot(f64::from(p[1]));
+        let ring_rho = planar(f64::from(p[0]), f64::from(p[1]));
         if rho >= ring_rho {
             return Some((pick, f64::from(p[2]) - q[2]));
         }
@@ -251,7 +251,7 @@ fn walk_side(
             return Some((next.rem_euclid(n) as usize, Stop::Met));
         }
         let (b, prev) = (p(next), p(j));
-        let step = (b[0] - prev[0]).hypot(b[1] - prev[1]);
+        let step = planar(b[0] - prev[0], b[1] - prev[1]);
         if step > params.max_gap_m {
             return Some((next.rem_euclid(n) as usize, Stop::Gap));
         }
@@ -371,10 +371,10 @@ fn mark_beyond(
             break;
         }
         let q = points[i];
-        let d = f64::from(q[0] - stop[0]).hypot(f64::from(q[1] - stop[1]));
+        let d = planar(f64::from(q[0] - stop[0]), f64::from(q[1] - stop[1]));
         // A jump in range means the ring left the obstacle for whatever lies behind it (often
         // road again, behind a parked car): unknown, not non-road.
-        let step = f64::from(q[0] - prev[0]).hypot(f64::from(q[1] - prev[1]));
+        let step = planar(f64::from(q[0] - prev[0]), f64::from(q[1] - prev[1]));
         if d > extent || step > max_gap {
             break;
         }
@@ -402,7 +402,7 @@ fn curb_beyond<'a>(
         .iter()
         .take_while(|&&i| {
             let q = points[i as usize];
-            f64::from(q[0] - stop[0]).hypot(f64::from(q[1] - stop[1])) <= CURB_EXTENT_M
+            planar(f64::from(q[0] - stop[0]), f64::from(q[1] - stop[1])) <= CURB_EXTENT_M
         })
         .count();
     let rises = marked[..near]
@@ -432,7 +432,7 @@ fn unmark_before(
         let i = ring[j.rem_euclid(n) as usize] as usize;
         let q = points[i];
         if labels[i] != label::ROAD
-            || f64::from(q[0] - stop[0]).hypot(f64::from(q[1] - stop[1])) > margin
+            || planar(f64::from(q[0] - stop[0]), f64::from(q[1] - stop[1])) > margin
         {
             break;
         }
@@ -442,7 +442,14 @@ fn unmark_before(
 }
 
 fn horizontal(a: [f64; 3], b: [f64; 3]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
+    planar(a[0] - b[0], a[1] - b[1])
+}
+
+/// The length of (dx, dy). Not `f64::hypot`: that is a libm call guarding against overflow,
+/// which metre-scale inputs (from `f32` coordinates) never come near, and it was 1.5 % of
+/// an evaluation's instructions.
+fn planar(dx: f64, dy: f64) -> f64 {
+    (dx * dx + dy * dy).sqrt()
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
