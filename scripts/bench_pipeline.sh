@@ -125,7 +125,7 @@ lines.append(
     f"Phases on {phases['drive']} (a separate run): open + Summary pass "
     f"{p['open_and_summary_s']:.2f} s, one read-and-decode pass over the evaluated topics "
     f"{p['read_and_decode_s']:.2f} s, the whole evaluation {phases['seconds']:.2f} s "
-    f"(it does the Summary pass and the read-and-decode pass itself; the rest is the engine, "
+    f"(it reads the first 10 s for the roles, then does the read-and-decode pass itself; the rest is the engine, "
     f"label-to-mask, scoring and conditions).")
 series = long['rss_series_kb']
 lines.append('')

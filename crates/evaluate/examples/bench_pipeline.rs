@@ -59,28 +59,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut frames = 0u64;
     let mut scored = 0u64;
-    let mut scans = 0u64;
-    let mut expected = 0u64;
     let mut samples = Vec::new();
     let mut first_frame_s = None;
     let began = Instant::now();
     samples.push(sample(0, began.elapsed()));
     let summary = evaluate(path, &options, &mut |event| match event {
-        Event::Started { summary } => {
-            // Counts of the first seconds only (the roles are discovered from a sample).
-            expected = summary
-                .roles
-                .camera
-                .as_ref()
-                .and_then(|c| summary.topics.iter().find(|t| t.name == c.image))
-                .map_or(0, |t| t.count);
-            scans = summary
-                .roles
-                .lidar
-                .as_ref()
-                .and_then(|l| summary.topics.iter().find(|t| &t.name == l))
-                .map_or(0, |t| t.count);
-        }
+        Event::Started { .. } => {}
         Event::Frame { record, .. } => {
             frames += 1;
             if record.scores.is_some() {
@@ -98,6 +82,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let main_cpu_s = cpu_seconds("/proc/thread-self/stat");
     let process_cpu_s = cpu_seconds("/proc/self/stat");
     samples.push(sample(frames, began.elapsed()));
+    // The evaluation's own summary covers its first seconds only; the counts of the whole
+    // drive come from a full summary, read after the clock stopped.
+    let (expected, scans) = drive_counts(path)?;
 
     let rss: Vec<u64> = samples.iter().map(|s| s.vm_rss_kb).collect();
     let pick = |i: usize| samples.get(i).map(Sample::json);
@@ -128,6 +115,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     println!("{line}");
     Ok(())
+}
+
+/// Camera frames and lidar scans of the whole drive.
+fn drive_counts(path: &Path) -> Result<(u64, u64), Box<dyn std::error::Error>> {
+    let summary = Summary::of(&Recording::open(path)?, SummaryParams::default())?;
+    let count = |topic: Option<&str>| {
+        topic
+            .and_then(|name| summary.topics.iter().find(|t| t.name == name))
+            .map_or(0, |t| t.count)
+    };
+    let camera = summary.roles.camera.as_ref().map(|c| c.image.as_str());
+    Ok((count(camera), count(summary.roles.lidar.as_deref())))
 }
 
 /// Opens + summarises, then reads and decodes every message the evaluation would read, once.

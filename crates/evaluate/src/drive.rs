@@ -15,6 +15,11 @@ use roadtruth_types::Stamp;
 
 use crate::{EvalError, Roles, Topics};
 
+/// Seconds from the start of a recording read to discover its topics' roles when no full
+/// summary is at hand: a drive is then read once, not twice (a full summary decompresses every
+/// chunk), and a few seconds carry every sensor of a drive at its usual rate.
+pub const ROLE_SAMPLE_S: f64 = 10.0;
+
 /// A recording opened for a drive, with its roles resolved.
 #[derive(Debug)]
 pub struct Source {
@@ -28,7 +33,7 @@ pub struct Source {
 impl Source {
     /// Opens the recording at `path` and discovers which topic plays which role, from
     /// `known_summary` when the recording's full summary was read before (the service's
-    /// index job), else by reading it.
+    /// index job), else from its first [`ROLE_SAMPLE_S`] seconds ([`Summary::sampled`]).
     pub fn open(
         path: &Path,
         topics: &Topics,
@@ -43,10 +48,7 @@ impl Source {
         let recording = Recording::open_with(path, &open)?;
         let summary = match known_summary {
             Some(known) => known.clone(),
-            None => Summary::of(
-                &recording,
-                roadtruth_recording::summary::SummaryParams::default(),
-            )?,
+            None => Summary::sampled(&recording, ROLE_SAMPLE_S)?,
         };
         let roles = Roles::resolve(&summary, topics, path)?;
         let kitti = matches!(

@@ -62,8 +62,9 @@ pub struct EvalOptions {
     /// ([`EvalError::Cancelled`]).
     pub cancel: Option<Arc<AtomicBool>>,
     /// The recording's summary, when it was read before (the service's index job stores
-    /// it): the evaluation then does not read the whole recording once more to find it.
-    /// It must be the full summary of this very recording (`Summary::of` with default params).
+    /// it): the evaluation takes the roles from it. It must be the full summary of this very
+    /// recording (`Summary::of` with default params). Without it the roles come from the
+    /// recording's first seconds ([`drive::ROLE_SAMPLE_S`]).
     pub summary: Option<Summary>,
 }
 
@@ -108,7 +109,8 @@ pub enum EvalError {
 /// What the caller sees as the evaluation goes.
 #[derive(Debug)]
 pub enum Event<'a> {
-    /// The roles were discovered, from a summary of the recording's first seconds.
+    /// The roles were discovered: from the known full summary, else from a summary of the
+    /// recording's first seconds (its counts cover only those).
     Started { summary: &'a Summary },
     /// One frame is done.
     Frame {
