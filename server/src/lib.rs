@@ -65,6 +65,8 @@ pub struct AppState {
     pub dashboard: assets::Dashboard,
     /// Tiles of finished evaluations, in memory.
     pub tiles: geo::tile_cache::TileCache,
+    /// Region statistics over finished evaluations (JSON answers), in memory.
+    pub stats: geo::tile_cache::TileCache,
 }
 
 impl AppState {
@@ -85,6 +87,7 @@ impl AppState {
                 limits::DEFAULT_UPLOAD_CONCURRENCY,
             ),
             tiles: geo::tile_cache::TileCache::default(),
+            stats: geo::tile_cache::TileCache::new(geo::tile_cache::DEFAULT_STATS_CACHE_BYTES),
         }
     }
 }

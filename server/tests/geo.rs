@@ -861,6 +861,93 @@ async fn a_kept_tile_is_never_served_after_its_evaluation_changes(pool: PgPool) 
     );
 }
 
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn kept_region_statistics_follow_their_evaluations(pool: PgPool) {
+    let store = Store::from_pool(pool.clone());
+    let e = stored(&store, "stats kept", &rows(300, 0)).await;
+    let set_status = |status: &'static str, at: &'static str| {
+        let pool = pool.clone();
+        async move {
+            sqlx::query(
+                "UPDATE evaluations SET status = $2, started_at = $3::timestamptz, \
+                 finished_at = $3::timestamptz WHERE id = $1",
+            )
+            .bind(e)
+            .bind(status)
+            .bind(at)
+            .execute(&pool)
+            .await
+            .expect("status");
+        }
+    };
+    let api = Api::new(store.clone()).await;
+    let body = json!({"bbox": [-180, -90, 180, 90], "evaluations": [e]});
+    let stats = |answer: Value| answer["evaluations"][0].clone();
+    let more = |from: u64| -> Vec<FrameRow> {
+        (0..50)
+            .map(|j| {
+                let mut r = frame(j, 0);
+                r.insert("frame_index".into(), json!(from + j));
+                r
+            })
+            .collect()
+    };
+
+    // While it runs, every answer is computed afresh.
+    let running = stats(
+        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
+            .await
+            .ok(),
+    );
+    store
+        .write_frames(e, &more(300))
+        .await
+        .expect("more frames");
+    let grown = stats(
+        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
+            .await
+            .ok(),
+    );
+    assert_eq!(
+        grown["frames_total"].as_i64(),
+        running["frames_total"].as_i64().map(|n| n + 50)
+    );
+
+    // Succeeded: kept, the same answer twice, and the same as a fresh computation.
+    set_status("succeeded", "2026-12-21T10:00:00Z").await;
+    let first = stats(
+        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
+            .await
+            .ok(),
+    );
+    assert_eq!(first, grown);
+    assert_eq!(api.state.stats.len(), 1);
+    let again = stats(
+        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
+            .await
+            .ok(),
+    );
+    assert_eq!(again, first);
+
+    // Run again with more frames: the kept answer is never served for the new run.
+    set_status("running", "2026-12-21T11:00:00Z").await;
+    store
+        .write_frames(e, &more(350))
+        .await
+        .expect("more frames");
+    set_status("succeeded", "2026-12-21T11:00:00Z").await;
+    let rerun = stats(
+        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
+            .await
+            .ok(),
+    );
+    assert_eq!(
+        rerun["frames_total"].as_i64(),
+        first["frames_total"].as_i64().map(|n| n + 50)
+    );
+    assert_eq!(api.state.stats.len(), 2);
+}
+
 const EARTH_M: f64 = 6_378_137.0;
 
 fn mercator(lon: f64, lat: f64) -> (f64, f64) {

@@ -139,6 +139,18 @@ impl Store {
         .await?)
     }
 
+    /// The evaluations of `ids` that exist, in no particular order.
+    pub async fn evaluations_by_id(&self, ids: &[Uuid]) -> Result<Vec<Evaluation>> {
+        Ok(sqlx::query_as::<_, Evaluation>(concat!(
+            "SELECT ",
+            columns!(),
+            " FROM evaluations WHERE id = ANY($1::uuid[])"
+        ))
+        .bind(ids)
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
     /// Its params, summary and provenance.
     pub async fn evaluation_details(&self, id: Uuid) -> Result<Option<EvaluationDetails>> {
         let row: Option<(

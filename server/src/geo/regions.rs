@@ -1,10 +1,14 @@
 //! Saved regions (`POST`/`GET`/`DELETE /api/v1/regions…`), their frames as GeoJSON, and the
 //! statistics of any area (`POST /api/v1/regions/stats`).
 
+use std::fmt::Write as _;
+
 use axum::Json;
 use axum::extract::State;
-use axum::http::StatusCode;
+use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use bytes::Bytes;
+use roadtruth_store::area::Area;
 use roadtruth_store::{AreaStats, Region};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -188,6 +192,8 @@ pub struct StatsResponse {
 
 /// Per evaluation, the frames inside the area: totals, band counts, mean, median and 10th
 /// percentile of validation_pct (interpolated), the 1 % histogram, unscored frames by reason.
+/// Over evaluations that have all succeeded, the answer is kept in memory (`AppState::stats`)
+/// until one of them runs again.
 #[utoipa::path(post, path = "/api/v1/regions/stats", operation_id = "region_stats", tag = "regions",
     request_body = StatsRequest,
     responses(
@@ -196,7 +202,7 @@ pub struct StatsResponse {
 pub async fn stats(
     State(state): State<AppState>,
     ApiJson(request): ApiJson<StatsRequest>,
-) -> Result<Json<StatsResponse>, ApiError> {
+) -> Result<Response, ApiError> {
     let n = request.evaluations.len();
     if n == 0 || n > MAX_STATS_EVALUATIONS {
         return Err(ApiError::BadRequest(format!(
@@ -213,6 +219,66 @@ pub async fn stats(
     )
     .await?
     .ok_or_else(|| ApiError::BadRequest("an area is needed".into()))?;
+    let key = stats_key(&state, &request.evaluations, &area).await?;
+    if let Some(kept) = key.as_ref().and_then(|k| state.stats.get(k)) {
+        return Ok(json_bytes(kept));
+    }
     let evaluations = state.store.area_stats(&request.evaluations, &area).await?;
-    Ok(Json(StatsResponse { evaluations }))
+    let body = Bytes::from(
+        serde_json::to_vec(&StatsResponse { evaluations })
+            .map_err(|e| ApiError::Internal(format!("statistics as JSON: {e}")))?,
+    );
+    if let Some(key) = key {
+        state.stats.put(key, body.clone());
+    }
+    Ok(json_bytes(body))
+}
+
+fn json_bytes(body: Bytes) -> Response {
+    (
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/json"),
+        )],
+        body,
+    )
+        .into_response()
+}
+
+/// The key the statistics of `area` over `ids` are kept under, when every one of the
+/// evaluations has succeeded: their frames no longer change until they run again, and a run
+/// moves the state named in the key (as the tiles' ETag). `None` (not kept) otherwise.
+async fn stats_key(
+    state: &AppState,
+    ids: &[Uuid],
+    area: &Area,
+) -> Result<Option<String>, ApiError> {
+    let found = state.store.evaluations_by_id(ids).await?;
+    let mut text = String::from("stats-v1");
+    for id in ids {
+        let Some(e) = found.iter().find(|e| e.id == *id) else {
+            return Ok(None);
+        };
+        if e.status != "succeeded" {
+            return Ok(None);
+        }
+        let _ = write!(
+            text,
+            "|{}:{}:{:?}:{:?}",
+            e.id, e.frames_done, e.started_at, e.finished_at
+        );
+    }
+    // Saved regions never change (they are created and deleted, not edited).
+    match area {
+        Area::Bbox(b) => {
+            let _ = write!(text, "|bbox:{:?}", b.corners());
+        }
+        Area::Shape(shape) => {
+            let _ = write!(text, "|shape:{}", shape.geojson());
+        }
+        Area::Region(id) => {
+            let _ = write!(text, "|region:{id}");
+        }
+    }
+    Ok(Some(roadtruth_store::sha256_hex(text.as_bytes())))
 }

@@ -1,7 +1,8 @@
 //! The tiles of finished evaluations, kept in memory. A succeeded evaluation's frames no longer
 //! change, so its tile is the same bytes until the evaluation runs again; the key is the tile's
 //! ETag, which names the evaluation's status, frame count and run times besides the tile, so a
-//! re-run never meets an old entry. Bounded by bytes; the oldest entries leave first.
+//! re-run never meets an old entry. Bounded by bytes; the oldest entries leave first. The
+//! region statistics over finished evaluations are kept in a second one, keyed alike.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -10,6 +11,9 @@ use bytes::Bytes;
 
 /// The memory the cache may hold when the server is told nothing else.
 pub const DEFAULT_TILE_CACHE_BYTES: usize = 64 * 1024 * 1024;
+
+/// The memory for kept region statistics (an answer is 1–50 evaluations of ~2 KB).
+pub const DEFAULT_STATS_CACHE_BYTES: usize = 8 * 1024 * 1024;
 
 /// A byte-bounded FIFO of tiles, shared by every request (cheap to clone).
 #[derive(Debug, Clone)]
@@ -69,6 +73,22 @@ impl TileCache {
         inner.bytes += tile.len();
         inner.order.push_back(key.clone());
         inner.tiles.insert(key, tile);
+    }
+
+    /// Entries held now.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.inner
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .tiles
+            .len()
+    }
+
+    /// Whether nothing is held.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 
     /// Bytes held now.

@@ -23,6 +23,8 @@ pub const PROBLEM: &str = "application/problem+json";
 /// The app, and a token of each role.
 pub struct Api {
     pub app: Router,
+    /// The state the app serves (its caches can be looked at).
+    pub state: AppState,
     pub store: Store,
     pub viewer: String,
     pub uploader: String,
@@ -46,13 +48,14 @@ impl Api {
             token(Role::Uploader).await,
             token(Role::Admin).await,
         );
-        let app = app(AppState::new(
+        let state = AppState::new(
             store.clone(),
             Objects::from_url("memory://").expect("memory object store"),
             "test",
-        ));
+        );
         Self {
-            app,
+            app: app(state.clone()),
+            state,
             store,
             viewer,
             uploader,
