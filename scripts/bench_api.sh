@@ -7,8 +7,9 @@
 #  2. each request runs once with auto_explain on (its plan, with row counts and timings, is
 #     copied out of the PostgreSQL log), then the server restarts without it;
 #  3. wrk (Debian `wrk`) with 16 connections for 30 s on each of: region statistics of a
-#     500 m polygon (4 evaluations), a zoom-16 tile, a filtered frames page; p50 and p99 from
-#     --latency, and the load average;
+#     500 m polygon (4 evaluations; the same polygon, then one moved at random per request so
+#     the statistics cache never holds it), a zoom-16 tile, a filtered frames page; p50 and p99
+#     from --latency, and the load average;
 #  4. the dashboard (web/tests/perf.mjs, headless Chromium) at city zoom over that database.
 # Results land in $DATA (plans.txt, wrk-*.txt, results.md).
 #
@@ -109,6 +110,32 @@ open(sys.argv[2], "w").write(
     'wrk.headers["Content-Type"] = "application/json"\n'
     f'wrk.headers["Authorization"] = "Bearer {spec["token"]}"\n')
 EOF
+# The same statistics for a polygon moved by up to ±50 m at random on every request: each is new
+# to the server's cache of finished evaluations' statistics, so this measures the statement.
+python3 - "$targets" "$DATA/stats-moving.lua" <<'EOF'
+import json, sys
+spec = json.load(open(sys.argv[1]))
+ring = spec["stats_body"]["polygon"]["coordinates"][0]
+lons = [p[0] for p in ring]; lats = [p[1] for p in ring]
+w, e, s, n = min(lons), max(lons), min(lats), max(lats)
+jitter_lon = (e - w) / 5.0   # the square is 500 m: ±50 m
+jitter_lat = (n - s) / 5.0
+evaluations = json.dumps(spec["stats_body"]["evaluations"])
+open(sys.argv[2], "w").write(f"""
+wrk.method = "POST"
+wrk.headers["Content-Type"] = "application/json"
+wrk.headers["Authorization"] = "Bearer {spec['token']}"
+math.randomseed(7)
+request = function()
+  local dx = (math.random() - 0.5) * {jitter_lon!r}
+  local dy = (math.random() - 0.5) * {jitter_lat!r}
+  local w, e, s, n = {w!r} + dx, {e!r} + dx, {s!r} + dy, {n!r} + dy
+  local body = string.format('{{"polygon":{{"type":"Polygon","coordinates":[[[%.9f,%.9f],[%.9f,%.9f],[%.9f,%.9f],[%.9f,%.9f],[%.9f,%.9f]]]}},"evaluations":%s}}',
+    w, s, e, s, e, n, w, n, w, s, '{evaluations}')
+  return wrk.format(nil, nil, nil, body)
+end
+""")
+EOF
 run() { # name path [script]
     local args=(-t"$THREADS" -c"$CONNECTIONS" -d"$DURATION" --latency)
     [[ -n "${3:-}" ]] && args+=(-s "$3") || args+=(-H "Authorization: Bearer $token")
@@ -117,13 +144,14 @@ run() { # name path [script]
     echo "load average after $1: $(cut -d' ' -f1-3 /proc/loadavg)" | tee -a "$DATA/wrk-$1.txt"
 }
 run stats /api/v1/regions/stats "$DATA/stats.lua"
+run stats-moving /api/v1/regions/stats "$DATA/stats-moving.lua"
 run tile "$(field tile_path)"
 run frames "$(field frames_path)"
 
 {
     echo "| request | requests/s | p50 | p99 | non-2xx |"
     echo "| --- | --- | --- | --- | --- |"
-    for name in stats tile frames; do
+    for name in stats stats-moving tile frames; do
         f="$DATA/wrk-$name.txt"
         rps=$(awk '/Requests\/sec/ {print $2}' "$f")
         p50=$(awk '$1 == "50%" {print $2}' "$f")

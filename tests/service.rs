@@ -15,6 +15,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use sqlx::{Connection as _, PgConnection};
+use support::browser::{chromium, missing_browser};
 use support::{fresh_database, get, roadtruth, rt, start_demo, stop};
 
 mod support;
@@ -434,34 +435,14 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn chromium() -> PathBuf {
-    std::env::var_os("CHROMIUM").map_or_else(|| PathBuf::from("/usr/bin/chromium"), PathBuf::from)
-}
-
 /// Why the test cannot run here, if it cannot.
 fn missing_prerequisite() -> Option<String> {
-    let web = root().join("web");
     if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
         return Some(
             "PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)".into(),
         );
     }
-    if !chromium().exists() {
-        return Some(format!(
-            "{} is absent (apt-get install -y chromium)",
-            chromium().display()
-        ));
-    }
-    if Command::new("node").arg("--version").output().is_err() {
-        return Some("node is not on PATH (Node.js 20)".into());
-    }
-    if !web.join("dist/index.html").exists() {
-        return Some("web/dist is not built (cd web && npm ci && npm run build)".into());
-    }
-    if !web.join("node_modules/playwright-core").exists() {
-        return Some("web/node_modules has no playwright-core (cd web && npm ci)".into());
-    }
-    None
+    missing_browser(&root())
 }
 
 #[test]

@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 
 use sqlx::{Connection as _, PgConnection};
 
+pub mod browser;
+
 /// The `roadtruth` binary, logging at info, not reading a data directory from the environment.
 pub fn roadtruth() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_roadtruth"));

@@ -559,14 +559,29 @@ async function showOnMap(id: string): Promise<void> {
   state.current = id;
   status.textContent = `Loading ${label(id)}…`;
   try {
-    const features = await framesOf(id);
-    await mainMap.showEvaluation(id, features);
-    mainMap.setSelection(state.selection);
+    const known = state.frames.get(id);
     const first = state.evaluations.find((e) => e.id === id);
     const track = first ? state.tracks.get(first.recording_id) : undefined;
-    mainMap.fit(track ? [track] : []);
+    // The map first: on vector tiles it needs no frames in the page, so an evaluation is on
+    // screen before its frames.geojson (tens of MB at 50 000 frames) has arrived for the
+    // filters, the legend's counts and the time window.
+    await mainMap.showEvaluation(id, known ?? []);
+    if (state.current !== id) return;
+    const early = !known && mainMap.sourceKind() === 'tiles' && (track !== undefined || mainMap.hasExtent());
+    if (early) {
+      mainMap.setSelection(state.selection);
+      mainMap.fit(track ? [track] : []);
+      status.textContent = `${label(id)} · vector tiles · loading its frames for the filters…`;
+      status.dataset.shown = id;
+    }
+    const features = known ?? (await framesOf(id));
+    if (state.current !== id) return;
+    mainMap.setFeatures(features);
+    mainMap.setSelection(state.selection);
+    if (!early) mainMap.fit(track ? [track] : []);
     status.textContent = `${label(id)} · ${features.length} frames · ${mainMap.sourceKind() === 'tiles' ? 'vector tiles' : 'GeoJSON'}`;
     status.dataset.source = mainMap.sourceKind();
+    status.dataset.shown = id;
     status.dataset.evaluation = id;
   } catch (err) {
     status.textContent = `Could not load the frames: ${String(err)}`;

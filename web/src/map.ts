@@ -15,7 +15,7 @@ import {
 import workerUrl from 'maplibre-gl/dist/maplibre-gl-worker.mjs?url';
 import 'maplibre-gl/dist/maplibre-gl.css';
 
-import { authHeaders, call, sameOrigin, urls } from './api';
+import { authHeaders, getJson, sameOrigin, urls } from './api';
 import { bandColorExpression, onPaletteChange } from './bands';
 import { type FrameFeature, type Region, type Selection, matches, narrowsBeyondBands, regionGeometry } from './frames';
 
@@ -44,6 +44,8 @@ export class FrameMap {
   private source: FramesSource = 'none';
   private evaluation: string | null = null;
   private features: FrameFeature[] = [];
+  /** The evaluation's frames' extent from its TileJSON (w, s, e, n), for a fit without them. */
+  private extent: [number, number, number, number] | null = null;
   onFrameClick: ((props: Record<string, unknown>, feature: MapGeoJSONFeature) => void) | null = null;
 
   constructor(container: HTMLElement, style: string | null) {
@@ -138,14 +140,26 @@ export class FrameMap {
     this.removeFrames();
     if (!evaluation) return;
     let tiles = false;
+    this.extent = null;
     try {
-      await call(urls.tileJson(evaluation));
+      const tilejson = await getJson<{ bounds?: number[] }>(urls.tileJson(evaluation));
       tiles = true;
+      const b = tilejson.bounds;
+      // The whole world stands for "no frames with a position".
+      if (b?.length === 4 && b.every(Number.isFinite) && b[2] - b[0] < 359) this.extent = [b[0], b[1], b[2], b[3]];
     } catch {
       tiles = false; // no tile route (yet), or not for this evaluation: GeoJSON it is
     }
     if (tiles) this.addFrames('tiles');
     else await this.useGeojson();
+  }
+
+  /** The evaluation's frames in memory, once they are loaded (the GeoJSON source shows them). */
+  setFeatures(features: FrameFeature[]): void {
+    this.features = features;
+    if (this.source === 'geojson') {
+      (this.map.getSource(FRAMES) as GeoJSONSource | undefined)?.setData({ type: 'FeatureCollection', features });
+    }
   }
 
   private async useGeojson(): Promise<void> {
@@ -225,10 +239,20 @@ export class FrameMap {
     src?.setData(cells ?? empty());
   }
 
-  /** Zooms to the frames in memory, else to the tracks. */
+  /** Whether the evaluation's extent is known without its frames (from its TileJSON). */
+  hasExtent(): boolean {
+    return this.extent !== null;
+  }
+
+  /** Zooms to the frames in memory and the tracks, else to the extent of the TileJSON. */
   fit(tracks: GeoJSON.LineString[] = []): void {
     const coords: number[][] = this.features.map((f) => f.geometry.coordinates);
     for (const t of tracks) coords.push(...t.coordinates);
+    if (coords.length === 0 && this.extent) {
+      const [w, s, e, n] = this.extent;
+      this.map.fitBounds([[w, s], [e, n]] as LngLatBoundsLike, { padding: 40, duration: 0, maxZoom: 19.5 });
+      return;
+    }
     if (coords.length === 0) return;
     let [w, s, e, n] = [Infinity, Infinity, -Infinity, -Infinity];
     for (const [x, y] of coords) {

@@ -1,8 +1,8 @@
 // The map at city zoom over a large database, in headless Chromium (Playwright): how long the
 // dashboard takes from choosing an evaluation to MapLibre's 'idle' (every tile loaded and
-// drawn), and again after a pan to a part of the city it has not seen. A figure for
-// BENCHMARKS.md, not a test: scripts/bench_api.sh runs it against server/examples/bench_api.rs
-// (1 M frames over 20 evaluations).
+// drawn), and again after a pan to a part of the city it has not seen. Figures, not a test:
+// server/tests/dashboard_scale.rs runs it in the test suite and scripts/bench_api.sh against
+// its release server, both over 1 M frames in 20 evaluations (server/tests/scale).
 //
 //   node web/tests/perf.mjs URL TOKEN EVALUATION OUTDIR
 //
@@ -80,18 +80,25 @@ async function timed(camera) {
 const before = tiles.length;
 const t0 = Date.now();
 await page.locator(`li[data-evaluation="${evaluation}"] input[type=radio]`).check();
-await page.waitForFunction((id) => document.getElementById('map-status')?.dataset.evaluation === id, evaluation);
+// `shown`: the map has its source (tiles) and camera; `evaluation`: its frames are in the page too.
+await page.waitForFunction((id) => document.getElementById('map-status')?.dataset.shown === id, evaluation);
 await settled();
+const shownMs = Date.now() - t0;
+const framesLoaded = page
+  .waitForFunction((id) => document.getElementById('map-status')?.dataset.evaluation === id, evaluation, { timeout: 120_000 })
+  .then(() => Date.now() - t0);
 const camera = await page.evaluate(() => {
   const m = window.__roadtruth.map;
   return { center: m.getCenter().toArray(), zoom: m.getZoom() };
 });
 const fetched = tiles.slice(before);
 const first = {
-  wall_ms: Date.now() - t0,
+  wall_ms: shownMs,
+  frames_in_page_ms: await framesLoaded,
   zoom: Number(camera.zoom.toFixed(2)),
   tile_requests: fetched.length,
   tile_ms_max: Math.round(Math.max(0, ...fetched.map((t) => t.ms))),
+  tile_statuses: [...new Set(fetched.map((t) => t.status))],
   rendered: await page.evaluate(() => window.__roadtruth.renderedFrames().length),
   source: await page.evaluate(() => window.__roadtruth.source()),
 };
