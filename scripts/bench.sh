@@ -25,7 +25,7 @@ BIN="$TARGET/release/examples"
 command -v zstd >/dev/null || { echo "bench: zstd not found" >&2; exit 3; }
 [[ -x /usr/bin/time ]] || { echo "bench: /usr/bin/time not found" >&2; exit 3; }
 
-cargo build --release --locked -p roadtruth-recording --example bench_gen --example bench_read
+cargo build --release --locked --workspace --example bench_gen --example bench_read
 
 # --- data (regenerated only when absent or made with other parameters) ----------------------
 kitti_arg=()

@@ -15,7 +15,7 @@ SECONDS_DRIVE="${BENCH_SECONDS:-60}"
 TARGET="${CARGO_TARGET_DIR:-target}"
 [[ -x /usr/bin/time ]] || { echo "bench_labels: /usr/bin/time not found" >&2; exit 3; }
 
-cargo build --release --locked --bin roadtruth
+cargo build --release --locked --workspace --bin roadtruth
 mkdir -p "$DATA"
 # A copy, so another build into a shared target directory cannot swap it mid-run.
 cp "$TARGET/release/roadtruth" "$DATA/roadtruth.bin.tmp"

@@ -12,7 +12,7 @@ SHARED=${ROADTRUTH_SHARED_DATA:-../shared/data}
 PY=${ROADTRUTH_PYTHON:-.venv/bin/python}
 MANIFEST=models/espnet_p2_q8.toml
 IMAGES=("$SHARED"/kitti/raw/2011_09_26_drive_0052_sync/image_02/data/*.png)
-cargo build --release --locked -p roadtruth-segmentation --example bench_onnx >&2
+cargo build --release --locked --workspace --example bench_onnx >&2
 BIN=${CARGO_TARGET_DIR:-target}/release/examples/bench_onnx
 out=$(mktemp)
 for i in $(seq "$REPEAT"); do

@@ -21,8 +21,9 @@ TARGET="${CARGO_TARGET_DIR:-target}"
 command -v "$PY" >/dev/null || { echo "bench_pipeline: $PY not found (set PYTHON)" >&2; exit 3; }
 [[ -x /usr/bin/time ]] || { echo "bench_pipeline: /usr/bin/time not found" >&2; exit 3; }
 
-cargo build --release --locked --bin roadtruth
-cargo build --release --locked -p roadtruth-evaluate --example bench_pipeline
+# One command: an example brings in dev-dependencies, and a second build without it would
+# resolve other features and compile the workspace again.
+cargo build --release --locked --workspace --bin roadtruth --example bench_pipeline
 mkdir -p "$DATA"
 # Copies, so another build into a shared target directory cannot swap them mid-run.
 # (copy + rename: a copy still running from an earlier run keeps its old file)

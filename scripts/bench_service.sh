@@ -34,8 +34,9 @@ if [[ "${BENCH_SERVICE_INNER:-0}" != 1 ]]; then
     command -v "$PY" >/dev/null || { echo "bench_service: $PY not found (set PYTHON)" >&2; exit 3; }
     command -v psql >/dev/null || { echo "bench_service: psql not found (postgresql-client)" >&2; exit 3; }
     [[ -x /usr/bin/time ]] || { echo "bench_service: /usr/bin/time not found" >&2; exit 3; }
-    cargo build --release --locked --bin roadtruth
-    cargo build --release --locked -p roadtruth-worker --example bench_frames
+    # One command: an example brings in dev-dependencies, and a second build without it would
+    # resolve other features and compile the workspace again.
+    cargo build --release --locked --workspace --bin roadtruth --example bench_frames
     mkdir -p "$DATA"
     # Copies, so another build into a shared target directory cannot swap them mid-run.
     for bin in roadtruth:release/roadtruth bench_frames:release/examples/bench_frames; do

@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=target/release/roadtruth
-[ -x "$bin" ] || cargo build --release --locked --bin roadtruth
+[ -x "$bin" ] || cargo build --release --locked --workspace --bin roadtruth
 data="${ROADTRUTH_SHARED_DATA:-../shared/data}"
 if [ -d "$data/bags" ]; then
   for rec in "$data/bags/kitti_2011_09_26_0052_ros1_bz2.bag" \

@@ -51,5 +51,5 @@ if ! command -v chromium >/dev/null && command -v apt-get >/dev/null; then
 fi
 
 say "building roadtruth"
-cargo build --release --locked --bin roadtruth
+cargo build --release --locked --workspace --bin roadtruth
 say "setup done"

@@ -236,14 +236,15 @@ impl Store {
     /// gives, e.g. "Self-intersection[…]") when it is malformed, out of range or not valid.
     pub async fn shape(&self, geometry: &Value) -> Result<Shape> {
         let geojson = polygon_geojson(geometry)?;
-        let (valid, reason): (bool, String) = sqlx::query_as(
-            "SELECT ST_IsValid(g), ST_IsValidReason(g)
+        // The reason only for an invalid polygon: it is a second validity check.
+        let reason: Option<String> = sqlx::query_scalar(
+            "SELECT CASE WHEN ST_IsValid(g) THEN NULL ELSE ST_IsValidReason(g) END
              FROM (SELECT ST_GeomFromGeoJSON($1::text) AS g) s",
         )
         .bind(&geojson)
         .fetch_one(&self.pool)
         .await?;
-        if !valid {
+        if let Some(reason) = reason {
             return Err(StoreError::Invalid(format!(
                 "polygon is not valid: {reason}"
             )));

@@ -80,6 +80,9 @@ impl Store {
     pub async fn area_stats(&self, evaluations: &[Uuid], area: &Area) -> Result<Vec<AreaStats>> {
         self.check_area(area).await?;
         let (bbox, shape, region) = area.params();
+        // Not prepared: the generic plan PostgreSQL switches a prepared statement to after five
+        // runs is 3× slower here (124 vs 424 statistics/s under wrk on 1 M frames); a custom
+        // plan per call costs ~0.6 ms of planning.
         let rows = sqlx::query(AREA_STATS)
             .persistent(false)
             .bind(evaluations)
