@@ -806,21 +806,7 @@ async fn ogrinfo_reads_frames_geojson_and_a_regions_frames_geojson(pool: PgPool)
 async fn a_kept_tile_is_never_served_after_its_evaluation_changes(pool: PgPool) {
     let store = Store::from_pool(pool.clone());
     let e = stored(&store, "kept", &rows(300, 0)).await;
-    let finish = |at: &'static str| {
-        let pool = pool.clone();
-        async move {
-            sqlx::query(
-                "UPDATE evaluations SET status = 'succeeded', started_at = $2::timestamptz, \
-                 finished_at = $2::timestamptz WHERE id = $1",
-            )
-            .bind(e)
-            .bind(at)
-            .execute(&pool)
-            .await
-            .expect("succeeded");
-        }
-    };
-    finish("2026-12-21T10:00:00Z").await;
+    set_run(&pool, e, "succeeded", "2026-12-21T10:00:00Z").await;
     let api = Api::new(store.clone()).await;
     let path = format!("/tiles/0/0/0.mvt?evaluation={e}");
     let points = |body: &[u8]| {
@@ -837,11 +823,7 @@ async fn a_kept_tile_is_never_served_after_its_evaluation_changes(pool: PgPool) 
     assert_eq!(again.header(header::ETAG), first.header(header::ETAG));
 
     // Run again: 100 more located frames, finished later.
-    sqlx::query("UPDATE evaluations SET status = 'running' WHERE id = $1")
-        .bind(e)
-        .execute(&pool)
-        .await
-        .expect("running");
+    set_run(&pool, e, "running", "2026-12-21T11:00:00Z").await;
     let more: Vec<FrameRow> = (0..100)
         .map(|j| {
             let mut r = frame(j, 0);
@@ -850,7 +832,7 @@ async fn a_kept_tile_is_never_served_after_its_evaluation_changes(pool: PgPool) 
         })
         .collect();
     store.write_frames(e, &more).await.expect("more frames");
-    finish("2026-12-21T11:00:00Z").await;
+    set_run(&pool, e, "succeeded", "2026-12-21T11:00:00Z").await;
     let rerun = api.get(&path).await;
     assert_eq!(rerun.status, StatusCode::OK);
     assert_ne!(rerun.header(header::ETAG), first.header(header::ETAG));
@@ -865,21 +847,6 @@ async fn a_kept_tile_is_never_served_after_its_evaluation_changes(pool: PgPool) 
 async fn kept_region_statistics_follow_their_evaluations(pool: PgPool) {
     let store = Store::from_pool(pool.clone());
     let e = stored(&store, "stats kept", &rows(300, 0)).await;
-    let set_status = |status: &'static str, at: &'static str| {
-        let pool = pool.clone();
-        async move {
-            sqlx::query(
-                "UPDATE evaluations SET status = $2, started_at = $3::timestamptz, \
-                 finished_at = $3::timestamptz WHERE id = $1",
-            )
-            .bind(e)
-            .bind(status)
-            .bind(at)
-            .execute(&pool)
-            .await
-            .expect("status");
-        }
-    };
     let api = Api::new(store.clone()).await;
     let body = json!({"bbox": [-180, -90, 180, 90], "evaluations": [e]});
     let stats = |answer: Value| answer["evaluations"][0].clone();
@@ -914,7 +881,7 @@ async fn kept_region_statistics_follow_their_evaluations(pool: PgPool) {
     );
 
     // Succeeded: kept, the same answer twice, and the same as a fresh computation.
-    set_status("succeeded", "2026-12-21T10:00:00Z").await;
+    set_run(&pool, e, "succeeded", "2026-12-21T10:00:00Z").await;
     let first = stats(
         api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
             .await
@@ -930,12 +897,12 @@ async fn kept_region_statistics_follow_their_evaluations(pool: PgPool) {
     assert_eq!(again, first);
 
     // Run again with more frames: the kept answer is never served for the new run.
-    set_status("running", "2026-12-21T11:00:00Z").await;
+    set_run(&pool, e, "running", "2026-12-21T11:00:00Z").await;
     store
         .write_frames(e, &more(350))
         .await
         .expect("more frames");
-    set_status("succeeded", "2026-12-21T11:00:00Z").await;
+    set_run(&pool, e, "succeeded", "2026-12-21T11:00:00Z").await;
     let rerun = stats(
         api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
             .await
@@ -946,6 +913,20 @@ async fn kept_region_statistics_follow_their_evaluations(pool: PgPool) {
         first["frames_total"].as_i64().map(|n| n + 50)
     );
     assert_eq!(api.state.stats.len(), 2);
+}
+
+/// Sets the evaluation's status, its run started and (for any status) finished at `at`.
+async fn set_run(pool: &PgPool, e: Uuid, status: &str, at: &str) {
+    sqlx::query(
+        "UPDATE evaluations SET status = $2, started_at = $3::timestamptz, \
+         finished_at = $3::timestamptz WHERE id = $1",
+    )
+    .bind(e)
+    .bind(status)
+    .bind(at)
+    .execute(pool)
+    .await
+    .expect("status");
 }
 
 const EARTH_M: f64 = 6_378_137.0;
