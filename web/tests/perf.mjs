@@ -79,20 +79,26 @@ async function timed(camera) {
 // 1. Choose the evaluation: the page fits the map to it (city zoom for a city-sized drive).
 const before = tiles.length;
 const t0 = Date.now();
+// The page's own clock (Performance API) around the choice, as for the camera moves below.
+const p0 = await page.evaluate(() => performance.now());
 await page.locator(`li[data-evaluation="${evaluation}"] input[type=radio]`).check();
+// When its frames are in the page too (polled from now on, so it is not missed).
+const framesLoaded = page
+  .waitForFunction((id) => document.getElementById('map-status')?.dataset.evaluation === id, evaluation, { timeout: 120_000, polling: 'raf' })
+  .then(async () => Math.round((await page.evaluate(() => performance.now())) - p0));
 // `shown`: the map has its source (tiles) and camera; `evaluation`: its frames are in the page too.
 await page.waitForFunction((id) => document.getElementById('map-status')?.dataset.shown === id, evaluation);
 await settled();
+const shownIdleMs = Math.round((await page.evaluate(() => performance.now())) - p0);
 const shownMs = Date.now() - t0;
-const framesLoaded = page
-  .waitForFunction((id) => document.getElementById('map-status')?.dataset.evaluation === id, evaluation, { timeout: 120_000 })
-  .then(() => Date.now() - t0);
+
 const camera = await page.evaluate(() => {
   const m = window.__roadtruth.map;
   return { center: m.getCenter().toArray(), zoom: m.getZoom() };
 });
 const fetched = tiles.slice(before);
 const first = {
+  idle_ms: shownIdleMs,
   wall_ms: shownMs,
   frames_in_page_ms: await framesLoaded,
   zoom: Number(camera.zoom.toFixed(2)),
