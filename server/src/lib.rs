@@ -64,9 +64,9 @@ pub struct AppState {
     /// What the dashboard page is told (`/config.json`).
     pub dashboard: assets::Dashboard,
     /// Tiles of finished evaluations, in memory.
-    pub tiles: geo::tile_cache::TileCache,
+    pub tiles: geo::answer_cache::AnswerCache,
     /// Region statistics over finished evaluations (JSON answers), in memory.
-    pub stats: geo::tile_cache::TileCache,
+    pub stats: geo::answer_cache::AnswerCache,
 }
 
 impl AppState {
@@ -86,8 +86,10 @@ impl AppState {
                 limits::DEFAULT_MAX_UPLOAD_BYTES,
                 limits::DEFAULT_UPLOAD_CONCURRENCY,
             ),
-            tiles: geo::tile_cache::TileCache::default(),
-            stats: geo::tile_cache::TileCache::new(geo::tile_cache::DEFAULT_STATS_CACHE_BYTES),
+            tiles: geo::answer_cache::AnswerCache::default(),
+            stats: geo::answer_cache::AnswerCache::new(
+                geo::answer_cache::DEFAULT_STATS_CACHE_BYTES,
+            ),
         }
     }
 }

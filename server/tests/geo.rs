@@ -849,7 +849,13 @@ async fn kept_region_statistics_follow_their_evaluations(pool: PgPool) {
     let e = stored(&store, "stats kept", &rows(300, 0)).await;
     let api = Api::new(store.clone()).await;
     let body = json!({"bbox": [-180, -90, 180, 90], "evaluations": [e]});
-    let stats = |answer: Value| answer["evaluations"][0].clone();
+    // The statistics of the one evaluation, as the API answers them.
+    let ask = || async {
+        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
+            .await
+            .ok()["evaluations"][0]
+            .clone()
+    };
     let more = |from: u64| -> Vec<FrameRow> {
         (0..50)
             .map(|j| {
@@ -861,20 +867,12 @@ async fn kept_region_statistics_follow_their_evaluations(pool: PgPool) {
     };
 
     // While it runs, every answer is computed afresh.
-    let running = stats(
-        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
-            .await
-            .ok(),
-    );
+    let running = ask().await;
     store
         .write_frames(e, &more(300))
         .await
         .expect("more frames");
-    let grown = stats(
-        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
-            .await
-            .ok(),
-    );
+    let grown = ask().await;
     assert_eq!(
         grown["frames_total"].as_i64(),
         running["frames_total"].as_i64().map(|n| n + 50)
@@ -882,18 +880,10 @@ async fn kept_region_statistics_follow_their_evaluations(pool: PgPool) {
 
     // Succeeded: kept, the same answer twice, and the same as a fresh computation.
     set_run(&pool, e, "succeeded", "2026-12-21T10:00:00Z").await;
-    let first = stats(
-        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
-            .await
-            .ok(),
-    );
+    let first = ask().await;
     assert_eq!(first, grown);
     assert_eq!(api.state.stats.len(), 1);
-    let again = stats(
-        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
-            .await
-            .ok(),
-    );
+    let again = ask().await;
     assert_eq!(again, first);
 
     // Run again with more frames: the kept answer is never served for the new run.
@@ -903,11 +893,7 @@ async fn kept_region_statistics_follow_their_evaluations(pool: PgPool) {
         .await
         .expect("more frames");
     set_run(&pool, e, "succeeded", "2026-12-21T11:00:00Z").await;
-    let rerun = stats(
-        api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
-            .await
-            .ok(),
-    );
+    let rerun = ask().await;
     assert_eq!(
         rerun["frames_total"].as_i64(),
         first["frames_total"].as_i64().map(|n| n + 50)

@@ -6,17 +6,17 @@
 //! MultiPolygon (checked by the store: closed rings, ranges, `ST_IsValid`), or a saved region's
 //! id; a malformed one is a 400 problem saying what is wrong, never a 500.
 
+pub mod answer_cache;
 pub mod compare;
 pub mod frames;
 pub mod regions;
-pub mod tile_cache;
 pub mod tiles;
 
 use std::str::FromStr;
 
-use roadtruth_store::Store;
 use roadtruth_store::area::{Area, Bbox};
 use roadtruth_store::tokens::Role;
+use roadtruth_store::{Evaluation, Store};
 use serde_json::Value;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -118,6 +118,16 @@ pub async fn area(
         (_, _, Some(r)) => Some(Area::Region(r)),
         _ => None,
     })
+}
+
+/// The state of an evaluation's frames, for the keys of answers computed from them (tile
+/// ETags, kept statistics): every write moves `frames_done`, every run `started_at` and
+/// `finished_at`.
+pub(crate) fn run_state(e: &Evaluation) -> String {
+    format!(
+        "{}:{}:{}:{:?}:{:?}",
+        e.id, e.status, e.frames_done, e.started_at, e.finished_at
+    )
 }
 
 /// A bbox from its query text.

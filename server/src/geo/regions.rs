@@ -247,7 +247,8 @@ fn json_bytes(body: Bytes) -> Response {
 
 /// The key the statistics of `area` over `ids` are kept under, when every one of the
 /// evaluations has succeeded: their frames no longer change until they run again, and a run
-/// moves the state named in the key (as the tiles' ETag). `None` (not kept) otherwise.
+/// moves the state named in the key ([`super::run_state`], as in the tiles' ETag). `None` (not
+/// kept) otherwise.
 async fn stats_key(
     state: &AppState,
     ids: &[Uuid],
@@ -262,11 +263,7 @@ async fn stats_key(
         if e.status != "succeeded" {
             return Ok(None);
         }
-        let _ = write!(
-            text,
-            "|{}:{}:{:?}:{:?}",
-            e.id, e.frames_done, e.started_at, e.finished_at
-        );
+        let _ = write!(text, "|{}", super::run_state(e));
     }
     // Saved regions never change (they are created and deleted, not edited).
     match area {

@@ -109,8 +109,11 @@ pub async fn tile(
 /// moves `frames_done`, every run `started_at` and `finished_at`), the tile and the schema.
 fn etag(e: &Evaluation, tile: TileId) -> String {
     let text = format!(
-        "{TILE_SCHEMA}:{}:{}:{}:{:?}:{:?}:{}/{}/{}",
-        e.id, e.status, e.frames_done, e.started_at, e.finished_at, tile.z, tile.x, tile.y
+        "{TILE_SCHEMA}:{}:{}/{}/{}",
+        super::run_state(e),
+        tile.z,
+        tile.x,
+        tile.y
     );
     format!(
         "\"{}\"",

@@ -1,8 +1,8 @@
-//! The tiles of finished evaluations, kept in memory. A succeeded evaluation's frames no longer
-//! change, so its tile is the same bytes until the evaluation runs again; the key is the tile's
-//! ETag, which names the evaluation's status, frame count and run times besides the tile, so a
-//! re-run never meets an old entry. Bounded by bytes; the oldest entries leave first. The
-//! region statistics over finished evaluations are kept in a second one, keyed alike.
+//! Answers computed from finished evaluations, kept in memory: their tiles and region
+//! statistics. A succeeded evaluation's frames no longer change, so such an answer is the same
+//! bytes until the evaluation runs again; every key names the evaluations' run state
+//! ([`super::run_state`]: status, frame count, run times) besides the question, so a re-run
+//! never meets an old entry. Bounded by bytes; the oldest entries leave first.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -15,28 +15,28 @@ pub const DEFAULT_TILE_CACHE_BYTES: usize = 64 * 1024 * 1024;
 /// The memory for kept region statistics (an answer is 1–50 evaluations of ~2 KB).
 pub const DEFAULT_STATS_CACHE_BYTES: usize = 8 * 1024 * 1024;
 
-/// A byte-bounded FIFO of tiles, shared by every request (cheap to clone).
+/// A byte-bounded FIFO of answers, shared by every request (cheap to clone).
 #[derive(Debug, Clone)]
-pub struct TileCache {
+pub struct AnswerCache {
     inner: Arc<Mutex<Inner>>,
     budget: usize,
 }
 
 #[derive(Debug, Default)]
 struct Inner {
-    tiles: HashMap<String, Bytes>,
+    answers: HashMap<String, Bytes>,
     order: VecDeque<String>,
     bytes: usize,
 }
 
-impl Default for TileCache {
+impl Default for AnswerCache {
     fn default() -> Self {
         Self::new(DEFAULT_TILE_CACHE_BYTES)
     }
 }
 
-impl TileCache {
-    /// A cache of at most `budget` bytes of tiles (0: keeps nothing).
+impl AnswerCache {
+    /// A cache of at most `budget` bytes of answers (0: keeps nothing).
     #[must_use]
     pub fn new(budget: usize) -> Self {
         Self {
@@ -45,34 +45,34 @@ impl TileCache {
         }
     }
 
-    /// The tile stored under `key`.
+    /// The answer stored under `key`.
     #[must_use]
     pub fn get(&self, key: &str) -> Option<Bytes> {
         let inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
-        inner.tiles.get(key).cloned()
+        inner.answers.get(key).cloned()
     }
 
-    /// Keeps `tile` under `key`, making room by dropping the oldest tiles. A tile larger than
+    /// Keeps `answer` under `key`, making room by dropping the oldest answers. One larger than
     /// an eighth of the budget is not kept: it would push out many others.
-    pub fn put(&self, key: String, tile: Bytes) {
-        if tile.len() > self.budget / 8 {
+    pub fn put(&self, key: String, answer: Bytes) {
+        if answer.len() > self.budget / 8 {
             return;
         }
         let mut inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
-        if inner.tiles.contains_key(&key) {
+        if inner.answers.contains_key(&key) {
             return;
         }
-        while inner.bytes + tile.len() > self.budget {
+        while inner.bytes + answer.len() > self.budget {
             let Some(oldest) = inner.order.pop_front() else {
                 break;
             };
-            if let Some(gone) = inner.tiles.remove(&oldest) {
+            if let Some(gone) = inner.answers.remove(&oldest) {
                 inner.bytes -= gone.len();
             }
         }
-        inner.bytes += tile.len();
+        inner.bytes += answer.len();
         inner.order.push_back(key.clone());
-        inner.tiles.insert(key, tile);
+        inner.answers.insert(key, answer);
     }
 
     /// Entries held now.
@@ -81,7 +81,7 @@ impl TileCache {
         self.inner
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
-            .tiles
+            .answers
             .len()
     }
 
@@ -111,7 +111,7 @@ mod tests {
 
     #[test]
     fn a_kept_tile_comes_back_and_the_oldest_leave_first_within_the_budget() {
-        let cache = TileCache::new(800);
+        let cache = AnswerCache::new(800);
         cache.put("a".into(), tile(100, 1));
         cache.put("b".into(), tile(100, 2));
         assert_eq!(cache.get("a"), Some(tile(100, 1)));
@@ -133,10 +133,10 @@ mod tests {
 
     #[test]
     fn a_tile_over_an_eighth_of_the_budget_and_any_tile_of_an_empty_budget_are_not_kept() {
-        let cache = TileCache::new(800);
+        let cache = AnswerCache::new(800);
         cache.put("big".into(), tile(101, 1));
         assert_eq!(cache.get("big"), None);
-        let none = TileCache::new(0);
+        let none = AnswerCache::new(0);
         none.put("t".into(), tile(1, 1));
         assert_eq!(none.get("t"), None);
         assert_eq!(none.bytes(), 0);
