@@ -730,7 +730,8 @@ async fn a_file_that_is_no_recording_or_the_wrong_media_type_is_415(pool: PgPool
 
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn uploads_over_the_concurrency_limit_are_503_with_retry_after(pool: PgPool) {
-    let f = fixture(pool, Uploads::new(1 << 30, 1)).await;
+    let uploads = Uploads::new(1 << 30, 1);
+    let f = fixture(pool, uploads.clone()).await;
     let url = f.create(4 * MIB, "a.mcap").await;
     // The first PATCH holds the only slot while its body trickles in.
     let (tx, rx) = tokio::sync::mpsc::channel::<Result<Bytes, io::Error>>(1);
@@ -754,21 +755,28 @@ async fn uploads_over_the_concurrency_limit_are_503_with_retry_after(pool: PgPoo
         let app = f.app.clone();
         tokio::spawn(async move { app.oneshot(request).await })
     };
-    // Until the slow request holds the slot, others get in: each on an upload of its own.
-    let mut busy = None;
-    for _ in 0..200 {
-        let other = f.create(4 * MIB, "b.mcap").await;
-        let a = f
-            .patch(&other, 0, Body::from(recording_bytes(MIB, 1)), None)
-            .await;
-        if a.status == StatusCode::SERVICE_UNAVAILABLE {
-            busy = Some(a);
+    // Wait until the slow request holds the slot. Starting the second request earlier races
+    // it: the second could take the slot first and the slow one would be the refused one.
+    for _ in 0..1000 {
+        if uploads.streaming() == 1 || slow.is_finished() {
             break;
         }
-        assert_eq!(a.status, StatusCode::NO_CONTENT);
-        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
     }
-    let busy = busy.expect("a second upload is refused while the first streams");
+    assert!(
+        !slow.is_finished(),
+        "the slow request streams until its body ends"
+    );
+    assert_eq!(
+        uploads.streaming(),
+        1,
+        "the slow request holds the only slot"
+    );
+    let other = f.create(4 * MIB, "b.mcap").await;
+    let busy = f
+        .patch(&other, 0, Body::from(recording_bytes(MIB, 1)), None)
+        .await;
+    assert_eq!(busy.status, StatusCode::SERVICE_UNAVAILABLE);
     assert_eq!(busy.header("retry-after"), Some("10"));
     assert_eq!(
         busy.problem_type(),
@@ -777,4 +785,13 @@ async fn uploads_over_the_concurrency_limit_are_503_with_retry_after(pool: PgPoo
     drop(tx);
     let done = slow.await.expect("task").expect("infallible");
     assert_eq!(done.status(), StatusCode::NO_CONTENT);
+    assert_eq!(uploads.streaming(), 0, "the slot is given back");
+    let again = f
+        .patch(&other, 0, Body::from(recording_bytes(MIB, 1)), None)
+        .await;
+    assert_eq!(
+        again.status,
+        StatusCode::NO_CONTENT,
+        "a freed slot is taken"
+    );
 }

@@ -75,6 +75,12 @@ impl Uploads {
         self.inner.max_bytes
     }
 
+    /// How many requests hold an upload slot now.
+    #[must_use]
+    pub fn streaming(&self) -> usize {
+        self.inner.concurrency - self.inner.permits.available_permits()
+    }
+
     /// A slot for one streaming request, or 503 when all are taken.
     fn permit(&self) -> Result<OwnedSemaphorePermit, UploadError> {
         self.inner
