@@ -28,7 +28,9 @@ async fn main() -> Result<(), Box<dyn Error>> {
     let connections: u32 = std::env::var("BENCH_DB_CONNECTIONS")
         .ok()
         .and_then(|c| c.parse().ok())
-        .unwrap_or(16);
+        // As `serve` (--db-connections): more connections than 4× the cores only lengthen the
+        // tail (statistics p99 63 vs 45 ms at 16 and 8 connections, BENCHMARKS.md).
+        .unwrap_or(8);
     let store = Store::connect(&url, connections).await?;
     store.migrate().await?;
     let existing: Vec<Uuid> = sqlx::query_scalar(

@@ -8,7 +8,7 @@ use serde::Serialize;
 use sqlx::Row as _;
 use uuid::Uuid;
 
-use crate::area::{Area, Bbox, area_sql};
+use crate::area::{Area, Bbox};
 use crate::{Result, Store, StoreError};
 
 /// Bins of the score histogram (1 % each).
@@ -32,14 +32,64 @@ pub struct AreaStats {
     pub unscored_by_reason: BTreeMap<String, i64>,
 }
 
-const AREA_STATS: &str = concat!(
-    "WITH area AS (SELECT ",
-    area_sql!(2, 3, 4),
-    " AS g),\n",
-    include_str!("sql/area_stats.sql")
+/// Region statistics over `$1` (uuid[]) and an area (`$2`, bound as its kind needs): the
+/// function of migration 0006, planned once per connection.
+macro_rules! area_stats {
+    ($area:literal) => {
+        concat!(
+            "SELECT id, found, total, b1, b2, b3, b4, pcts, reasons ",
+            "FROM roadtruth_area_stats($1::uuid[], ",
+            $area,
+            ")"
+        )
+    };
+}
+const AREA_STATS_BBOX: &str = area_stats!(
+    "ST_MakeEnvelope(($2::float8[])[1], ($2::float8[])[2], ($2::float8[])[3], ($2::float8[])[4], 4326)"
 );
+const AREA_STATS_SHAPE: &str = area_stats!("ST_SetSRID(ST_GeomFromGeoJSON($2::text), 4326)");
+const AREA_STATS_REGION: &str = area_stats!("(SELECT geom FROM regions WHERE id = $2::uuid)");
 const COMPARE_GRID: &str = include_str!("sql/compare_grid.sql");
 const COMPARISON_TABLE: &str = include_str!("sql/comparison_table.sql");
+
+/// The scores of the frames inside an area, sorted, for what the statement leaves to Rust.
+struct Scores {
+    sorted: Vec<f64>,
+    n: i64,
+    mean: Option<f64>,
+}
+
+impl Scores {
+    fn of(mut pcts: Vec<f64>) -> Self {
+        pcts.sort_unstable_by(f64::total_cmp);
+        let n = pcts.len();
+        let mean = (n > 0).then(|| pcts.iter().sum::<f64>() / n as f64);
+        Self {
+            n: i64::try_from(n).unwrap_or(i64::MAX),
+            sorted: pcts,
+            mean,
+        }
+    }
+
+    /// PostgreSQL's `percentile_cont(q)`: linear between the neighbours of rank q·(n − 1).
+    fn quantile(&self, q: f64) -> Option<f64> {
+        let last = self.sorted.len().checked_sub(1)?;
+        let at = q * last as f64;
+        let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
+        let (a, b) = (self.sorted[lo.min(last)], self.sorted[hi.min(last)]);
+        Some(a + (at - lo as f64) * (b - a))
+    }
+
+    /// Frames per 1 % bin, as summary.json: i ≤ pct < i + 1, 100 % in the last bin.
+    fn histogram(&self) -> Vec<i64> {
+        let mut bins = vec![0; HISTOGRAM_BINS];
+        for &p in &self.sorted {
+            let bin = (p.floor().max(0.0) as usize).min(HISTOGRAM_BINS - 1);
+            bins[bin] += 1;
+        }
+        bins
+    }
+}
 
 /// One cell of a comparison grid.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -79,18 +129,16 @@ impl Store {
     /// unknown evaluation or region is `NotFound`.
     pub async fn area_stats(&self, evaluations: &[Uuid], area: &Area) -> Result<Vec<AreaStats>> {
         self.check_area(area).await?;
-        let (bbox, shape, region) = area.params();
-        // Not prepared: the generic plan PostgreSQL switches a prepared statement to after five
-        // runs is 3× slower here (124 vs 424 statistics/s under wrk on 1 M frames); a custom
-        // plan per call costs ~0.6 ms of planning.
-        let rows = sqlx::query(AREA_STATS)
-            .persistent(false)
-            .bind(evaluations)
-            .bind(bbox)
-            .bind(shape)
-            .bind(region)
-            .fetch_all(&self.pool)
-            .await?;
+        let query = match area {
+            Area::Bbox(b) => sqlx::query(AREA_STATS_BBOX)
+                .bind(evaluations)
+                .bind(b.corners().to_vec()),
+            Area::Shape(shape) => sqlx::query(AREA_STATS_SHAPE)
+                .bind(evaluations)
+                .bind(shape.geojson()),
+            Area::Region(id) => sqlx::query(AREA_STATS_REGION).bind(evaluations).bind(*id),
+        };
+        let rows = query.fetch_all(&self.pool).await?;
         let mut out = Vec::with_capacity(rows.len());
         for row in rows {
             let evaluation: Uuid = row.try_get("id")?;
@@ -108,24 +156,21 @@ impl Store {
                     ))
                 })
                 .collect::<Result<_>>()?;
-            let bins: sqlx::types::Json<BTreeMap<usize, i64>> = row.try_get("bins")?;
-            let mut histogram = vec![0; HISTOGRAM_BINS];
-            for (bin, n) in bins.0 {
-                if let Some(slot) = histogram.get_mut(bin) {
-                    *slot = n;
-                }
+            let mut unscored_by_reason = BTreeMap::new();
+            for reason in row.try_get::<Vec<String>, _>("reasons")? {
+                *unscored_by_reason.entry(reason).or_insert(0) += 1;
             }
-            let reasons: sqlx::types::Json<BTreeMap<String, i64>> = row.try_get("reasons")?;
+            let scores = Scores::of(row.try_get("pcts")?);
             out.push(AreaStats {
                 evaluation,
                 frames_total: row.try_get("total")?,
-                frames_scored: row.try_get("scored")?,
+                frames_scored: scores.n,
                 band_counts,
-                mean_validation_pct: row.try_get("mean")?,
-                median_validation_pct: row.try_get("median")?,
-                p10_validation_pct: row.try_get("p10")?,
-                histogram,
-                unscored_by_reason: reasons.0,
+                mean_validation_pct: scores.mean,
+                median_validation_pct: scores.quantile(0.5),
+                p10_validation_pct: scores.quantile(0.1),
+                histogram: scores.histogram(),
+                unscored_by_reason,
             });
         }
         Ok(out)
@@ -197,5 +242,41 @@ impl Store {
                 })
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    #[allow(
+        clippy::float_cmp,
+        reason = "percentile_cont of these values is exact in binary"
+    )]
+    fn quantiles_interpolate_as_percentile_cont_and_nothing_scored_has_none() {
+        let none = Scores::of(Vec::new());
+        assert_eq!((none.n, none.mean, none.quantile(0.5)), (0, None, None));
+        assert_eq!(none.histogram(), vec![0; HISTOGRAM_BINS]);
+        let one = Scores::of(vec![42.0]);
+        assert_eq!(
+            (one.quantile(0.1), one.quantile(0.5)),
+            (Some(42.0), Some(42.0))
+        );
+        // PostgreSQL: percentile_cont(0.5) of {10, 20, 30, 40} is 25, percentile_cont(0.1) 13.
+        let four = Scores::of(vec![40.0, 10.0, 30.0, 20.0]);
+        assert_eq!(four.quantile(0.5), Some(25.0));
+        assert_eq!(four.quantile(0.1), Some(13.0));
+        assert_eq!(four.mean, Some(25.0));
+        assert_eq!(four.n, 4);
+    }
+
+    #[test]
+    fn the_histogram_bins_by_whole_percent_with_100_in_the_last_bin() {
+        let s = Scores::of(vec![0.0, 0.999, 1.0, 94.999_999, 95.0, 99.5, 100.0]);
+        let h = s.histogram();
+        assert_eq!(h.len(), HISTOGRAM_BINS);
+        assert_eq!((h[0], h[1], h[94], h[95], h[99]), (2, 1, 1, 1, 2));
+        assert_eq!(h.iter().sum::<i64>(), 7);
     }
 }

@@ -49,9 +49,13 @@ pub struct TokenInfo {
     pub role: String,
     pub name: String,
     pub created_at: DateTime<Utc>,
+    /// The last request with the token, to within [`LAST_USED_RESOLUTION_S`].
     pub last_used_at: Option<DateTime<Utc>>,
     pub revoked_at: Option<DateTime<Utc>>,
 }
+
+/// How stale a token's `last_used_at` may be, in seconds: it is rewritten at most this often.
+pub const LAST_USED_RESOLUTION_S: f64 = 60.0;
 
 /// The digits of a token's hex text.
 const HEX: &[u8; 16] = b"0123456789abcdef";
@@ -85,16 +89,27 @@ impl Store {
         Ok((id, token))
     }
 
-    /// The role of a valid, unrevoked token (and notes its use), or `None`.
+    /// The role of a valid, unrevoked token, or `None`. Its use is noted in `last_used_at`
+    /// when that is more than [`LAST_USED_RESOLUTION_S`] old, so a busy client does not make
+    /// every request a write (and a commit) on one row.
     pub async fn authenticate(&self, token: &str) -> Result<Option<Role>> {
         if !token.starts_with(TOKEN_PREFIX) || token.len() > 128 {
             return Ok(None);
         }
         let role: Option<String> = sqlx::query_scalar(
-            "UPDATE api_tokens SET last_used_at = now()
-             WHERE token_sha256 = $1 AND revoked_at IS NULL RETURNING role",
+            "WITH t AS (
+                 SELECT id, role, last_used_at FROM api_tokens
+                 WHERE token_sha256 = $1 AND revoked_at IS NULL
+             ), noted AS (
+                 UPDATE api_tokens a SET last_used_at = now() FROM t
+                 WHERE a.id = t.id AND a.revoked_at IS NULL
+                   AND (t.last_used_at IS NULL
+                        OR t.last_used_at < now() - make_interval(secs => $2))
+             )
+             SELECT role FROM t",
         )
         .bind(crate::sha256_hex(token.as_bytes()))
+        .bind(LAST_USED_RESOLUTION_S)
         .fetch_optional(&self.pool)
         .await?;
         role.as_deref().map(Role::parse).transpose()

@@ -288,6 +288,57 @@ async fn tokens_are_stored_hashed_and_stop_working_when_revoked(pool: PgPool) {
 }
 
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn a_tokens_use_is_noted_once_per_resolution_not_on_every_request(pool: PgPool) {
+    let store = Store::from_pool(pool);
+    let (id, token) = store
+        .create_token(Role::Viewer, "busy")
+        .await
+        .expect("token");
+    let last_used = || async {
+        let (at, xmin): (Option<chrono::DateTime<chrono::Utc>>, String) =
+            sqlx::query_as("SELECT last_used_at, xmin::text FROM api_tokens WHERE id = $1")
+                .bind(id)
+                .fetch_one(store.pool())
+                .await
+                .expect("row");
+        (at, xmin)
+    };
+    assert_eq!(last_used().await.0, None, "never used yet");
+    assert_eq!(
+        store.authenticate(&token).await.expect("auth"),
+        Some(Role::Viewer)
+    );
+    let (first, version) = last_used().await;
+    assert!(first.is_some(), "the first use is noted");
+    for _ in 0..5 {
+        assert_eq!(
+            store.authenticate(&token).await.expect("auth"),
+            Some(Role::Viewer)
+        );
+    }
+    assert_eq!(
+        last_used().await,
+        (first, version),
+        "uses within the resolution leave the row as it was (no new row version)"
+    );
+    // A use older than the resolution is rewritten by the next request.
+    sqlx::query(
+        "UPDATE api_tokens SET last_used_at = now() - make_interval(secs => $2) WHERE id = $1",
+    )
+    .bind(id)
+    .bind(roadtruth_store::tokens::LAST_USED_RESOLUTION_S + 1.0)
+    .execute(store.pool())
+    .await
+    .expect("age it");
+    let aged = last_used().await.0.expect("aged");
+    store.authenticate(&token).await.expect("auth");
+    let renewed = last_used().await.0.expect("renewed");
+    assert!(renewed > aged, "{renewed} after {aged}");
+    assert!(store.revoke_token(id).await.expect("revoke"));
+    assert_eq!(store.authenticate(&token).await.expect("auth"), None);
+}
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn a_migrated_database_is_ready_with_postgis(pool: PgPool) {
     let store = Store::from_pool(pool);
     let ready = store.readiness().await;
