@@ -70,6 +70,14 @@ request() { # name: one request with curl, printing its status and time
         stats) curl -s -o /dev/null -w "stats %{http_code} %{time_total}s\n" -H "Authorization: Bearer $token" \
                    -H 'Content-Type: application/json' --data "$(python3 -c "import json; print(json.dumps(json.load(open('$targets'))['stats_body']))")" \
                    "$base/api/v1/regions/stats" ;;
+        # The polygon moved by ~10 m: not the kept answer of the request before.
+        stats-fresh) curl -s -o /dev/null -w "stats (polygon moved) %{http_code} %{time_total}s\n" -H "Authorization: Bearer $token" \
+                   -H 'Content-Type: application/json' --data "$(python3 -c "
+import json
+body = json.load(open('$targets'))['stats_body']
+body['polygon']['coordinates'] = [[[x + 1e-4, y] for x, y in ring] for ring in body['polygon']['coordinates']]
+print(json.dumps(body))")" \
+                   "$base/api/v1/regions/stats" ;;
         tile) curl -s -o /dev/null -w "tile %{http_code} %{time_total}s %{size_download} bytes\n" -H "Authorization: Bearer $token" "$base$(field tile_path)" ;;
         frames) curl -s -o /dev/null -w "frames %{http_code} %{time_total}s\n" -H "Authorization: Bearer $token" "$base$(field frames_path)" ;;
     esac
@@ -82,13 +90,15 @@ stop_server
 psql -q "$DATABASE_URL" -c "ALTER DATABASE postgres SET session_preload_libraries = 'auto_explain'" \
     -c "ALTER DATABASE postgres SET auto_explain.log_min_duration = 0" \
     -c "ALTER DATABASE postgres SET auto_explain.log_analyze = on" \
-    -c "ALTER DATABASE postgres SET auto_explain.log_buffers = on"
+    -c "ALTER DATABASE postgres SET auto_explain.log_buffers = on" \
+    -c "ALTER DATABASE postgres SET auto_explain.log_nested_statements = on"
 start_server explain
 : > "$DATA/plans.txt"
 for name in stats tile frames; do
     request "$name" > /dev/null   # warm
     from=$(wc -l < "$log")
-    request "$name" | tee -a "$DATA/plans.txt"
+    # Statistics asked again are the kept answer (no statement): the plan is a moved polygon's.
+    request "$([[ $name == stats ]] && echo stats-fresh || echo "$name")" | tee -a "$DATA/plans.txt"
     sleep 0.5
     tail -n +"$((from + 1))" "$log" | grep -v 'api_tokens\|SELECT .* FROM evaluations WHERE id\|EXISTS (SELECT 1 FROM regions' \
         | sed -n '/duration: .* plan:/,$p' >> "$DATA/plans.txt" || true
