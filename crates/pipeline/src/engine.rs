@@ -87,6 +87,54 @@ type ScanResult = (Stamp, Result<ProcessedScan, Unscored>);
 /// Scans processed on the pool at most at once; past this the stream waits for the oldest.
 const MAX_IN_FLIGHT: usize = 8;
 
+/// Frames whose truth images are drawn on the pool at most at once; past this the stream
+/// waits for the oldest.
+const MAX_DRAWING: usize = 4;
+
+/// What drawing a frame's truth image gives.
+type Drawn = (TruthImage, Quality, Option<Box<FramePoints>>);
+
+/// A frame on its way out: every field but its truth set on the stream's thread (so nothing
+/// depends on thread timing), its truth image being drawn on the pool.
+#[derive(Debug)]
+struct Drawing {
+    frame: FrameTruth,
+    image: Option<std::sync::mpsc::Receiver<Drawn>>,
+}
+
+/// Everything drawing one frame's truth image needs, owned, for the pool.
+struct DrawJob {
+    params: Params,
+    calibration: FrameCalibration,
+    odom_from_lidar_at_frame: Option<Isometry3<f64>>,
+    scans: Vec<Arc<ProcessedScan>>,
+    reference: usize,
+    stamp: Stamp,
+    keep_points: bool,
+    largest_pose_gap_s: Option<f64>,
+}
+
+impl DrawJob {
+    fn draw(self) -> Drawn {
+        let build = Build {
+            params: &self.params,
+            calibration: &self.calibration,
+            odom_from_lidar_at_frame: self.odom_from_lidar_at_frame,
+        };
+        let scans: Vec<&ProcessedScan> = self.scans.iter().map(AsRef::as_ref).collect();
+        let mut points = self.keep_points.then(Box::<FramePoints>::default);
+        let (truth, mut quality) = frame::truth_image_with_points(
+            &build,
+            &scans,
+            self.reference,
+            self.stamp,
+            points.as_deref_mut(),
+        );
+        quality.largest_pose_gap_s = self.largest_pose_gap_s;
+        (truth, quality, points)
+    }
+}
+
 /// The streaming pipeline.
 #[derive(Debug)]
 pub struct Engine {
@@ -101,6 +149,8 @@ pub struct Engine {
     scans: VecDeque<Arc<ProcessedScan>>,
     scan_failure: Option<(Stamp, Unscored)>,
     frames: VecDeque<FrameInput>,
+    /// Frames going out, oldest first.
+    drawing: VecDeque<Drawing>,
     clock: Stamp,
     scans_processed: u64,
     geolocator: Geolocator,
@@ -124,6 +174,7 @@ impl Engine {
             scans: VecDeque::new(),
             scan_failure: None,
             frames: VecDeque::new(),
+            drawing: VecDeque::new(),
             clock: Stamp(i64::MIN),
             scans_processed: 0,
             geolocator: Geolocator::new(config.params.geolocation.clone()),
@@ -160,7 +211,7 @@ impl Engine {
     pub fn held(&self) -> (usize, usize, usize) {
         (
             self.raw_scans.len() + self.in_flight.len() + self.scans.len(),
-            self.frames.len(),
+            self.frames.len() + self.drawing.len(),
             self.poses.len(),
         )
     }
@@ -305,9 +356,52 @@ impl Engine {
             let Some(frame) = self.frames.pop_front() else {
                 break;
             };
-            out.push(self.frame_truth(&frame));
+            let drawing = self.start_frame(&frame);
+            self.drawing.push_back(drawing);
+            if self.drawing.len() > MAX_DRAWING {
+                self.emit_one(out, true);
+            }
         }
+        while self.emit_one(out, finished) {}
         self.prune();
+    }
+
+    /// Hands on the oldest frame going out once its truth image is drawn (`block`: waits for
+    /// it); false when there is none or it is not drawn yet.
+    fn emit_one(&mut self, out: &mut Vec<FrameTruth>, block: bool) -> bool {
+        let Some(front) = self.drawing.front() else {
+            return false;
+        };
+        let drawn = match &front.image {
+            None => None,
+            Some(rx) if block => Some(rx.recv().ok()),
+            Some(rx) => match rx.try_recv() {
+                Ok(d) => Some(Some(d)),
+                Err(std::sync::mpsc::TryRecvError::Empty) => return false,
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => Some(None),
+            },
+        };
+        let Some(Drawing { mut frame, .. }) = self.drawing.pop_front() else {
+            return false;
+        };
+        match drawn {
+            None => {}
+            Some(Some((truth, quality, points))) => {
+                if quality.lidar_road_pixels < self.min_road_pixels() {
+                    frame.unscored = Some(Unscored::TooFewLidarRoadPixels);
+                }
+                frame.quality = Quality {
+                    pose_source: frame.quality.pose_source,
+                    ..quality
+                };
+                frame.truth = Some(truth);
+                frame.points = points;
+            }
+            // The drawing panicked: the frame is lost, not the drive.
+            Some(None) => frame.unscored = Some(Unscored::NoScan),
+        }
+        out.push(frame);
+        true
     }
 
     fn base_from_lidar(&self, lidar_frame: &str) -> Option<Isometry3<f64>> {
@@ -387,7 +481,8 @@ impl Engine {
         true
     }
 
-    fn frame_truth(&self, frame: &FrameInput) -> FrameTruth {
+    /// A frame going out: everything but its truth image now, the image on the pool.
+    fn start_frame(&self, frame: &FrameInput) -> Drawing {
         let mut result = FrameTruth {
             index: frame.index,
             stamp: frame.stamp,
@@ -406,27 +501,26 @@ impl Engine {
             Motion::Tf { .. } => PoseSource::Tf,
             Motion::None => PoseSource::None,
         });
-        match self.try_frame(frame, &mut result) {
-            Ok((truth, quality)) => {
-                if quality.lidar_road_pixels < self.min_road_pixels() {
-                    result.unscored = Some(Unscored::TooFewLidarRoadPixels);
-                }
-                result.quality = Quality {
-                    pose_source: result.quality.pose_source,
-                    ..quality
-                };
-                result.truth = Some(truth);
+        let image = match self.try_frame(frame, &mut result) {
+            Ok(job) => {
+                let (tx, rx) = std::sync::mpsc::channel();
+                rayon::spawn(move || {
+                    let _ = tx.send(job.draw());
+                });
+                Some(rx)
             }
-            Err(reason) => result.unscored = Some(reason),
+            Err(reason) => {
+                result.unscored = Some(reason);
+                None
+            }
+        };
+        Drawing {
+            frame: result,
+            image,
         }
-        result
     }
 
-    fn try_frame(
-        &self,
-        frame: &FrameInput,
-        result: &mut FrameTruth,
-    ) -> Result<(TruthImage, Quality), Unscored> {
+    fn try_frame(&self, frame: &FrameInput, result: &mut FrameTruth) -> Result<DrawJob, Unscored> {
         let params = &self.config.params;
         let info = self.camera_info.as_ref().ok_or(Unscored::NoCameraInfo)?;
         let camera = CameraModel::from_info(info, self.config.intrinsics)
@@ -477,22 +571,7 @@ impl Engine {
             camera,
             camera_from_lidar,
         };
-        let build = Build {
-            params,
-            calibration: &calibration,
-            odom_from_lidar_at_frame,
-        };
-        let scans: Vec<&ProcessedScan> = self.scans.iter().map(AsRef::as_ref).collect();
-        let mut points = self.config.keep_points.then(Box::<FramePoints>::default);
-        let (truth, mut quality) = frame::truth_image_with_points(
-            &build,
-            &scans,
-            reference,
-            frame.stamp,
-            points.as_deref_mut(),
-        );
-        result.points = points;
-        if self.uses_motion() {
+        let largest_pose_gap_s = if self.uses_motion() {
             let span = params.sensor.sweep_period_s;
             let from = Stamp(
                 frame.stamp.ns()
@@ -502,9 +581,20 @@ impl Engine {
                 frame.stamp.ns()
                     + ((params.accumulate.future_scans as f64 + 1.0) * span * 1e9) as i64,
             );
-            quality.largest_pose_gap_s = self.poses.largest_gap_s(from, to);
-        }
-        Ok((truth, quality))
+            self.poses.largest_gap_s(from, to)
+        } else {
+            None
+        };
+        Ok(DrawJob {
+            params: params.clone(),
+            calibration,
+            odom_from_lidar_at_frame,
+            scans: self.scans.iter().cloned().collect(),
+            reference,
+            stamp: frame.stamp,
+            keep_points: self.config.keep_points,
+            largest_pose_gap_s,
+        })
     }
 
     fn camera_pose(&self, camera_frame: &str, camera: &CameraModel) -> Option<CameraPose> {
