@@ -2,6 +2,8 @@
 //! `DATABASE_URL` with 1 M frames over 20 evaluations (5 drives through a 4 × 4 km street grid,
 //! each scored by 4 models) unless it holds them already, then serves the API on loopback and
 //! writes what to request into `BENCH_TARGETS` (a JSON file) for the load tool.
+//! `BENCH_DB_CONNECTIONS` sets the pool (8, as `serve`); `BENCH_NO_CACHE=1` keeps no tiles and
+//! no statistics in memory, so every answer is made afresh.
 //!
 //! Not a test: nothing is asserted; the figures come from wrk.
 
@@ -11,6 +13,7 @@ use std::error::Error;
 use std::time::Instant;
 
 use roadtruth_objects::Objects;
+use roadtruth_server::geo::answer_cache::AnswerCache;
 use roadtruth_server::{AppState, serve};
 use roadtruth_store::Store;
 use roadtruth_store::tokens::Role;
@@ -74,11 +77,16 @@ async fn main() -> Result<(), Box<dyn Error>> {
     });
     std::fs::write(&targets, serde_json::to_vec_pretty(&spec)?)?;
     println!("serving on 127.0.0.1:{port}; targets in {targets}");
-    let state = AppState::new(
+    let mut state = AppState::new(
         store,
         Objects::from_url("memory://")?,
         env!("CARGO_PKG_VERSION"),
     );
+    // BENCH_NO_CACHE=1: every tile and every statistics answer is made afresh.
+    if std::env::var("BENCH_NO_CACHE").is_ok_and(|v| v == "1") {
+        state.tiles = AnswerCache::new(0);
+        state.stats = AnswerCache::new(0);
+    }
     serve(listener, state, async {
         let _ = tokio::signal::ctrl_c().await;
     })
