@@ -39,7 +39,9 @@ impl TileId {
     }
 }
 
-const TILE: &str = include_str!("sql/tile.sql");
+/// The function of migration 0007: $1 z, $2 x, $3 y, $4 the evaluation, $5 the extent, $6 the
+/// buffer.
+const TILE: &str = "SELECT roadtruth_tile($1, $2, $3, $4, $5, $6)";
 
 impl Store {
     /// The tile's MVT bytes: layer `frames` (points with frame_index, band — 0 unscored —,
