@@ -110,12 +110,12 @@ impl Area {
     }
 }
 
-/// The SQL of an area from its three parameters, `$B` corners, `$G` GeoJSON, `$R` region:
-/// each part is strict (null in, null out), so the one given wins.
-macro_rules! area_sql {
-    ($b:literal, $g:literal, $r:literal) => {
+/// The SQL of each kind of area from its parameter `$N`: bbox corners (float8[4]), GeoJSON
+/// text, a saved region's id. Each is strict (null in, null out).
+macro_rules! bbox_sql {
+    ($b:literal) => {
         concat!(
-            "coalesce(ST_MakeEnvelope(($",
+            "ST_MakeEnvelope(($",
             $b,
             "::float8[])[1], ($",
             $b,
@@ -123,15 +123,37 @@ macro_rules! area_sql {
             $b,
             "::float8[])[3], ($",
             $b,
-            "::float8[])[4], 4326), ST_SetSRID(ST_GeomFromGeoJSON($",
-            $g,
-            "::text), 4326), (SELECT geom FROM regions WHERE id = $",
-            $r,
-            "::uuid))"
+            "::float8[])[4], 4326)"
         )
     };
 }
-pub(crate) use area_sql;
+macro_rules! shape_sql {
+    ($g:literal) => {
+        concat!("ST_SetSRID(ST_GeomFromGeoJSON($", $g, "::text), 4326)")
+    };
+}
+macro_rules! region_sql {
+    ($r:literal) => {
+        concat!("(SELECT geom FROM regions WHERE id = $", $r, "::uuid)")
+    };
+}
+
+/// The SQL of an area from its three parameters, `$B` corners, `$G` GeoJSON, `$R` region:
+/// each part is strict, so the one given wins.
+macro_rules! area_sql {
+    ($b:literal, $g:literal, $r:literal) => {
+        concat!(
+            "coalesce(",
+            crate::area::bbox_sql!($b),
+            ", ",
+            crate::area::shape_sql!($g),
+            ", ",
+            crate::area::region_sql!($r),
+            ")"
+        )
+    };
+}
+pub(crate) use {area_sql, bbox_sql, region_sql, shape_sql};
 
 fn check_position(lon: f64, lat: f64) -> std::result::Result<(), String> {
     if !lon.is_finite() || !lat.is_finite() {

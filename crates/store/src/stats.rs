@@ -8,7 +8,7 @@ use serde::Serialize;
 use sqlx::Row as _;
 use uuid::Uuid;
 
-use crate::area::{Area, Bbox};
+use crate::area::{Area, Bbox, bbox_sql, region_sql, shape_sql};
 use crate::{Result, Store, StoreError};
 
 /// Bins of the score histogram (1 % each).
@@ -35,7 +35,7 @@ pub struct AreaStats {
 /// Region statistics over `$1` (uuid[]) and an area (`$2`, bound as its kind needs): the
 /// function of migration 0006, planned once per connection.
 macro_rules! area_stats {
-    ($area:literal) => {
+    ($area:expr) => {
         concat!(
             "SELECT id, found, total, b1, b2, b3, b4, pcts, reasons ",
             "FROM roadtruth_area_stats($1::uuid[], ",
@@ -44,31 +44,30 @@ macro_rules! area_stats {
         )
     };
 }
-const AREA_STATS_BBOX: &str = area_stats!(
-    "ST_MakeEnvelope(($2::float8[])[1], ($2::float8[])[2], ($2::float8[])[3], ($2::float8[])[4], 4326)"
-);
-const AREA_STATS_SHAPE: &str = area_stats!("ST_SetSRID(ST_GeomFromGeoJSON($2::text), 4326)");
-const AREA_STATS_REGION: &str = area_stats!("(SELECT geom FROM regions WHERE id = $2::uuid)");
+const AREA_STATS_BBOX: &str = area_stats!(bbox_sql!(2));
+const AREA_STATS_SHAPE: &str = area_stats!(shape_sql!(2));
+const AREA_STATS_REGION: &str = area_stats!(region_sql!(2));
 const COMPARE_GRID: &str = include_str!("sql/compare_grid.sql");
 const COMPARISON_TABLE: &str = include_str!("sql/comparison_table.sql");
 
 /// The scores of the frames inside an area, sorted, for what the statement leaves to Rust.
 struct Scores {
     sorted: Vec<f64>,
-    n: i64,
-    mean: Option<f64>,
 }
 
 impl Scores {
     fn of(mut pcts: Vec<f64>) -> Self {
         pcts.sort_unstable_by(f64::total_cmp);
-        let n = pcts.len();
-        let mean = (n > 0).then(|| pcts.iter().sum::<f64>() / n as f64);
-        Self {
-            n: i64::try_from(n).unwrap_or(i64::MAX),
-            sorted: pcts,
-            mean,
-        }
+        Self { sorted: pcts }
+    }
+
+    fn count(&self) -> i64 {
+        i64::try_from(self.sorted.len()).unwrap_or(i64::MAX)
+    }
+
+    fn mean(&self) -> Option<f64> {
+        let n = self.sorted.len();
+        (n > 0).then(|| self.sorted.iter().sum::<f64>() / n as f64)
     }
 
     /// PostgreSQL's `percentile_cont(q)`: linear between the neighbours of rank q·(n − 1).
@@ -164,9 +163,9 @@ impl Store {
             out.push(AreaStats {
                 evaluation,
                 frames_total: row.try_get("total")?,
-                frames_scored: scores.n,
+                frames_scored: scores.count(),
                 band_counts,
-                mean_validation_pct: scores.mean,
+                mean_validation_pct: scores.mean(),
                 median_validation_pct: scores.quantile(0.5),
                 p10_validation_pct: scores.quantile(0.1),
                 histogram: scores.histogram(),
@@ -256,7 +255,10 @@ mod tests {
     )]
     fn quantiles_interpolate_as_percentile_cont_and_nothing_scored_has_none() {
         let none = Scores::of(Vec::new());
-        assert_eq!((none.n, none.mean, none.quantile(0.5)), (0, None, None));
+        assert_eq!(
+            (none.count(), none.mean(), none.quantile(0.5)),
+            (0, None, None)
+        );
         assert_eq!(none.histogram(), vec![0; HISTOGRAM_BINS]);
         let one = Scores::of(vec![42.0]);
         assert_eq!(
@@ -267,8 +269,8 @@ mod tests {
         let four = Scores::of(vec![40.0, 10.0, 30.0, 20.0]);
         assert_eq!(four.quantile(0.5), Some(25.0));
         assert_eq!(four.quantile(0.1), Some(13.0));
-        assert_eq!(four.mean, Some(25.0));
-        assert_eq!(four.n, 4);
+        assert_eq!(four.mean(), Some(25.0));
+        assert_eq!(four.count(), 4);
     }
 
     #[test]
