@@ -13,6 +13,7 @@
 //! [`limits`] and against the bytes that remain before anything is allocated, and errors name
 //! the file and byte offset.
 
+pub mod chunk_buf;
 pub mod encode;
 pub mod error;
 pub mod fixtures;

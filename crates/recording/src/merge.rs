@@ -14,6 +14,7 @@ use std::sync::mpsc::{Receiver, sync_channel};
 
 use roadtruth_types::Stamp;
 
+use crate::chunk_buf::SharedBuf;
 use crate::error::Result;
 use crate::limits::MAX_CHUNKS_IN_FLIGHT;
 use crate::source::SourceMessage;
@@ -35,17 +36,17 @@ pub(crate) enum Plan<'a> {
     Ready(Result<Vec<SourceMessage<'a>>>),
     /// Decompression that owns everything it reads (a shared map, a copy of the chunk record);
     /// it runs on the rayon pool and its output goes to the merge's `parse`.
-    Decompress(Box<dyn FnOnce() -> Result<Arc<Vec<u8>>> + Send>),
+    Decompress(Box<dyn FnOnce() -> Result<Arc<SharedBuf>> + Send>),
 }
 
 enum Pending<'a> {
     Ready(Result<Vec<SourceMessage<'a>>>),
-    Running(Receiver<Result<Arc<Vec<u8>>>>),
+    Running(Receiver<Result<Arc<SharedBuf>>>),
 }
 
 /// Parses a decompressed chunk into the selected messages.
 type Parse<'a> =
-    Box<dyn Fn(&ChunkSpan, Arc<Vec<u8>>) -> Result<Vec<SourceMessage<'a>>> + Send + 'a>;
+    Box<dyn Fn(&ChunkSpan, Arc<SharedBuf>) -> Result<Vec<SourceMessage<'a>>> + Send + 'a>;
 
 /// Merges the messages of many chunks into one log-time-ordered stream. `release` is told when
 /// every message of a chunk has been handed out (readers give the chunk's mapped pages back).
@@ -102,7 +103,7 @@ where
     /// Turns the output of a [`Plan::Decompress`] into the chunk's selected messages.
     pub(crate) fn parsing(
         mut self,
-        parse: impl Fn(&ChunkSpan, Arc<Vec<u8>>) -> Result<Vec<SourceMessage<'a>>> + Send + 'a,
+        parse: impl Fn(&ChunkSpan, Arc<SharedBuf>) -> Result<Vec<SourceMessage<'a>>> + Send + 'a,
     ) -> Self {
         self.parse = Some(Box::new(parse));
         self
@@ -247,7 +248,7 @@ pub(crate) trait Chunked: Sync {
     fn parse_decompressed(
         &self,
         block: &Self::Block,
-        buf: &Arc<Vec<u8>>,
+        buf: &Arc<SharedBuf>,
         selected: &[bool],
     ) -> Result<Vec<SourceMessage<'static>>>;
     /// Hands the block's mapped pages back once its messages are out.

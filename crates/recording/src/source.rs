@@ -8,6 +8,7 @@ use std::sync::{Arc, Mutex};
 use roadtruth_types::Stamp;
 use serde::{Deserialize, Serialize};
 
+use crate::chunk_buf::SharedBuf;
 use crate::error::Result;
 use crate::stream::Payload;
 
@@ -94,7 +95,7 @@ pub struct Channel {
 pub enum Bytes<'a> {
     Borrowed(&'a [u8]),
     Shared {
-        buf: Arc<Vec<u8>>,
+        buf: Arc<SharedBuf>,
         start: usize,
         end: usize,
     },

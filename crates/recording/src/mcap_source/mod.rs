@@ -20,6 +20,7 @@ use mcap::records::op;
 use rayon::prelude::*;
 use roadtruth_types::Stamp;
 
+use crate::chunk_buf::SharedBuf;
 use crate::error::{RecordingError, Result};
 use crate::mapped::MappedFile;
 use crate::merge::{self, Plan};
@@ -177,7 +178,7 @@ impl McapSource {
                     return Plan::Decompress(Box::new(move || {
                         match records::decompress(&path, &map, &chunk)? {
                             ChunkData::Shared(buf) => Ok(buf),
-                            ChunkData::Borrowed(b) => Ok(Arc::new(b.to_vec())),
+                            ChunkData::Borrowed(b) => Ok(Arc::new(SharedBuf::from(b.to_vec()))),
                         }
                     }));
                 }
@@ -192,7 +193,7 @@ impl McapSource {
     fn parse_chunk(
         &self,
         chunk_offset: u64,
-        shared: &Arc<Vec<u8>>,
+        shared: &Arc<SharedBuf>,
         selected: &[bool],
     ) -> Result<Vec<SourceMessage<'static>>> {
         let mut out = Vec::new();
@@ -346,7 +347,7 @@ impl merge::Chunked for McapSource {
     fn parse_decompressed(
         &self,
         block: &Block,
-        buf: &Arc<Vec<u8>>,
+        buf: &Arc<SharedBuf>,
         selected: &[bool],
     ) -> Result<Vec<SourceMessage<'static>>> {
         let offset = match block.kind {

@@ -12,6 +12,7 @@ use std::sync::Arc;
 
 use mcap::records::op;
 
+use crate::chunk_buf::{self, SharedBuf};
 use crate::error::{RecordingError, Result};
 use crate::limits::{MAX_CHUNK_BYTES, MAX_RECORD_DATA_BYTES};
 
@@ -280,7 +281,7 @@ pub(super) fn parse_footer(body: &[u8]) -> Option<FooterRecord> {
 #[derive(Debug, Clone)]
 pub(super) enum ChunkData<'a> {
     Borrowed(&'a [u8]),
-    Shared(Arc<Vec<u8>>),
+    Shared(Arc<SharedBuf>),
 }
 
 impl ChunkData<'_> {
@@ -385,7 +386,7 @@ fn zstd_in_place(
     offset: u64,
     compressed: &[u8],
     declared: u64,
-) -> Result<Arc<Vec<u8>>> {
+) -> Result<Arc<SharedBuf>> {
     let size = usize::try_from(declared).map_err(|_| RecordingError::TooLarge {
         path: path.to_owned(),
         what: "MCAP chunk uncompressed_size",
@@ -394,7 +395,7 @@ fn zstd_in_place(
         limit: MAX_CHUNK_BYTES,
     })?;
     // Written into the spare capacity: no zeroing of a buffer about to be overwritten.
-    let mut buf = Vec::with_capacity(size);
+    let mut buf = chunk_buf::take(size);
     let n = zstd::bulk::Decompressor::new()
         .and_then(|mut d| d.decompress_to_buffer(compressed, &mut buf))
         .map_err(|e| decompress_error(path, offset, "zstd", &e))?;
@@ -406,7 +407,7 @@ fn zstd_in_place(
             why: format!("decompressed to {n} bytes, the chunk declares {declared}"),
         });
     }
-    Ok(Arc::new(buf))
+    Ok(Arc::new(SharedBuf::from(buf)))
 }
 
 /// Reads exactly the declared number of bytes from a decoder. The buffer grows with what the
@@ -417,11 +418,11 @@ fn read_exactly(
     compression: &'static str,
     decoder: impl Read,
     chunk: &ChunkRecord,
-) -> Result<Arc<Vec<u8>>> {
+) -> Result<Arc<SharedBuf>> {
     let declared = chunk.uncompressed_size;
     // Typical sensor chunks compress 2–4×; start there and let the Vec grow beyond.
     let hint = declared.min((chunk.data.len() as u64).saturating_mul(4));
-    let mut out = Vec::with_capacity(usize::try_from(hint).unwrap_or(0));
+    let mut out = chunk_buf::take(usize::try_from(hint).unwrap_or(0));
     decoder
         .take(declared.saturating_add(1))
         .read_to_end(&mut out)
@@ -443,7 +444,7 @@ fn read_exactly(
             ),
         });
     }
-    Ok(Arc::new(out))
+    Ok(Arc::new(SharedBuf::from(out)))
 }
 
 fn decompress_error(

@@ -15,6 +15,7 @@ use std::sync::Arc;
 
 use roadtruth_types::Stamp;
 
+use crate::chunk_buf::{self, SharedBuf};
 use crate::error::{RecordingError, Result};
 use crate::mapped::MappedFile;
 use crate::merge::{self, Plan};
@@ -126,7 +127,7 @@ impl Ros1Bag {
     fn parse_chunk(
         &self,
         offset: u64,
-        buf: &Arc<Vec<u8>>,
+        buf: &Arc<SharedBuf>,
         selected: &[bool],
     ) -> Result<Vec<SourceMessage<'static>>> {
         let wanted = |conn| self.selected_channel(conn, selected);
@@ -224,7 +225,7 @@ impl merge::Chunked for Ros1Bag {
     fn parse_decompressed(
         &self,
         block: &Block,
-        buf: &Arc<Vec<u8>>,
+        buf: &Arc<SharedBuf>,
         selected: &[bool],
     ) -> Result<Vec<SourceMessage<'static>>> {
         let offset = match &block.kind {
@@ -293,7 +294,7 @@ fn decompress(
     compression: Compression,
     size: u64,
     stored: &[u8],
-) -> Result<Arc<Vec<u8>>> {
+) -> Result<Arc<SharedBuf>> {
     let fail = |why: String| RecordingError::Decompress {
         path: path.to_owned(),
         offset,
@@ -304,7 +305,7 @@ fn decompress(
     // start from what the stored bytes plausibly expand to and let real output grow the buffer,
     // reading at most one byte past the claim to detect a lie.
     let claimed = usize::try_from(size).map_err(|_| fail(format!("size {size} exceeds memory")))?;
-    let mut out = Vec::with_capacity(claimed.min(stored.len().saturating_mul(8)));
+    let mut out = chunk_buf::take(claimed.min(stored.len().saturating_mul(8)));
     let read = match compression {
         Compression::None => {
             out.extend_from_slice(stored);
@@ -329,7 +330,7 @@ fn decompress(
             out.len()
         )));
     }
-    Ok(Arc::new(out))
+    Ok(Arc::new(SharedBuf::from(out)))
 }
 
 /// Channels from connection records: one per distinct (topic, type), ids dense in order of the
