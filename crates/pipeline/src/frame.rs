@@ -214,10 +214,9 @@ pub fn truth_image_with_points(
     for (j, moved) in &order {
         let scan = scans[*j];
         let to_camera: Isometry3<f32> = nalgebra::convert(camera_from_lidar * moved);
-        for (i, (p, &l)) in scan.points.iter().zip(&scan.labels).enumerate() {
-            if l != label::ROAD && l != label::NOT_ROAD {
-                continue;
-            }
+        for &i in &scan.walked {
+            let i = i as usize;
+            let (p, l) = (scan.points[i], scan.labels[i]);
             let pc = to_camera * Point3::new(p[0], p[1], p[2]);
             if pc.z < min_depth || pc.x.abs() > pc.z * tan_h || pc.y.abs() > pc.z * tan_v {
                 continue;
@@ -324,12 +323,16 @@ impl DepthBuffer {
                 .map_or(cv, |(_, fv)| {
                     ((fv / f64::from(cell)).floor() as i64).max(cv)
                 });
+            let (x0, x1) = ((cu - r).max(0), (cu + r).min(i64::from(cols) - 1));
+            if x0 > x1 {
+                continue;
+            }
             for y in (cv - r).max(0)..=(foot_v + r).min(i64::from(rows) - 1) {
-                for x in (cu - r).max(0)..=(cu + r).min(i64::from(cols) - 1) {
-                    let k = (y * i64::from(cols) + x) as usize;
-                    if pc.z < depth[k] {
-                        depth[k] = pc.z;
-                    }
+                let row = (y * i64::from(cols)) as usize;
+                // Branch-free: whether a point is nearer than a cell's surface is a coin toss
+                // the branch predictor loses.
+                for d in &mut depth[row + x0 as usize..=row + x1 as usize] {
+                    *d = d.min(pc.z);
                 }
             }
         }
@@ -365,9 +368,11 @@ fn lower_half_coverage(truth: &TruthImage) -> f64 {
     let mut hit = vec![false; cols * rows];
     for v in top..h {
         let row = &truth.data[v * w..(v + 1) * w];
-        for (u, &b) in row.iter().enumerate() {
-            if b != TruthImage::UNKNOWN {
-                hit[(v - top) / CELL * cols + u / CELL] = true;
+        let cells = &mut hit[(v - top) / CELL * cols..][..cols];
+        for (hit, pixels) in cells.iter_mut().zip(row.chunks(CELL)) {
+            // A cell once hit needs no more looking at.
+            if !*hit {
+                *hit = pixels.iter().any(|&b| b != TruthImage::UNKNOWN);
             }
         }
     }

@@ -20,6 +20,9 @@ pub struct ProcessedScan {
     pub points: Vec<[f32; 3]>,
     /// [`walk::label`] of each point.
     pub labels: Vec<u8>,
+    /// Ascending indices of the points the walk labelled ([`label::ROAD`] or
+    /// [`label::NOT_ROAD`]): the only ones every frame that accumulates this scan projects.
+    pub walked: Vec<u32>,
     /// Sorted indices of the [`label::NOT_ROAD`] points beyond a walk that stopped at a curb
     /// ([`walk::walk_noting_curbs`]).
     pub beyond_curb: Vec<u32>,
@@ -122,11 +125,17 @@ pub fn process_with(
         Vec::new()
     };
     let road_plane = fit_plane(&points, &labels);
+    let walked = (0u32..)
+        .zip(&labels)
+        .filter(|&(_, &l)| l == label::ROAD || l == label::NOT_ROAD)
+        .map(|(i, _)| i)
+        .collect();
     Ok(ProcessedScan {
         stamp: cloud.stamp,
         frame_id: cloud.frame_id.clone(),
         points,
         labels,
+        walked,
         beyond_curb,
         intensities,
         odom_from_lidar,
