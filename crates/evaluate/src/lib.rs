@@ -12,10 +12,11 @@ pub mod output;
 pub mod record;
 pub mod summary;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
+use std::sync::mpsc::{Receiver, TryRecvError, sync_channel};
 
 use roadtruth_pipeline::engine::FrameTruth;
 use roadtruth_pipeline::params::Params;
@@ -139,7 +140,7 @@ pub fn evaluate(
         summary: &source.summary,
     });
 
-    let mut model = OpenModel::open(
+    let model = OpenModel::open(
         &options.model,
         &options.runtime,
         rayon::current_num_threads(),
@@ -160,25 +161,29 @@ pub fn evaluate(
     };
     let model_topic = model.topic().map(str::to_owned);
     let extra: Vec<&str> = model_topic.iter().map(String::as_str).collect();
-    let mut scorer = Scorer {
-        context: &context,
-        model: &mut model,
-        batch: Vec::new(),
-        batch_size: 2 * rayon::current_num_threads(),
-        sink: Sink {
-            writer: writer.as_mut(),
-            records: &mut records,
-            on_event: &mut *on_event,
-        },
-    };
-    let messages_skipped = drive::stream(
-        &source,
-        &mut engine,
-        &extra,
-        options.cancel.as_deref(),
-        &mut scorer,
-    )?;
-    drop(scorer);
+    // Frames are finished on the pool while this thread reads on; the scope ends once every
+    // frame it started is done (also when the stream stops on an error).
+    let messages_skipped = rayon::in_place_scope(|scope| {
+        let mut scorer = Scorer {
+            context: &context,
+            model: &model,
+            scope,
+            finishing: VecDeque::new(),
+            max_finishing: 2 * rayon::current_num_threads(),
+            sink: Sink {
+                writer: writer.as_mut(),
+                records: &mut records,
+                on_event: &mut *on_event,
+            },
+        };
+        drive::stream(
+            &source,
+            &mut engine,
+            &extra,
+            options.cancel.as_deref(),
+            &mut scorer,
+        )
+    })?;
     let mut eval_summary = EvalSummary::of(
         &records,
         &options.params,
@@ -197,17 +202,21 @@ pub fn evaluate(
     Ok(eval_summary)
 }
 
-/// The evaluation's side of the drive: frames are finished (decoded, predicted, scored,
-/// drawn) a batch at a time in parallel.
-struct Scorer<'a, 's, 'e> {
-    context: &'a Context<'a>,
-    model: &'a mut OpenModel,
-    batch: Vec<Pending>,
-    batch_size: usize,
+/// The evaluation's side of the drive: each frame is finished (decoded, predicted, scored,
+/// drawn) by a job on the pool as soon as its truth is out, and handed on in stream order.
+/// There is no barrier: the stream goes on reading while frames are finished, and waits only
+/// when `max_finishing` frames are out.
+struct Scorer<'a, 'scope, 's, 'e> {
+    context: &'scope Context<'scope>,
+    model: &'scope OpenModel,
+    scope: &'a rayon::Scope<'scope>,
+    /// Frames being finished, oldest first.
+    finishing: VecDeque<Receiver<(FrameTruth, Done)>>,
+    max_finishing: usize,
     sink: Sink<'s, 'e>,
 }
 
-impl drive::Consumer for Scorer<'_, '_, '_> {
+impl drive::Consumer for Scorer<'_, '_, '_, '_> {
     fn intercept(&mut self, topic: &str, payload: Payload) -> Option<Payload> {
         if self.model.topic() == Some(topic) {
             self.model.keep_label(payload);
@@ -223,10 +232,35 @@ impl drive::Consumer for Scorer<'_, '_, '_> {
         images: &mut BTreeMap<u64, Payload>,
         finished: bool,
     ) -> Result<(), EvalError> {
-        queue(ready, images, self.model, &mut self.batch);
-        if finished || self.batch.len() >= self.batch_size {
-            self.context
-                .finish_batch(&mut self.batch, self.model, &mut self.sink)?;
+        for truth in ready.drain(..) {
+            let image = images.remove(&truth.index);
+            // In stream order: the model's labels are taken as the frames come out.
+            let job = self.model.take(truth.stamp);
+            let (context, model) = (self.context, self.model);
+            let (tx, rx) = sync_channel(1);
+            self.scope.spawn(move |_| {
+                let done = context.finish(&truth, image, job, model);
+                // The receiver is gone only if the stream stopped on an error: nothing to tell.
+                let _ = tx.send((truth, done));
+            });
+            self.finishing.push_back(rx);
+        }
+        while let Some(rx) = self.finishing.front() {
+            let wait = finished || self.finishing.len() > self.max_finishing;
+            let result = if wait {
+                rx.recv().ok()
+            } else {
+                match rx.try_recv() {
+                    Ok(r) => Some(r),
+                    Err(TryRecvError::Empty) => break,
+                    Err(TryRecvError::Disconnected) => None,
+                }
+            };
+            self.finishing.pop_front();
+            // `None`: the job panicked; the scope raises that panic when it ends.
+            if let Some((truth, done)) = result {
+                self.sink.emit(&truth, done)?;
+            }
         }
         Ok(())
     }
@@ -301,32 +335,28 @@ struct Context<'a> {
     overlay_every: u64,
 }
 
-/// A frame whose truth is out, waiting to be finished.
-struct Pending {
-    truth: FrameTruth,
-    image: Option<Payload>,
-    job: model::Job,
-}
-
-/// Moves frames whose truth came out into the batch, taking what their prediction needs.
-fn queue(
-    ready: &mut Vec<FrameTruth>,
-    images: &mut BTreeMap<u64, Payload>,
-    model: &mut OpenModel,
-    batch: &mut Vec<Pending>,
-) {
-    for truth in ready.drain(..) {
-        let image = images.remove(&truth.index);
-        let job = model.take(truth.stamp);
-        batch.push(Pending { truth, image, job });
-    }
-}
-
 /// Where finished frames go, in order.
 struct Sink<'a, 'e> {
     writer: Option<&'a mut output::Writer>,
     records: &'a mut Vec<FrameRecord>,
     on_event: &'a mut (dyn FnMut(Event<'_>) + 'e),
+}
+
+impl Sink<'_, '_> {
+    /// Writes a finished frame out and tells the caller.
+    fn emit(&mut self, truth: &FrameTruth, done: Done) -> Result<(), EvalError> {
+        if let Some(w) = self.writer.as_deref_mut() {
+            w.frame(&done.record, done.overlay.as_deref())?;
+        }
+        (self.on_event)(Event::Frame {
+            truth,
+            record: &done.record,
+            prediction: done.prediction.as_ref(),
+            overlay: done.overlay.as_deref(),
+        });
+        self.records.push(done.record);
+        Ok(())
+    }
 }
 
 /// A frame, finished.
@@ -337,37 +367,6 @@ struct Done {
 }
 
 impl Context<'_> {
-    /// Finishes a batch of frames in parallel, then hands them on in stream order.
-    fn finish_batch(
-        &self,
-        batch: &mut Vec<Pending>,
-        model: &OpenModel,
-        sink: &mut Sink<'_, '_>,
-    ) -> Result<(), EvalError> {
-        use rayon::prelude::*;
-        let pending: Vec<Pending> = std::mem::take(batch);
-        let done: Vec<(FrameTruth, Done)> = pending
-            .into_par_iter()
-            .map(|p| {
-                let done = self.finish(&p.truth, p.image, p.job, model);
-                (p.truth, done)
-            })
-            .collect();
-        for (truth, done) in done {
-            if let Some(w) = sink.writer.as_deref_mut() {
-                w.frame(&done.record, done.overlay.as_deref())?;
-            }
-            (sink.on_event)(Event::Frame {
-                truth: &truth,
-                record: &done.record,
-                prediction: done.prediction.as_ref(),
-                overlay: done.overlay.as_deref(),
-            });
-            sink.records.push(done.record);
-        }
-        Ok(())
-    }
-
     /// Scores one frame: decodes its image, asks the model, scores.
     fn finish(
         &self,
@@ -576,7 +575,7 @@ mod tests {
         let model = model::OpenModel::LabelTopic {
             topic: "/labels".into(),
             rule: roadtruth_segmentation::LabelRule::default(),
-            labels: BTreeMap::new(),
+            labels: std::sync::Mutex::new(BTreeMap::new()),
         };
         let done = context.finish(&truth, None, model::Job::Label(None), &model);
         assert_eq!(done.record.unscored, Some(Unscored::NoImage));

@@ -24,7 +24,9 @@ pub enum OpenModel {
     LabelTopic {
         topic: String,
         rule: LabelRule,
-        labels: BTreeMap<Stamp, Image>,
+        /// Kept from the stream until their frame comes out; behind a lock so that frames
+        /// being finished on other threads can share the model meanwhile.
+        labels: Mutex<BTreeMap<Stamp, Image>>,
     },
     LabelDir {
         dir: LabelDir,
@@ -60,7 +62,7 @@ impl OpenModel {
             ModelSpec::LabelTopic(topic) => Self::LabelTopic {
                 topic: topic.clone(),
                 rule: LabelRule::default(),
-                labels: BTreeMap::new(),
+                labels: Mutex::new(BTreeMap::new()),
             },
             ModelSpec::LabelDir(dir) => Self::LabelDir {
                 dir: LabelDir::open(dir)?,
@@ -96,16 +98,17 @@ impl OpenModel {
     }
 
     /// Keeps a label image of the source's topic until its frame comes out.
-    pub fn keep_label(&mut self, payload: Payload) {
+    pub fn keep_label(&self, payload: Payload) {
         if let (Self::LabelTopic { labels, .. }, Payload::Image(image)) = (self, payload) {
-            labels.insert(image.stamp, image);
+            lock(labels).insert(image.stamp, image);
         }
     }
 
     /// Takes what the frame at `stamp` needs (in stream order: older labels are dropped).
-    pub fn take(&mut self, stamp: Stamp) -> Job {
+    pub fn take(&self, stamp: Stamp) -> Job {
         match self {
             Self::LabelTopic { labels, .. } => {
+                let mut labels = lock(labels);
                 let image = labels.remove(&stamp);
                 *labels = labels.split_off(&stamp);
                 Job::Label(image)
@@ -134,6 +137,15 @@ impl OpenModel {
             }
         }
     }
+}
+
+/// The labels, also after a panic elsewhere poisoned the lock (a map is never half-updated).
+fn lock(
+    labels: &Mutex<BTreeMap<Stamp, Image>>,
+) -> std::sync::MutexGuard<'_, BTreeMap<Stamp, Image>> {
+    labels
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 fn run_free_session(

@@ -31,9 +31,9 @@ pub fn remove_outliers(
         .iter()
         .map(|r| r.iter().map(|&i| points[i as usize]).collect())
         .collect();
-    // Squared distances: their order is that of the distances, so only the nearest few are
-    // square-rooted.
-    let mut candidates: Vec<f32> = Vec::with_capacity(2 * m + 2);
+    // Squared distances, as keys in the order of `f32::total_cmp` (see `order_key`): their
+    // order is that of the distances, so only the nearest few are square-rooted.
+    let mut candidates: Vec<u32> = Vec::with_capacity(2 * m + 2);
     for (k, ring) in rings.rings.iter().enumerate() {
         let n = ring.len();
         if n < 2 * m + 1 {
@@ -57,8 +57,8 @@ pub fn remove_outliers(
                 // j ± d around the ring (d < n, so one wrap at most).
                 let ahead = if j + d >= n { j + d - n } else { j + d };
                 let behind = if j >= d { j - d } else { j + n - d };
-                candidates.push(dist2(p, pts[ahead]));
-                candidates.push(dist2(p, pts[behind]));
+                candidates.push(order_key(dist2(p, pts[ahead])));
+                candidates.push(order_key(dist2(p, pts[behind])));
             }
             let a = azimuths[k][j];
             for (slot, &o) in neighbours.iter().enumerate() {
@@ -76,13 +76,16 @@ pub fn remove_outliers(
                 } else {
                     after
                 };
-                candidates.push(dist2(p, positions[o][q]));
+                candidates.push(order_key(dist2(p, positions[o][q])));
             }
             let take = (m + 1).min(candidates.len());
             // A handful of values: insertion sort beats the general sorts here. Summed nearest
-            // first, as before.
+            // first.
             insertion_sort(&mut candidates);
-            let nearest: f32 = candidates[..take].iter().map(|d2| d2.sqrt()).sum();
+            let nearest: f32 = candidates[..take]
+                .iter()
+                .map(|&k| from_order_key(k).sqrt())
+                .sum();
             score[i as usize] = nearest / take as f32 / range;
         }
     }
@@ -113,7 +116,7 @@ pub fn median_filter(points: &mut [[f32; 3]], rings: &Rings, valid: &[bool], win
     let half = window / 2;
     let mut ranges: Vec<f32> = Vec::new();
     let mut members: Vec<u32> = Vec::new();
-    let mut scratch: Vec<f32> = Vec::with_capacity(window);
+    let mut scratch: Vec<u32> = Vec::with_capacity(window);
     for ring in &rings.rings {
         members.clear();
         members.extend(ring.iter().copied().filter(|&i| valid[i as usize]));
@@ -121,14 +124,22 @@ pub fn median_filter(points: &mut [[f32; 3]], rings: &Rings, valid: &[bool], win
         if n < window {
             continue;
         }
+        // The ranges with the ring's ends copied around it ([last half, ring, first half]), so
+        // every window is a plain slice.
         ranges.clear();
+        ranges.extend(
+            members[n - half..]
+                .iter()
+                .map(|&i| norm(points[i as usize])),
+        );
         ranges.extend(members.iter().map(|&i| norm(points[i as usize])));
+        ranges.extend_from_within(half..2 * half);
         for j in 0..n {
             scratch.clear();
-            scratch.extend((0..window).map(|d| ranges[(j + n + d - half) % n]));
-            scratch.sort_by(f32::total_cmp);
-            let median = scratch[half];
-            let r = ranges[j];
+            scratch.extend(ranges[j..j + window].iter().map(|&r| order_key(r)));
+            insertion_sort(&mut scratch);
+            let median = from_order_key(scratch[half]);
+            let r = ranges[j + half];
             if r > 1e-3 {
                 let p = &mut points[members[j] as usize];
                 let s = median / r;
@@ -142,16 +153,32 @@ fn norm(p: [f32; 3]) -> f32 {
     (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()
 }
 
-fn insertion_sort(v: &mut [f32]) {
+fn insertion_sort<T: Copy + Ord>(v: &mut [T]) {
     for i in 1..v.len() {
         let x = v[i];
         let mut j = i;
-        while j > 0 && v[j - 1].total_cmp(&x).is_gt() {
+        while j > 0 && v[j - 1] > x {
             v[j] = v[j - 1];
             j -= 1;
         }
         v[j] = x;
     }
+}
+
+/// A `u32` whose order is `f32::total_cmp`'s: the sign bit set on non-negative values, every
+/// bit flipped on negative ones. Integer compares are cheaper than `total_cmp`'s each time.
+fn order_key(x: f32) -> u32 {
+    let bits = x.to_bits();
+    if bits >> 31 == 0 {
+        bits | 0x8000_0000
+    } else {
+        !bits
+    }
+}
+
+/// The inverse of [`order_key`].
+fn from_order_key(k: u32) -> f32 {
+    f32::from_bits(if k >> 31 == 1 { k & 0x7FFF_FFFF } else { !k })
 }
 
 fn dist2(a: [f32; 3], b: [f32; 3]) -> f32 {
