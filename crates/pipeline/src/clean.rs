@@ -34,12 +34,23 @@ pub fn remove_outliers(
     // Squared distances, as keys in the order of `f32::total_cmp` (see `order_key`): their
     // order is that of the distances, so only the nearest few are square-rooted.
     let mut candidates: Vec<u32> = Vec::with_capacity(2 * m + 2);
+    // Per ring, `along[d - 1][j]`: the key of point j and the point d further round the ring.
+    // Each pair is measured once, for both its ends.
+    let mut along: Vec<Vec<u32>> = vec![Vec::new(); m];
     for (k, ring) in rings.rings.iter().enumerate() {
         let n = ring.len();
         if n < 2 * m + 1 {
             continue;
         }
         let pts = &positions[k];
+        for (d, keys) in (1..=m).zip(&mut along) {
+            keys.clear();
+            keys.extend(
+                pts.iter()
+                    .zip(pts[d..].iter().chain(&pts[..d]))
+                    .map(|(&a, &b)| order_key(dist2(a, b))),
+            );
+        }
         let neighbours: Vec<usize> = [k.checked_sub(1), Some(k + 1)]
             .into_iter()
             .flatten()
@@ -53,12 +64,11 @@ pub fn remove_outliers(
                 continue;
             }
             candidates.clear();
-            for d in 1..=m {
+            for (d, keys) in (1..=m).zip(&along) {
                 // j ± d around the ring (d < n, so one wrap at most).
-                let ahead = if j + d >= n { j + d - n } else { j + d };
                 let behind = if j >= d { j - d } else { j + n - d };
-                candidates.push(order_key(dist2(p, pts[ahead])));
-                candidates.push(order_key(dist2(p, pts[behind])));
+                candidates.push(keys[j]);
+                candidates.push(keys[behind]);
             }
             let a = azimuths[k][j];
             for (slot, &o) in neighbours.iter().enumerate() {
