@@ -89,13 +89,22 @@ pub fn remove_outliers(
                 candidates.push(order_key(dist2(p, positions[o][q])));
             }
             let take = (m + 1).min(candidates.len());
-            // A handful of values: insertion sort beats the general sorts here. Summed nearest
-            // first.
-            insertion_sort(&mut candidates);
-            let nearest: f32 = candidates[..take]
-                .iter()
-                .map(|&k| from_order_key(k).sqrt())
-                .sum();
+            // Summed nearest first.
+            let nearest: f32 = if m == 2 {
+                // The default: at most six candidates, through a branch-free network (padded
+                // with the largest key, which is never among the `take` nearest).
+                let mut six = [u32::MAX; 6];
+                six[..candidates.len()].copy_from_slice(&candidates);
+                sort6(&mut six);
+                six[..take].iter().map(|&k| from_order_key(k).sqrt()).sum()
+            } else {
+                // A handful of values: insertion sort beats the general sorts here.
+                insertion_sort(&mut candidates);
+                candidates[..take]
+                    .iter()
+                    .map(|&k| from_order_key(k).sqrt())
+                    .sum()
+            };
             score[i as usize] = nearest / take as f32 / range;
         }
     }
@@ -175,6 +184,30 @@ fn insertion_sort<T: Copy + Ord>(v: &mut [T]) {
     }
 }
 
+/// Sorts six keys with a 12-comparator network: min/max pairs, no data-dependent branch (the
+/// insertion sort's compares are coin tosses for the branch predictor).
+fn sort6(v: &mut [u32; 6]) {
+    const NETWORK: [(usize, usize); 12] = [
+        (0, 5),
+        (1, 3),
+        (2, 4),
+        (1, 2),
+        (3, 4),
+        (0, 3),
+        (2, 5),
+        (0, 1),
+        (2, 3),
+        (4, 5),
+        (1, 2),
+        (3, 4),
+    ];
+    for (a, b) in NETWORK {
+        let (lo, hi) = (v[a].min(v[b]), v[a].max(v[b]));
+        v[a] = lo;
+        v[b] = hi;
+    }
+}
+
 /// A `u32` whose order is `f32::total_cmp`'s: the sign bit set on non-negative values, every
 /// bit flipped on negative ones. Integer compares are cheaper than `total_cmp`'s each time.
 fn order_key(x: f32) -> u32 {
@@ -199,6 +232,55 @@ fn dist2(a: [f32; 3], b: [f32; 3]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_six_key_network_sorts_like_a_sort() {
+        // Every 0/1 input (the 0-1 principle makes that a proof for a network), then values.
+        for bits in 0u32..64 {
+            let mut v: [u32; 6] = std::array::from_fn(|i| (bits >> i) & 1);
+            let mut want = v;
+            want.sort_unstable();
+            sort6(&mut v);
+            assert_eq!(v, want, "0/1 input {bits:06b}");
+        }
+        let mut x = 0x9E37_79B9u32;
+        for _ in 0..1000 {
+            let mut v: [u32; 6] = std::array::from_fn(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                x % 7 * 0x1000_0000 + x % 3
+            });
+            let mut want = v;
+            want.sort_unstable();
+            sort6(&mut v);
+            assert_eq!(v, want);
+        }
+    }
+
+    #[test]
+    fn order_keys_sort_as_total_cmp_and_round_trip() {
+        let values = [
+            f32::NEG_INFINITY,
+            -3.5,
+            -0.0,
+            0.0,
+            1e-30,
+            2.0,
+            f32::INFINITY,
+            f32::NAN,
+        ];
+        for a in values {
+            assert_eq!(from_order_key(order_key(a)).to_bits(), a.to_bits());
+            for b in values {
+                assert_eq!(
+                    order_key(a).cmp(&order_key(b)),
+                    a.total_cmp(&b),
+                    "{a} vs {b}"
+                );
+            }
+        }
+    }
 
     /// Two rings of a flat ground circle, sorted by azimuth.
     fn ground(n: usize) -> (Vec<[f32; 3]>, Rings) {

@@ -333,9 +333,16 @@ pub(super) fn decompress<'a>(
             }
             ChunkData::Borrowed(compressed)
         }
-        "zstd" if plausible_ratio(chunk.uncompressed_size, compressed.len()) => ChunkData::Shared(
-            zstd_in_place(path, offset, compressed, chunk.uncompressed_size)?,
-        ),
+        "zstd" if plausible_ratio(chunk.uncompressed_size, compressed.len()) => {
+            // Checks the CRC itself, block by block while each is in cache.
+            return Ok(ChunkData::Shared(zstd_in_place(
+                path,
+                offset,
+                compressed,
+                chunk.uncompressed_size,
+                chunk.uncompressed_crc,
+            )?));
+        }
         "zstd" => {
             let decoder = zstd::stream::read::Decoder::with_buffer(compressed)
                 .map_err(|e| decompress_error(path, offset, "zstd", &e))?;
@@ -353,18 +360,26 @@ pub(super) fn decompress<'a>(
             });
         }
     };
-    if chunk.uncompressed_crc != 0 {
-        let actual = crc32fast::hash(data.bytes());
-        if actual != chunk.uncompressed_crc {
-            return Err(RecordingError::CrcMismatch {
-                path: path.to_owned(),
-                offset,
-                expected: chunk.uncompressed_crc,
-                actual,
-            });
-        }
-    }
+    check_crc(
+        path,
+        offset,
+        chunk.uncompressed_crc,
+        crc32fast::hash(data.bytes()),
+    )?;
     Ok(data)
+}
+
+/// The chunk's CRC against the one it declares (0: none declared).
+fn check_crc(path: &Path, offset: u64, expected: u32, actual: u32) -> Result<()> {
+    if expected != 0 && actual != expected {
+        return Err(RecordingError::CrcMismatch {
+            path: path.to_owned(),
+            offset,
+            expected,
+            actual,
+        });
+    }
+    Ok(())
 }
 
 /// Sensor data rarely compresses beyond this ratio; a chunk that claims more is decompressed
@@ -379,13 +394,16 @@ fn plausible_ratio(declared: u64, compressed: usize) -> bool {
 }
 
 /// zstd straight into the chunk's final shared buffer: one allocation of the declared size and
-/// no copy (the hot path of zstd MCAP reading). Output that does not fill the buffer exactly is
-/// an error, as with [`read_exactly`].
+/// no copy (the hot path of zstd MCAP reading), with the CRC (when `crc` is not 0) taken of
+/// each block just after zstd wrote it, while it is still in cache: taken of the whole buffer
+/// afterwards it read every byte back from memory, a tenth of the decompression's time. Output
+/// that does not fill the buffer exactly is an error, as with [`read_exactly`].
 fn zstd_in_place(
     path: &Path,
     offset: u64,
     compressed: &[u8],
     declared: u64,
+    crc: u32,
 ) -> Result<Arc<SharedBuf>> {
     let size = usize::try_from(declared).map_err(|_| RecordingError::TooLarge {
         path: path.to_owned(),
@@ -396,9 +414,19 @@ fn zstd_in_place(
     })?;
     // Written into the spare capacity: no zeroing of a buffer about to be overwritten.
     let mut buf = chunk_buf::take(size);
-    let n = zstd::bulk::Decompressor::new()
-        .and_then(|mut d| d.decompress_to_buffer(compressed, &mut buf))
-        .map_err(|e| decompress_error(path, offset, "zstd", &e))?;
+    let mut hasher = crc32fast::Hasher::new();
+    let fail = |e: std::io::Error| decompress_error(path, offset, "zstd", &e);
+    let n = if let Some(ends) = zstd_block_ends(compressed) {
+        zstd_blockwise(compressed, &ends, &mut buf, size, &mut hasher).map_err(fail)?
+    } else {
+        // Anything but one plain frame (skippable frames, several frames): zstd alone finds
+        // its way, and the CRC is taken afterwards.
+        let n = zstd::bulk::Decompressor::new()
+            .and_then(|mut d| d.decompress_to_buffer(compressed, &mut buf))
+            .map_err(fail)?;
+        hasher.update(&buf);
+        n
+    };
     if n != size {
         return Err(RecordingError::Decompress {
             path: path.to_owned(),
@@ -407,7 +435,100 @@ fn zstd_in_place(
             why: format!("decompressed to {n} bytes, the chunk declares {declared}"),
         });
     }
+    check_crc(path, offset, crc, hasher.finalize())?;
     Ok(Arc::new(SharedBuf::from(buf)))
+}
+
+/// Where each block of `src` ends, when `src` is exactly one zstd frame (RFC 8878 §3.1.1): the
+/// input offsets just past each block (the last one also past the frame's checksum). `None`
+/// for anything else; only the pace at which input is fed depends on this, zstd checks the
+/// frame itself.
+fn zstd_block_ends(src: &[u8]) -> Option<Vec<usize>> {
+    const MAGIC: [u8; 4] = [0x28, 0xB5, 0x2F, 0xFD];
+    if src.get(..4)? != MAGIC {
+        return None;
+    }
+    let descriptor = *src.get(4)?;
+    if descriptor & 0x08 != 0 {
+        return None; // reserved bit
+    }
+    let single_segment = descriptor & 0x20 != 0;
+    let checksum = descriptor & 0x04 != 0;
+    let dictionary_id = [0, 1, 2, 4][usize::from(descriptor & 0x03)];
+    let content_size = match descriptor >> 6 {
+        0 => usize::from(single_segment),
+        1 => 2,
+        2 => 4,
+        _ => 8,
+    };
+    let mut pos = 5 + usize::from(!single_segment) + dictionary_id + content_size;
+    let mut ends = Vec::with_capacity(src.len() / (64 << 10) + 2);
+    loop {
+        let h = src.get(pos..pos + 3)?;
+        let header = u32::from(h[0]) | u32::from(h[1]) << 8 | u32::from(h[2]) << 16;
+        let size = (header >> 3) as usize;
+        let body = match (header >> 1) & 3 {
+            0 | 2 => size, // raw, compressed
+            1 => 1,        // RLE: one byte repeated
+            _ => return None,
+        };
+        pos = pos.checked_add(3 + body).filter(|&p| p <= src.len())?;
+        ends.push(pos);
+        if header & 1 != 0 {
+            break;
+        }
+    }
+    if checksum {
+        pos += 4;
+        *ends.last_mut()? = pos;
+    }
+    (pos == src.len()).then_some(ends)
+}
+
+/// Decodes `src` block by block (`ends` from [`zstd_block_ends`]) straight into `buf` (zstd's
+/// stable output buffer: no window copy), hashing each block's output as it comes. Returns the
+/// bytes written; refuses output beyond `size`.
+fn zstd_blockwise(
+    src: &[u8],
+    ends: &[usize],
+    buf: &mut Vec<u8>,
+    size: usize,
+    hasher: &mut crc32fast::Hasher,
+) -> std::io::Result<usize> {
+    use zstd::zstd_safe::{DCtx, DParameter, InBuffer, OutBuffer};
+    let zstd_err =
+        |code: usize| std::io::Error::other(zstd::zstd_safe::get_error_name(code).to_owned());
+    let mut dctx = DCtx::create();
+    dctx.set_parameter(DParameter::StableOutBuffer(true))
+        .map_err(zstd_err)?;
+    buf.clear();
+    let limit = buf.capacity().min(size);
+    let mut out = OutBuffer::around(buf);
+    let (mut consumed, mut hashed) = (0, 0);
+    for &end in ends {
+        let mut input = InBuffer {
+            src: &src[..end],
+            pos: consumed,
+        };
+        while input.pos < end {
+            let before = (input.pos, out.pos());
+            dctx.decompress_stream(&mut out, &mut input)
+                .map_err(zstd_err)?;
+            if (input.pos, out.pos()) == before {
+                return Err(std::io::Error::other("zstd made no progress"));
+            }
+            if out.pos() > limit {
+                return Err(std::io::Error::other(format!(
+                    "produced more than the {size} bytes the chunk declares"
+                )));
+            }
+        }
+        consumed = input.pos;
+        let written = out.as_slice();
+        hasher.update(&written[hashed..]);
+        hashed = written.len();
+    }
+    Ok(hashed)
 }
 
 /// Reads exactly the declared number of bytes from a decoder. The buffer grows with what the
@@ -593,5 +714,90 @@ mod tests {
         body.extend_from_slice(&u32::MAX.to_le_bytes());
         assert!(parse_schema(&body).is_none());
         assert!(parse_channel(&body).is_none());
+    }
+
+    /// 1.5 MB that zstd cuts into many blocks of every kind: noise (raw blocks), runs (RLE)
+    /// and text (compressed).
+    fn sample() -> Vec<u8> {
+        let mut x = 0x2545_F491_u32;
+        let mut v = Vec::new();
+        for part in 0..12 {
+            match part % 3 {
+                0 => v.extend((0..131_072).map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    x as u8
+                })),
+                1 => v.extend(std::iter::repeat_n(part as u8, 131_072)),
+                _ => v.extend(b"lidar road truth ".iter().cycle().take(131_072).copied()),
+            }
+        }
+        v
+    }
+
+    fn zstd_frame(data: &[u8], checksum: bool) -> Vec<u8> {
+        let mut enc = zstd::stream::write::Encoder::new(Vec::new(), 3).expect("encoder");
+        enc.include_checksum(checksum).expect("checksum flag");
+        std::io::Write::write_all(&mut enc, data).expect("compress");
+        enc.finish().expect("finish")
+    }
+
+    #[test]
+    fn a_zstd_chunk_decoded_block_by_block_equals_the_data_and_its_crc() {
+        let data = sample();
+        for checksum in [false, true] {
+            let frame = zstd_frame(&data, checksum);
+            let ends = zstd_block_ends(&frame).expect("one plain frame");
+            assert!(ends.len() >= 12, "{} blocks", ends.len());
+            assert_eq!(ends.last(), Some(&frame.len()));
+            assert!(ends.windows(2).all(|w| w[0] < w[1]));
+            let crc = crc32fast::hash(&data);
+            let out = zstd_in_place(Path::new("t.mcap"), 7, &frame, data.len() as u64, crc)
+                .expect("decodes");
+            assert!(out[..] == data[..], "checksum {checksum}");
+            let err = zstd_in_place(Path::new("t.mcap"), 7, &frame, data.len() as u64, crc ^ 1)
+                .expect_err("a wrong CRC");
+            assert!(
+                matches!(err, RecordingError::CrcMismatch { offset: 7, .. }),
+                "{err}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_zstd_chunk_that_is_not_one_plain_frame_still_decodes_and_is_checked() {
+        let data = sample();
+        let (a, b) = data.split_at(500_000);
+        let mut two = zstd_frame(a, false);
+        two.extend(zstd_frame(b, true));
+        assert!(zstd_block_ends(&two).is_none(), "two frames");
+        let crc = crc32fast::hash(&data);
+        let out =
+            zstd_in_place(Path::new("t.mcap"), 0, &two, data.len() as u64, crc).expect("decodes");
+        assert!(out[..] == data[..]);
+        assert!(zstd_block_ends(b"not zstd at all").is_none());
+        let one = zstd_frame(&data, false);
+        assert!(
+            zstd_block_ends(&one[..one.len() - 1]).is_none(),
+            "cut short"
+        );
+    }
+
+    #[test]
+    fn a_zstd_chunk_that_lies_about_its_size_is_an_error_not_a_panic() {
+        let data = sample();
+        let frame = zstd_frame(&data, false);
+        for declared in [data.len() as u64 - 1, data.len() as u64 + 1, 0] {
+            let err = zstd_in_place(Path::new("t.mcap"), 3, &frame, declared, 0)
+                .expect_err("the size is a lie");
+            assert!(
+                matches!(err, RecordingError::Decompress { offset: 3, .. }),
+                "{err}"
+            );
+        }
+        // A frame cut inside a block: zstd runs out of input.
+        let cut = &frame[..frame.len() / 2];
+        assert!(zstd_in_place(Path::new("t.mcap"), 3, cut, data.len() as u64, 0).is_err());
     }
 }

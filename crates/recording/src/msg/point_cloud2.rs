@@ -242,8 +242,24 @@ pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<PointCloud> {
         && [x.offset, y.offset, z.offset] == [0, 4, 8]
         && [x.datatype, y.datatype, z.datatype] == [Datatype::F32; 3]
         && intensity.is_some_and(|i| i.offset == 12 && i.datatype == Datatype::F32);
+    // Little-endian float32 fields (what every lidar driver writes) are read without asking
+    // each point for its field's type and byte order.
+    let le_f32 = |f: Field| !is_bigendian && f.datatype == Datatype::F32;
     let points: Vec<PointXyzi> = if fast {
         bytemuck::pod_collect_to_vec(&data[..n * 16])
+    } else if [x, y, z].into_iter().all(le_f32) && intensity.is_none_or(le_f32) {
+        let mut out = Vec::with_capacity(n);
+        let (xo, yo, zo) = (x.offset, y.offset, z.offset);
+        let io = intensity.map(|f| f.offset);
+        for_each_point(data, height, width, row_step, point_step, |p| {
+            out.push(PointXyzi {
+                x: le_f32_at(p, xo),
+                y: le_f32_at(p, yo),
+                z: le_f32_at(p, zo),
+                intensity: io.map_or(0.0, |o| le_f32_at(p, o)),
+            });
+        });
+        out
     } else {
         let mut out = Vec::with_capacity(n);
         for_each_point(data, height, width, row_step, point_step, |p| {
@@ -258,9 +274,16 @@ pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<PointCloud> {
     };
     let ring = ring.map(|f| {
         let mut out = Vec::with_capacity(n);
-        for_each_point(data, height, width, row_step, point_step, |p| {
-            out.push(f.read_f64(p, is_bigendian).clamp(0.0, f64::from(u16::MAX)) as u16);
-        });
+        if !is_bigendian && f.datatype == Datatype::U16 {
+            // The clamp below is the identity on u16.
+            for_each_point(data, height, width, row_step, point_step, |p| {
+                out.push(u16::from_le_bytes([p[f.offset], p[f.offset + 1]]));
+            });
+        } else {
+            for_each_point(data, height, width, row_step, point_step, |p| {
+                out.push(f.read_f64(p, is_bigendian).clamp(0.0, f64::from(u16::MAX)) as u16);
+            });
+        }
         out
     });
     let stamp_s = header.stamp.seconds_f64();
@@ -269,7 +292,11 @@ pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<PointCloud> {
         for_each_point(data, height, width, row_step, point_step, |p| {
             let v = match t {
                 TimeField::Seconds(f) => {
-                    let s = f.read_f64(p, is_bigendian);
+                    let s = if le_f32(f) {
+                        f64::from(le_f32_at(p, f.offset))
+                    } else {
+                        f.read_f64(p, is_bigendian)
+                    };
                     if s > 1e9 { s - stamp_s } else { s }
                 }
                 TimeField::Nanoseconds(f) => {
@@ -294,7 +321,8 @@ pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<PointCloud> {
     })
 }
 
-/// Calls `f` with the bytes of every point, row by row (rows may carry padding).
+/// Calls `f` with the bytes of every point, row by row (rows may carry padding). The caller
+/// checked that `data` holds `height` rows of `row_step` ≥ `width` × `point_step` bytes.
 fn for_each_point(
     data: &[u8],
     height: usize,
@@ -303,9 +331,21 @@ fn for_each_point(
     point_step: usize,
     mut f: impl FnMut(&[u8]),
 ) {
+    if row_step == width * point_step {
+        // Rows without padding: one run of equal-sized points.
+        data[..height * row_step]
+            .chunks_exact(point_step)
+            .for_each(f);
+        return;
+    }
     for row in data.chunks(row_step).take(height) {
         for p in row.chunks(point_step).take(width) {
             f(p);
         }
     }
+}
+
+/// The little-endian float32 at `offset` of a point (inside it: the layout was checked).
+fn le_f32_at(p: &[u8], offset: usize) -> f32 {
+    f32::from_le_bytes([p[offset], p[offset + 1], p[offset + 2], p[offset + 3]])
 }
