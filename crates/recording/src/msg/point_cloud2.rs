@@ -277,7 +277,7 @@ pub(crate) fn read<'a, W: Wire<'a>>(w: &mut W) -> Result<PointCloud> {
         if !is_bigendian && f.datatype == Datatype::U16 {
             // The clamp below is the identity on u16.
             for_each_point(data, height, width, row_step, point_step, |p| {
-                out.push(u16::from_le_bytes([p[f.offset], p[f.offset + 1]]));
+                out.push(le_u16_at(p, f.offset));
             });
         } else {
             for_each_point(data, height, width, row_step, point_step, |p| {
@@ -345,7 +345,19 @@ fn for_each_point(
     }
 }
 
-/// The little-endian float32 at `offset` of a point (inside it: the layout was checked).
+/// The little-endian float32 at `offset` of a point (inside it: the layout was checked; NaN
+/// otherwise). One bounds check, then one 4-byte load.
 fn le_f32_at(p: &[u8], offset: usize) -> f32 {
-    f32::from_le_bytes([p[offset], p[offset + 1], p[offset + 2], p[offset + 3]])
+    match p.get(offset..offset + 4) {
+        Some(&[a, b, c, d]) => f32::from_le_bytes([a, b, c, d]),
+        _ => f32::NAN,
+    }
+}
+
+/// The little-endian u16 at `offset` of a point (0 outside it, which the layout check rules out).
+fn le_u16_at(p: &[u8], offset: usize) -> u16 {
+    match p.get(offset..offset + 2) {
+        Some(&[a, b]) => u16::from_le_bytes([a, b]),
+        _ => 0,
+    }
 }
