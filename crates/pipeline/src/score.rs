@@ -93,20 +93,27 @@ pub fn score(
     let (mw, mh) = (prediction.width as usize, prediction.height as usize);
     let same = tw == mw && th == mh;
     let (mut tp, mut fn_, mut fp, mut tn, mut ignored) = (0usize, 0usize, 0usize, 0usize, 0usize);
-    for v in 0..th {
-        let mv = if same { v } else { v * mh / th };
-        for u in 0..tw {
-            let t = truth.data[v * tw + u];
-            if t == TruthImage::UNKNOWN {
-                continue;
-            }
-            let mu = if same { u } else { u * mw / tw };
-            match (t, prediction.data[mv * mw + mu]) {
-                (_, RoadMask::IGNORED) => ignored += 1,
-                (TruthImage::ROAD, RoadMask::ROAD) => tp += 1,
-                (TruthImage::ROAD, _) => fn_ += 1,
-                (_, RoadMask::ROAD) => fp += 1,
-                _ => tn += 1,
+    let mut tally = |t: u8, p: u8| match (t, p) {
+        (TruthImage::UNKNOWN, _) => {}
+        (_, RoadMask::IGNORED) => ignored += 1,
+        (TruthImage::ROAD, RoadMask::ROAD) => tp += 1,
+        (TruthImage::ROAD, _) => fn_ += 1,
+        (_, RoadMask::ROAD) => fp += 1,
+        _ => tn += 1,
+    };
+    if same {
+        // Pixel for pixel: one walk over both, no index arithmetic.
+        for (&t, &p) in truth.data.iter().zip(&prediction.data).take(tw * th) {
+            tally(t, p);
+        }
+    } else {
+        for v in 0..th {
+            let mv = v * mh / th;
+            for u in 0..tw {
+                let t = truth.data[v * tw + u];
+                if t != TruthImage::UNKNOWN {
+                    tally(t, prediction.data[mv * mw + u * mw / tw]);
+                }
             }
         }
     }

@@ -65,7 +65,8 @@ pub fn label_image_to_mask(image: &Image, rule: &LabelRule) -> Result<RoadMask, 
         });
     }
     let mut mask = RoadMask::new(image.width, image.height);
-    let lut8: Vec<u8> = (0..=255u16).map(|id| rule.value(id)).collect();
+    // An array, so that indexing by a u8 needs no bounds check.
+    let lut8: [u8; 256] = std::array::from_fn(|id| rule.value(id as u16));
     for (y, out) in mask.data.chunks_exact_mut(w.max(1)).enumerate().take(h) {
         let row = &image.data[y * step..y * step + w * bytes_pp];
         if bytes_pp == 1 {
