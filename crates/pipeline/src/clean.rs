@@ -154,10 +154,17 @@ pub fn median_filter(points: &mut [[f32; 3]], rings: &Rings, valid: &[bool], win
         ranges.extend(members.iter().map(|&i| norm(points[i as usize])));
         ranges.extend_from_within(half..2 * half);
         for j in 0..n {
-            scratch.clear();
-            scratch.extend(ranges[j..j + window].iter().map(|&r| order_key(r)));
-            insertion_sort(&mut scratch);
-            let median = from_order_key(scratch[half]);
+            let median = if let Ok(five) = <&[f32; 5]>::try_from(&ranges[j..j + window]) {
+                // The default window: a branch-free network.
+                let mut keys = five.map(order_key);
+                sort5(&mut keys);
+                from_order_key(keys[2])
+            } else {
+                scratch.clear();
+                scratch.extend(ranges[j..j + window].iter().map(|&r| order_key(r)));
+                insertion_sort(&mut scratch);
+                from_order_key(scratch[half])
+            };
             let r = ranges[j + half];
             if r > 1e-3 {
                 let p = &mut points[members[j] as usize];
@@ -181,6 +188,26 @@ fn insertion_sort<T: Copy + Ord>(v: &mut [T]) {
             j -= 1;
         }
         v[j] = x;
+    }
+}
+
+/// Sorts five keys with a 9-comparator network (see [`sort6`]).
+fn sort5(v: &mut [u32; 5]) {
+    const NETWORK: [(usize, usize); 9] = [
+        (0, 1),
+        (3, 4),
+        (2, 4),
+        (2, 3),
+        (0, 3),
+        (0, 2),
+        (1, 4),
+        (1, 3),
+        (1, 2),
+    ];
+    for (a, b) in NETWORK {
+        let (lo, hi) = (v[a].min(v[b]), v[a].max(v[b]));
+        v[a] = lo;
+        v[b] = hi;
     }
 }
 
@@ -232,6 +259,30 @@ fn dist2(a: [f32; 3], b: [f32; 3]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_five_key_network_sorts_like_a_sort() {
+        for bits in 0u32..32 {
+            let mut v: [u32; 5] = std::array::from_fn(|i| (bits >> i) & 1);
+            let mut want = v;
+            want.sort_unstable();
+            sort5(&mut v);
+            assert_eq!(v, want, "0/1 input {bits:05b}");
+        }
+        let mut x = 0x1234_5679u32;
+        for _ in 0..1000 {
+            let mut v: [u32; 5] = std::array::from_fn(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                x % 5 * 0x2000_0000 + x % 2
+            });
+            let mut want = v;
+            want.sort_unstable();
+            sort5(&mut v);
+            assert_eq!(v, want);
+        }
+    }
 
     #[test]
     fn the_six_key_network_sorts_like_a_sort() {
