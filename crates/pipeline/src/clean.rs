@@ -33,7 +33,7 @@ pub fn remove_outliers(
         .collect();
     // Squared distances, as keys in the order of `f32::total_cmp` (see `order_key`): their
     // order is that of the distances, so only the nearest few are square-rooted.
-    let mut candidates: Vec<u32> = Vec::with_capacity(2 * m + 2);
+    let mut candidates: Vec<u32> = vec![0; 2 * m + 2];
     // Per ring, `along[d - 1][j]`: the key of point j and the point d further round the ring.
     // Each pair is measured once, for both its ends.
     let mut along: Vec<Vec<u32>> = vec![Vec::new(); m];
@@ -63,12 +63,14 @@ pub fn remove_outliers(
             if range <= 1e-3 {
                 continue;
             }
-            candidates.clear();
+            // Written by index into a buffer of the largest count: no length kept per push.
+            let mut count = 0;
             for (d, keys) in (1..=m).zip(&along) {
                 // j ± d around the ring (d < n, so one wrap at most).
                 let behind = if j >= d { j - d } else { j + n - d };
-                candidates.push(keys[j]);
-                candidates.push(keys[behind]);
+                candidates[count] = keys[j];
+                candidates[count + 1] = keys[behind];
+                count += 2;
             }
             let a = azimuths[k][j];
             for (slot, &o) in neighbours.iter().enumerate() {
@@ -86,20 +88,22 @@ pub fn remove_outliers(
                 } else {
                     after
                 };
-                candidates.push(order_key(dist2(p, positions[o][q])));
+                candidates[count] = order_key(dist2(p, positions[o][q]));
+                count += 1;
             }
-            let take = (m + 1).min(candidates.len());
+            let candidates = &mut candidates[..count];
+            let take = (m + 1).min(count);
             // Summed nearest first.
             let nearest: f32 = if m == 2 {
                 // The default: at most six candidates, through a branch-free network (padded
                 // with the largest key, which is never among the `take` nearest).
                 let mut six = [u32::MAX; 6];
-                six[..candidates.len()].copy_from_slice(&candidates);
+                six[..count].copy_from_slice(candidates);
                 sort6(&mut six);
                 six[..take].iter().map(|&k| from_order_key(k).sqrt()).sum()
             } else {
                 // A handful of values: insertion sort beats the general sorts here.
-                insertion_sort(&mut candidates);
+                insertion_sort(candidates);
                 candidates[..take]
                     .iter()
                     .map(|&k| from_order_key(k).sqrt())
