@@ -99,7 +99,7 @@ pub fn remove_outliers(
                 // with the largest key, which is never among the `take` nearest).
                 let mut six = [u32::MAX; 6];
                 six[..count].copy_from_slice(candidates);
-                sort6(&mut six);
+                sort_by_network(&mut six, &NETWORK_6);
                 six[..take].iter().map(|&k| from_order_key(k).sqrt()).sum()
             } else {
                 // A handful of values: insertion sort beats the general sorts here.
@@ -161,7 +161,7 @@ pub fn median_filter(points: &mut [[f32; 3]], rings: &Rings, valid: &[bool], win
             let median = if let Ok(five) = <&[f32; 5]>::try_from(&ranges[j..j + window]) {
                 // The default window: a branch-free network.
                 let mut keys = five.map(order_key);
-                sort5(&mut keys);
+                sort_by_network(&mut keys, &NETWORK_5);
                 from_order_key(keys[2])
             } else {
                 scratch.clear();
@@ -195,44 +195,39 @@ fn insertion_sort<T: Copy + Ord>(v: &mut [T]) {
     }
 }
 
-/// Sorts five keys with a 9-comparator network (see [`sort6`]).
-fn sort5(v: &mut [u32; 5]) {
-    const NETWORK: [(usize, usize); 9] = [
-        (0, 1),
-        (3, 4),
-        (2, 4),
-        (2, 3),
-        (0, 3),
-        (0, 2),
-        (1, 4),
-        (1, 3),
-        (1, 2),
-    ];
-    for (a, b) in NETWORK {
-        let (lo, hi) = (v[a].min(v[b]), v[a].max(v[b]));
-        v[a] = lo;
-        v[b] = hi;
-    }
-}
+/// A 9-comparator sorting network for five keys.
+const NETWORK_5: [(usize, usize); 9] = [
+    (0, 1),
+    (3, 4),
+    (2, 4),
+    (2, 3),
+    (0, 3),
+    (0, 2),
+    (1, 4),
+    (1, 3),
+    (1, 2),
+];
 
-/// Sorts six keys with a 12-comparator network: min/max pairs, no data-dependent branch (the
+/// A 12-comparator sorting network for six keys.
+const NETWORK_6: [(usize, usize); 12] = [
+    (0, 5),
+    (1, 3),
+    (2, 4),
+    (1, 2),
+    (3, 4),
+    (0, 3),
+    (2, 5),
+    (0, 1),
+    (2, 3),
+    (4, 5),
+    (1, 2),
+    (3, 4),
+];
+
+/// Sorts `N` keys through a sorting network: min/max pairs, no data-dependent branch (the
 /// insertion sort's compares are coin tosses for the branch predictor).
-fn sort6(v: &mut [u32; 6]) {
-    const NETWORK: [(usize, usize); 12] = [
-        (0, 5),
-        (1, 3),
-        (2, 4),
-        (1, 2),
-        (3, 4),
-        (0, 3),
-        (2, 5),
-        (0, 1),
-        (2, 3),
-        (4, 5),
-        (1, 2),
-        (3, 4),
-    ];
-    for (a, b) in NETWORK {
+fn sort_by_network<const N: usize>(v: &mut [u32; N], network: &[(usize, usize)]) {
+    for &(a, b) in network {
         let (lo, hi) = (v[a].min(v[b]), v[a].max(v[b]));
         v[a] = lo;
         v[b] = hi;
@@ -264,43 +259,19 @@ fn dist2(a: [f32; 3], b: [f32; 3]) -> f32 {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_five_key_network_sorts_like_a_sort() {
-        for bits in 0u32..32 {
-            let mut v: [u32; 5] = std::array::from_fn(|i| (bits >> i) & 1);
+    /// Every 0/1 input (the 0-1 principle makes that a proof for a network), then values
+    /// with many ties.
+    fn check_network<const N: usize>(network: &[(usize, usize)]) {
+        for bits in 0u32..1 << N {
+            let mut v: [u32; N] = std::array::from_fn(|i| (bits >> i) & 1);
             let mut want = v;
             want.sort_unstable();
-            sort5(&mut v);
-            assert_eq!(v, want, "0/1 input {bits:05b}");
-        }
-        let mut x = 0x1234_5679u32;
-        for _ in 0..1000 {
-            let mut v: [u32; 5] = std::array::from_fn(|_| {
-                x ^= x << 13;
-                x ^= x >> 17;
-                x ^= x << 5;
-                x % 5 * 0x2000_0000 + x % 2
-            });
-            let mut want = v;
-            want.sort_unstable();
-            sort5(&mut v);
-            assert_eq!(v, want);
-        }
-    }
-
-    #[test]
-    fn the_six_key_network_sorts_like_a_sort() {
-        // Every 0/1 input (the 0-1 principle makes that a proof for a network), then values.
-        for bits in 0u32..64 {
-            let mut v: [u32; 6] = std::array::from_fn(|i| (bits >> i) & 1);
-            let mut want = v;
-            want.sort_unstable();
-            sort6(&mut v);
-            assert_eq!(v, want, "0/1 input {bits:06b}");
+            sort_by_network(&mut v, network);
+            assert_eq!(v, want, "{N} keys, 0/1 input {bits:b}");
         }
         let mut x = 0x9E37_79B9u32;
         for _ in 0..1000 {
-            let mut v: [u32; 6] = std::array::from_fn(|_| {
+            let mut v: [u32; N] = std::array::from_fn(|_| {
                 x ^= x << 13;
                 x ^= x >> 17;
                 x ^= x << 5;
@@ -308,9 +279,15 @@ mod tests {
             });
             let mut want = v;
             want.sort_unstable();
-            sort6(&mut v);
+            sort_by_network(&mut v, network);
             assert_eq!(v, want);
         }
+    }
+
+    #[test]
+    fn the_five_and_six_key_networks_sort_like_a_sort() {
+        check_network::<5>(&NETWORK_5);
+        check_network::<6>(&NETWORK_6);
     }
 
     #[test]
