@@ -16,7 +16,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
-use std::sync::mpsc::{Receiver, TryRecvError, sync_channel};
+use std::sync::mpsc::{Receiver, sync_channel};
 
 use roadtruth_pipeline::engine::FrameTruth;
 use roadtruth_pipeline::params::Params;
@@ -247,14 +247,8 @@ impl drive::Consumer for Scorer<'_, '_, '_, '_> {
         }
         while let Some(rx) = self.finishing.front() {
             let wait = finished || self.finishing.len() > self.max_finishing;
-            let result = if wait {
-                rx.recv().ok()
-            } else {
-                match rx.try_recv() {
-                    Ok(r) => Some(r),
-                    Err(TryRecvError::Empty) => break,
-                    Err(TryRecvError::Disconnected) => None,
-                }
+            let Some(result) = roadtruth_pipeline::jobs::receive(rx, wait) else {
+                break;
             };
             self.finishing.pop_front();
             // `None`: the job panicked; the scope raises that panic when it ends.

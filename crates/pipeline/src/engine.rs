@@ -374,11 +374,9 @@ impl Engine {
         };
         let drawn = match &front.image {
             None => None,
-            Some(rx) if block => Some(rx.recv().ok()),
-            Some(rx) => match rx.try_recv() {
-                Ok(d) => Some(Some(d)),
-                Err(std::sync::mpsc::TryRecvError::Empty) => return false,
-                Err(std::sync::mpsc::TryRecvError::Disconnected) => Some(None),
+            Some(rx) => match crate::jobs::receive(rx, block) {
+                Some(d) => Some(d),
+                None => return false,
             },
         };
         let Some(Drawing { mut frame, .. }) = self.drawing.pop_front() else {
@@ -457,14 +455,8 @@ impl Engine {
         let Some((_, rx)) = self.in_flight.front() else {
             return false;
         };
-        let received = if block {
-            rx.recv().ok()
-        } else {
-            match rx.try_recv() {
-                Ok(r) => Some(r),
-                Err(std::sync::mpsc::TryRecvError::Empty) => return false,
-                Err(std::sync::mpsc::TryRecvError::Disconnected) => None,
-            }
+        let Some(received) = crate::jobs::receive(rx, block) else {
+            return false;
         };
         let Some((stamp, _)) = self.in_flight.pop_front() else {
             return false;
