@@ -23,6 +23,9 @@ export interface FrameProps {
   scans_accumulated: number | null;
   lidar_road_pixels: number | null;
   pose_source: string | null;
+  path_source: string | null;
+  forward_source: string | null;
+  ego_lane_coverage: number | null;
   mean_luma: number | null;
   over_exposed_fraction: number | null;
   under_exposed_fraction: number | null;

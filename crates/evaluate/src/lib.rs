@@ -152,9 +152,11 @@ pub fn evaluate(
     };
     let mut records: Vec<FrameRecord> = Vec::new();
 
-    // Scoring applies the engine's floor of lidar road pixels (lower for frames scored alone).
+    // The engine holds each frame to its own floor of lidar road pixels (lower for frames
+    // scored from one scan's truth: without odometry, or standing still) and marks those
+    // under it; scoring then only guards against the lowest of the floors.
     let mut score_params = options.params.clone();
-    score_params.score.min_lidar_road_pixels = engine.min_road_pixels();
+    score_params.score.min_lidar_road_pixels = engine.min_road_pixels_floor();
     let context = Context {
         params: &score_params,
         overlay_every: options.overlay_every,

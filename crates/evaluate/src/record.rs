@@ -113,6 +113,21 @@ impl FrameRecord {
             ("largest_pose_gap_s", json!(q.largest_pose_gap_s)),
             ("scan_offset_s", json!(q.scan_offset_s)),
             ("occluded_points", json!(q.occluded_points)),
+            (
+                "path_source",
+                json!(
+                    q.path_source
+                        .map(roadtruth_pipeline::scan::PathSource::as_str)
+                ),
+            ),
+            (
+                "forward_source",
+                json!(
+                    q.forward_source
+                        .map(roadtruth_pipeline::scan::ForwardSource::as_str)
+                ),
+            ),
+            ("ego_lane_coverage", json!(q.ego_lane_coverage)),
         ];
         f.extend(self.conditions.iter().cloned());
         f

@@ -20,6 +20,7 @@ use std::sync::atomic::AtomicBool;
 
 use roadtruth_evaluate::drive::{Consumer, Source};
 use roadtruth_evaluate::{EvalError, Topics};
+use roadtruth_pipeline::scan::{ForwardSource, PathSource};
 use roadtruth_pipeline::{FrameTruth, Params};
 use roadtruth_recording::Payload;
 use serde::Serialize;
@@ -109,6 +110,11 @@ pub struct FrameOutcome {
     pub points_lidar: usize,
     /// Stamp of the reference scan, with `--points`.
     pub reference_scan_stamp_ns: Option<i64>,
+    /// Where the truth's walk was seeded from and where "forward" came from (as in the
+    /// evaluation's frames.csv), and its ego-lane self-check.
+    pub path_source: Option<&'static str>,
+    pub forward_source: Option<&'static str>,
+    pub ego_lane_coverage: Option<f64>,
 }
 
 /// The card, `dataset.json`.
@@ -363,18 +369,21 @@ impl FrameOutcome {
             points_camera: 0,
             points_lidar: 0,
             reference_scan_stamp_ns: None,
+            path_source: truth.quality.path_source.map(PathSource::as_str),
+            forward_source: truth.quality.forward_source.map(ForwardSource::as_str),
+            ego_lane_coverage: truth.quality.ego_lane_coverage,
         }
     }
 
     fn header() -> String {
-        "frame_index,stamp_ns,skipped_reason,road_pixels,non_road_pixels,unknown_pixels,points_camera,points_lidar,reference_scan_stamp_ns".to_owned()
+        "frame_index,stamp_ns,skipped_reason,road_pixels,non_road_pixels,unknown_pixels,points_camera,points_lidar,reference_scan_stamp_ns,path_source,forward_source,ego_lane_coverage".to_owned()
     }
 
     fn csv(&self) -> String {
         let opt = |v: Option<u64>| v.map_or_else(String::new, |v| v.to_string());
         let p = self.pixels;
         format!(
-            "{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
             self.index,
             self.stamp_ns,
             self.skipped.unwrap_or(""),
@@ -385,6 +394,10 @@ impl FrameOutcome {
             self.points_lidar,
             self.reference_scan_stamp_ns
                 .map_or_else(String::new, |s| s.to_string()),
+            self.path_source.unwrap_or(""),
+            self.forward_source.unwrap_or(""),
+            self.ego_lane_coverage
+                .map_or_else(String::new, |c| c.to_string()),
         )
     }
 }
@@ -545,6 +558,9 @@ fn write_frame(
         points_camera: 0,
         points_lidar: 0,
         reference_scan_stamp_ns: None,
+        path_source: truth.quality.path_source.map(PathSource::as_str),
+        forward_source: truth.quality.forward_source.map(ForwardSource::as_str),
+        ego_lane_coverage: truth.quality.ego_lane_coverage,
     };
     if options.points
         && let Some(points) = &truth.points

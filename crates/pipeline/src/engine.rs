@@ -14,7 +14,7 @@ use crate::frame::{self, Build, FrameCalibration, FramePoints, Quality};
 use crate::geolocate::{Geolocator, Located};
 use crate::params::{Intrinsics, Params};
 use crate::poses::{PoseSource, PoseTrack, StaticTransforms};
-use crate::scan::{self, ProcessedScan};
+use crate::scan::{self, Mount, ProcessedScan};
 use crate::score::Unscored;
 use crate::truth::TruthImage;
 
@@ -83,6 +83,13 @@ pub struct FrameTruth {
 }
 
 type ScanResult = (Stamp, Result<ProcessedScan, Unscored>);
+
+/// Accumulated scans that moved less than this from the frame's own (m) saw the same ground.
+const STANDING_TRAVEL_M: f64 = 0.5;
+
+/// Scans held back at most while the camera's calibration is not yet known (without a vehicle
+/// frame, "forward" comes from the camera); past this they go on with the lidar's own x axis.
+const MAX_WAITING_FOR_CAMERA: usize = 64;
 
 /// Scans processed on the pool at most at once; past this the stream waits for the oldest.
 const MAX_IN_FLIGHT: usize = 8;
@@ -307,6 +314,27 @@ impl Engine {
         }
     }
 
+    /// The lowest lidar road pixel count any frame of this engine may be scored with.
+    #[must_use]
+    pub fn min_road_pixels_floor(&self) -> usize {
+        let score = &self.config.params.score;
+        score
+            .min_lidar_road_pixels
+            .min(score.min_lidar_road_pixels_single_scan)
+    }
+
+    /// [`Self::min_road_pixels`] for a frame: a frame whose accumulated scans all stood where
+    /// its own did (the vehicle stopped) has no more truth than its own scan, and is held to
+    /// the single-scan count.
+    fn min_road_pixels_for(&self, quality: &Quality) -> usize {
+        let score = &self.config.params.score;
+        if !self.uses_motion() || quality.accumulated_travel_m < STANDING_TRAVEL_M {
+            score.min_lidar_road_pixels_single_scan
+        } else {
+            score.min_lidar_road_pixels
+        }
+    }
+
     fn uses_motion(&self) -> bool {
         self.config.motion != Motion::None
     }
@@ -330,6 +358,12 @@ impl Engine {
         };
         while let Some(cloud) = self.raw_scans.front() {
             if !finished && self.clock.seconds_since(cloud.stamp) < lookahead {
+                break;
+            }
+            if !finished
+                && self.raw_scans.len() <= MAX_WAITING_FOR_CAMERA
+                && self.waits_for_camera(&cloud.frame_id)
+            {
                 break;
             }
             let Some(cloud) = self.raw_scans.pop_front() else {
@@ -385,7 +419,7 @@ impl Engine {
         match drawn {
             None => {}
             Some(Some((truth, quality, points))) => {
-                if quality.lidar_road_pixels < self.min_road_pixels() {
+                if quality.lidar_road_pixels < self.min_road_pixels_for(&quality) {
                     frame.unscored = Some(Unscored::TooFewLidarRoadPixels);
                 }
                 frame.quality = Quality {
@@ -410,26 +444,50 @@ impl Engine {
             // the road along its own tilted axis.
             None => ["base_link", "base_footprint"]
                 .iter()
-                .find_map(|base| self.tf.lookup(base, lidar_frame))
-                .or(Some(Isometry3::identity())),
+                .find_map(|base| self.tf.lookup(base, lidar_frame)),
         }
+    }
+
+    /// The scored camera ← lidar, when the camera's calibration and the TF are in.
+    fn camera_from_lidar(&self, lidar_frame: &str) -> Option<Isometry3<f64>> {
+        let info = self.camera_info.as_ref()?;
+        self.tf.lookup(&info.frame_id, lidar_frame)
+    }
+
+    /// True while a scan's "forward" would come from the camera whose calibration has not
+    /// arrived yet (no vehicle frame in the TF).
+    fn waits_for_camera(&self, lidar_frame: &str) -> bool {
+        self.base_from_lidar(lidar_frame).is_none() && self.camera_from_lidar(lidar_frame).is_none()
+    }
+
+    /// How the lidar sits on the vehicle; `None` when motion is used but the vehicle frame is
+    /// not connected to the lidar.
+    fn mount(&self, lidar_frame: &str) -> Option<Mount> {
+        let base_from_lidar = self.base_from_lidar(lidar_frame);
+        if self.uses_motion() && base_from_lidar.is_none() {
+            return None;
+        }
+        Some(Mount {
+            base_from_lidar,
+            camera_from_lidar: self.camera_from_lidar(lidar_frame),
+        })
     }
 
     /// Starts processing a scan on the rayon pool, with a copy of the poses it needs.
     fn dispatch_scan(&mut self, cloud: PointCloud) {
         let stamp = cloud.stamp;
         let (tx, rx) = std::sync::mpsc::channel();
-        match self.base_from_lidar(&cloud.frame_id) {
+        match self.mount(&cloud.frame_id) {
             None => {
                 let _ = tx.send((stamp, Err(Unscored::NoCalibration)));
             }
-            Some(base_from_lidar) => {
+            Some(mount) => {
                 let poses = self.uses_motion().then(|| self.poses.clone());
                 let params = self.config.params.clone();
                 let keep = self.config.keep_points;
                 rayon::spawn(move || {
                     let result =
-                        scan::process_with(&cloud, &base_from_lidar, poses.as_ref(), &params, keep)
+                        scan::process_mounted(&cloud, &mount, poses.as_ref(), &params, keep)
                             .map_err(|_| Unscored::NoRings);
                     let _ = tx.send((stamp, result));
                 });

@@ -34,6 +34,15 @@ pub struct Quality {
     pub scan_offset_s: f64,
     /// Labelled points dropped by the occlusion test.
     pub occluded_points: usize,
+    /// Where the reference scan's walk was seeded from.
+    pub path_source: Option<crate::scan::PathSource>,
+    /// Where "forward" came from.
+    pub forward_source: Option<crate::scan::ForwardSource>,
+    /// The reference scan's ego-lane check ([`crate::scan::ego_lane`]).
+    pub ego_lane_coverage: Option<f64>,
+    /// How far the lidar moved between the image and the farthest accumulated scan (m): near
+    /// zero, the accumulated scans saw the same ground as the reference scan.
+    pub accumulated_travel_m: f64,
 }
 
 /// The calibration a frame is projected with.
@@ -165,6 +174,9 @@ pub fn truth_image_with_points(
     };
     quality.rings_used = ref_scan.walk.rings_walked;
     quality.deskewed = ref_scan.deskewed;
+    quality.path_source = Some(ref_scan.path_source);
+    quality.forward_source = Some(ref_scan.forward_source);
+    quality.ego_lane_coverage = ref_scan.ego_lane_coverage;
     quality.scan_offset_s = stamp.seconds_since(ref_scan.stamp).abs();
     if let Some(out) = points.as_deref_mut() {
         out.reference_stamp = ref_scan.stamp;
@@ -191,6 +203,10 @@ pub fn truth_image_with_points(
     }
     order.sort_by_key(|(j, _)| j.abs_diff(reference));
     quality.scans_accumulated = order.len();
+    quality.accumulated_travel_m = order
+        .iter()
+        .map(|(_, moved)| moved.translation.vector.norm())
+        .fold(0.0, f64::max);
 
     let ref_moved = order.first().map_or(Isometry3::identity(), |o| o.1);
     let depth = params
@@ -288,6 +304,7 @@ impl DepthBuffer {
         let to_camera: Isometry3<f32> = nalgebra::convert(*camera_from_scan);
         let min_height = params.project.occluder_height_m;
         let size = params.project.occluder_size_m;
+        let steps = params.project.occluder_size_steps;
         for (p, &l) in scan.points.iter().zip(&scan.labels) {
             if l == label::REMOVED || l == label::ROAD {
                 continue;
@@ -306,6 +323,10 @@ impl DepthBuffer {
                 continue;
             };
             // A return stands for a patch about `size` across: its footprint in cells.
+            let range = f64::from(p[0])
+                .hypot(f64::from(p[1]))
+                .hypot(f64::from(p[2]));
+            let size = size.min(steps * scan.angular_step_rad * range);
             let radius_px = cam.fx() * size / f64::from(pc.z);
             let r = (radius_px / f64::from(cell)).ceil().clamp(0.0, 16.0) as i64;
             let (cu, cv) = (

@@ -15,6 +15,7 @@ pub mod engine;
 mod font;
 pub mod frame;
 pub mod geolocate;
+pub mod ground;
 pub mod jobs;
 pub mod overlay;
 pub mod params;

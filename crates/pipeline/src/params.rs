@@ -120,6 +120,9 @@ pub struct WalkParams {
     pub max_angle_change_deg: f64,
     /// Length of those segments (m): single points are too noisy to give a direction.
     pub segment_m: f64,
+    /// … and at least this fraction of the ring's range: on far rings neighbouring returns are
+    /// centimetres apart, and range noise would bend a short segment by tens of degrees.
+    pub segment_per_range: f64,
     /// A height step of at least this above or below the road just walked is a curb (m).
     pub curb_height_m: f64,
     /// Points the road height is averaged over, behind the walk's head.
@@ -136,9 +139,27 @@ pub struct WalkParams {
     /// … or this far round from its start (°): what lies behind the vehicle never reaches a
     /// forward camera, and the walk there only adds risk.
     pub max_azimuth_deg: f64,
-    /// A ring's start point more than this above the lowest ring start is not on the road
-    /// (something stands in the path), and that ring is not walked (m).
+    /// A ring's start point more than this off the scan's ground plane (or, without a plane,
+    /// above the lowest ring start) is not on the road (something stands in the path), and
+    /// the ring is not walked from there (m).
     pub start_height_tolerance_m: f64,
+    /// Half the width of the lane ahead (m): where the walk from the path's crossing is
+    /// blocked, the ring is seeded again on the ground within this distance of the path;
+    /// `ego_lane_coverage` is measured over it.
+    pub lane_half_width_m: f64,
+    /// A seed beside an obstacle, and its neighbours, lie this close to the ground plane (m).
+    pub seed_height_tolerance_m: f64,
+    /// Where the path ahead is too short to reach a ring (slow, stopped, the end of a
+    /// recording), it is extended along the heading, bending with the yaw rate of the
+    /// recorded path's last `heading_window_s` seconds while the vehicle moves.
+    pub heading_window_s: f64,
+    /// The ego-lane check (`ego_lane_coverage`) looks at the ground from this range …
+    pub lane_check_from_m: f64,
+    /// … to this range (m), or to the first obstacle in the lane.
+    pub lane_check_to_m: f64,
+    /// Returns nearer than this (horizontally, m) may be the vehicle's own body (KITTI's
+    /// roof-mounted HDL-64E sees parts of its car within 2.7 m): they are not obstacles.
+    pub own_body_m: f64,
 }
 
 impl Default for WalkParams {
@@ -148,6 +169,7 @@ impl Default for WalkParams {
             lookahead_s: 4.0,
             max_angle_change_deg: 35.0,
             segment_m: 0.25,
+            segment_per_range: 0.02,
             curb_height_m: 0.05,
             height_window: 6,
             max_gap_m: 0.6,
@@ -156,6 +178,12 @@ impl Default for WalkParams {
             max_walk_m: 25.0,
             max_azimuth_deg: 75.0,
             start_height_tolerance_m: 0.2,
+            lane_half_width_m: 1.5,
+            seed_height_tolerance_m: 0.08,
+            heading_window_s: 1.0,
+            lane_check_from_m: 5.0,
+            lane_check_to_m: 25.0,
+            own_body_m: 2.7,
         }
     }
 }
@@ -211,9 +239,15 @@ pub struct ProjectParams {
     /// Returns up to this high above the road also hide the strip below them, down to the
     /// road (m).
     pub occluder_foot_max_m: f64,
-    /// Radius of the patch a lidar return stands for in the depth buffer (m): about the spacing
-    /// of neighbouring rings on a surface a few metres away, so a wall leaves no gaps.
+    /// Radius of the patch a lidar return stands for in the depth buffer (m), at most: about
+    /// the spacing of a VLP-16's neighbouring rings on a surface 10 m away, so a wall leaves no
+    /// gaps.
     pub occluder_size_m: f64,
+    /// … and otherwise this many of the sensor's angular steps (between rings, or between
+    /// returns along a ring, whichever is wider) at the return's range: a dense lidar's
+    /// returns on a car a few metres ahead are centimetres apart, and a fixed patch would hide
+    /// the road beside the car.
+    pub occluder_size_steps: f64,
     /// Cell size of the depth buffer (px).
     pub depth_cell_px: u32,
     /// Largest time between a camera frame and its nearest scan (s).
@@ -231,6 +265,7 @@ impl Default for ProjectParams {
             occluder_height_m: 0.15,
             occluder_foot_max_m: 1.5,
             occluder_size_m: 0.35,
+            occluder_size_steps: 1.5,
             depth_cell_px: 4,
             max_scan_offset_s: 0.06,
         }

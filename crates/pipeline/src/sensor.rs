@@ -82,6 +82,38 @@ impl SensorProfile {
     }
 }
 
+impl SensorProfile {
+    /// The profile for an organised sweep: as [`Self::for_cloud`], but a 64-ring sensor is
+    /// told apart by its elevations — an Ouster OS-64 spans ±22.5° (rings below about −3°
+    /// reach the ground), a Velodyne HDL-64E −24.9° … +2° — and any other count walks the
+    /// rings below −2°.
+    #[must_use]
+    pub fn for_rings(rings: &Rings, params: &SensorParams) -> Self {
+        let n = rings.rings.len();
+        if Self::named(&params.profile).is_some() || params.ground_rings > 0 {
+            return Self::for_cloud(n, params);
+        }
+        let highest = rings.elevation_deg.last().copied().unwrap_or(0.0);
+        let below = |deg: f64| rings.elevation_deg.iter().filter(|&&e| e < deg).count();
+        match n {
+            16 | 32 | 128 => Self::for_cloud(n, params),
+            64 if highest > 10.0 => Self::for_cloud(
+                n,
+                &SensorParams {
+                    profile: "os64".into(),
+                    ..params.clone()
+                },
+            ),
+            64 => Self::for_cloud(n, params),
+            _ => SensorProfile {
+                name: "generic",
+                rings: n,
+                ground_rings: below(-2.0).max(1).min(n),
+            },
+        }
+    }
+}
+
 /// A sweep's points organised by ring.
 #[derive(Debug, Clone, Default)]
 pub struct Rings {

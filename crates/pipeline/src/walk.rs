@@ -18,7 +18,7 @@ pub mod label {
 }
 
 /// What the walk of one sweep found.
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct WalkSummary {
     /// Rings whose walk started (a start point on the road was found).
     pub rings_walked: usize,
@@ -26,6 +26,10 @@ pub struct WalkSummary {
     pub rings_blocked: usize,
     /// Why the walks stopped: angle, curb, gap, length, met (one count per side).
     pub stops: [usize; 5],
+    /// Walks started beside an obstacle in the lane rather than on the path's crossing.
+    pub side_seeds: usize,
+    /// Horizontal range of the farthest start point (m).
+    pub farthest_seed_m: f64,
 }
 
 /// Why a walk stopped (kept for tests and diagnostics).
@@ -84,11 +88,54 @@ pub fn walk_noting_curbs(
     labels: &mut [u8],
     beyond_curb: &mut Vec<u32>,
 ) -> WalkSummary {
+    let sweep = Sweep {
+        points,
+        rings,
+        ground_rings,
+        heights: None,
+    };
+    walk_sweep(&sweep, path, params, labels, beyond_curb)
+}
+
+/// One sweep as the walk sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct Sweep<'a> {
+    pub points: &'a [[f32; 3]],
+    pub rings: &'a Rings,
+    /// The lowest rings are walked, this many.
+    pub ground_rings: usize,
+    /// Height of each point above the sweep's fitted ground plane ([`crate::ground`]), when
+    /// one was found: the height tests use it instead of the lidar's own z (which tilts with
+    /// the mounting), a start point must lie on the plane, and rings whose start is blocked
+    /// are seeded again on the ground beside the obstacle, within the lane ahead.
+    pub heights: Option<&'a [f32]>,
+}
+
+impl Sweep<'_> {
+    /// The height of point `i`: above the ground plane, or the lidar's z without one.
+    fn z(&self, i: usize) -> f64 {
+        match self.heights {
+            Some(h) => f64::from(h[i]),
+            None => f64::from(self.points[i][2]),
+        }
+    }
+}
+
+/// [`walk_noting_curbs`] over a [`Sweep`].
+pub fn walk_sweep(
+    sweep: &Sweep<'_>,
+    path: &[[f64; 3]],
+    params: &WalkParams,
+    labels: &mut [u8],
+    beyond_curb: &mut Vec<u32>,
+) -> WalkSummary {
+    let points = sweep.points;
     let mut summary = WalkSummary::default();
-    let members: Vec<Vec<u32>> = rings
+    let members: Vec<Vec<u32>> = sweep
+        .rings
         .rings
         .iter()
-        .take(ground_rings)
+        .take(sweep.ground_rings)
         .map(|r| {
             r.iter()
                 .copied()
@@ -96,48 +143,95 @@ pub fn walk_noting_curbs(
                 .collect()
         })
         .collect();
-    // Start candidates and their height above the path.
+    // Start candidates and their height above the path (or above the ground plane).
     let starts: Vec<Option<(usize, f64)>> = members
         .iter()
-        .map(|ring| crossing(points, ring, path))
-        .collect();
-    let mut offsets: Vec<f64> = starts.iter().flatten().map(|s| s.1).collect();
-    if offsets.is_empty() {
-        return summary;
-    }
-    // The road is the lowest surface the path meets: something standing in the path (a car
-    // ahead) lifts the start of the rings it covers, never lowers it. A few rings may start on
-    // returns below the road (multipath reflections off wet or shiny surfaces, which KITTI's
-    // HDL-64E records metres under the street), so the reference is the lowest height that a
-    // quarter of the rings (at least two) agree on.
-    offsets.sort_by(f64::total_cmp);
-    let tolerance = params.start_height_tolerance_m;
-    let quorum = (offsets.len().div_ceil(4)).max(2).min(offsets.len());
-    let reference = (0..offsets.len())
-        .find(|&i| {
-            offsets[i..]
-                .iter()
-                .take_while(|&&o| o - offsets[i] <= tolerance)
-                .count()
-                >= quorum
+        .map(|ring| {
+            crossing(points, ring, path).map(|(j, q)| {
+                let i = ring[j] as usize;
+                match sweep.heights {
+                    Some(h) => (j, f64::from(h[i])),
+                    None => (j, f64::from(points[i][2]) - q[2]),
+                }
+            })
         })
-        .map_or(offsets[0], |i| offsets[i]);
+        .collect();
+    let tolerance = params.start_height_tolerance_m;
+    // With a ground plane the start must lie on it; without one, the road is the lowest
+    // surface the path meets: something standing in the path (a car ahead) lifts the start of
+    // the rings it covers, never lowers it. A few rings may start on returns below the road
+    // (multipath reflections off wet or shiny surfaces, which KITTI's HDL-64E records metres
+    // under the street), so the reference is the lowest height that a quarter of the rings
+    // (at least two) agree on.
+    let reference = if sweep.heights.is_some() {
+        Some(0.0)
+    } else {
+        let mut offsets: Vec<f64> = starts.iter().flatten().map(|s| s.1).collect();
+        offsets.sort_by(f64::total_cmp);
+        let quorum = (offsets.len().div_ceil(4)).max(2).min(offsets.len());
+        (0..offsets.len())
+            .find(|&i| {
+                offsets[i..]
+                    .iter()
+                    .take_while(|&&o| o - offsets[i] <= tolerance)
+                    .count()
+                    >= quorum
+            })
+            .map(|i| offsets[i])
+            .or(offsets.first().copied())
+    };
+    let Some(reference) = reference else {
+        return summary;
+    };
+    let lane = sweep.heights.map(|_| LaneIndex::new(path));
     for (ring, start) in members.iter().zip(&starts) {
-        let Some((j0, offset)) = *start else { continue };
-        if offset < reference - tolerance || offset > reference + tolerance {
-            summary.rings_blocked += 1;
-            continue;
+        let primary = match *start {
+            Some((j0, offset)) if (offset - reference).abs() <= tolerance => Some(j0),
+            Some(_) => {
+                summary.rings_blocked += 1;
+                None
+            }
+            None => None,
+        };
+        let mut walked_here = false;
+        if let Some(j0) = primary {
+            walk_ring(
+                sweep,
+                ring,
+                j0,
+                params,
+                labels,
+                &mut summary.stops,
+                beyond_curb,
+            );
+            note_seed(&mut summary, points[ring[j0] as usize]);
+            walked_here = true;
         }
-        summary.rings_walked += 1;
-        walk_ring(
-            points,
-            ring,
-            j0,
-            params,
-            labels,
-            &mut summary.stops,
-            beyond_curb,
-        );
+        // The ground of the lane ahead that the walk from the path's crossing did not reach
+        // (a car standing on the crossing, a pole in the lane): seeded again, at most on each
+        // side of what stopped it.
+        if let Some(lane) = &lane {
+            for j in side_seeds(sweep, ring, lane, params, labels) {
+                if labels[ring[j] as usize] == label::ROAD {
+                    continue;
+                }
+                walk_ring(
+                    sweep,
+                    ring,
+                    j,
+                    params,
+                    labels,
+                    &mut summary.stops,
+                    beyond_curb,
+                );
+                note_seed(&mut summary, points[ring[j] as usize]);
+                summary.side_seeds += 1;
+                walked_here = true;
+            }
+        }
+        if walked_here {
+            summary.rings_walked += 1;
+        }
     }
     // A point marked beyond a curb may be road again after the other side's walk.
     beyond_curb.retain(|&i| labels[i as usize] == label::NOT_ROAD);
@@ -146,10 +240,117 @@ pub fn walk_noting_curbs(
     summary
 }
 
+fn note_seed(summary: &mut WalkSummary, p: [f32; 3]) {
+    let rho = planar(f64::from(p[0]), f64::from(p[1]));
+    summary.farthest_seed_m = summary.farthest_seed_m.max(rho);
+}
+
+/// The path's point at each horizontal range from the sensor, for "is this point in the lane
+/// ahead": a point is in the lane when it lies within a lane's half width of the path's point
+/// at its own range.
+#[derive(Debug, Clone)]
+pub struct LaneIndex {
+    /// `at[k]`: the path's first point at a range of at least `k · STEP` m (x, y).
+    at: Vec<Option<[f64; 2]>>,
+}
+
+impl LaneIndex {
+    const STEP_M: f64 = 0.1;
+    const MAX_M: f64 = 80.0;
+
+    /// Indexes a path (lidar frame, ordered from now on).
+    #[must_use]
+    pub fn new(path: &[[f64; 3]]) -> Self {
+        let n = (Self::MAX_M / Self::STEP_M) as usize + 1;
+        let mut at = vec![None; n];
+        let mut k = 0usize;
+        for q in path {
+            let rho = planar(q[0], q[1]);
+            while k < n && k as f64 * Self::STEP_M <= rho {
+                at[k] = Some([q[0], q[1]]);
+                k += 1;
+            }
+        }
+        Self { at }
+    }
+
+    /// Horizontal distance of `p` from the path's point at the same range (m), `None` when the
+    /// path does not reach that range.
+    #[must_use]
+    pub fn offset_m(&self, p: [f32; 3]) -> Option<f64> {
+        let (x, y) = (f64::from(p[0]), f64::from(p[1]));
+        let rho = planar(x, y);
+        let q = (*self.at.get((rho / Self::STEP_M).round() as usize)?)?;
+        Some(planar(x - q[0], y - q[1]))
+    }
+}
+
+/// Seeds on one ring's ground within the lane ahead that is not road yet: the point on the
+/// plane (its neighbours too: flat) nearest to where the lane's centre crosses the ring, on
+/// each side of it.
+fn side_seeds(
+    sweep: &Sweep<'_>,
+    ring: &[u32],
+    lane: &LaneIndex,
+    params: &WalkParams,
+    labels: &[u8],
+) -> Vec<usize> {
+    let n = ring.len();
+    if n < 8 {
+        return Vec::new();
+    }
+    let tolerance = params.seed_height_tolerance_m;
+    let flat = |j: usize| {
+        let z = sweep.z(ring[j] as usize);
+        z.abs() <= tolerance
+            && [n - 2, n - 1, 1, 2].iter().all(|&d| {
+                let k = ring[(j + d) % n] as usize;
+                labels[k] != label::REMOVED && (sweep.z(k) - z).abs() < params.curb_height_m
+            })
+    };
+    // The lane's points of this ring, with how far each is from the lane's centre.
+    let mut best: [Option<(f64, usize)>; 2] = [None, None];
+    let mut lane_points: Vec<(usize, f64)> = Vec::new();
+    for (j, &i) in ring.iter().enumerate() {
+        // Unwalked, or marked non-road beyond a stop: the far side of a narrow obstacle in the
+        // lane (a pole, a car) is road again where it lies flat on the ground.
+        if !matches!(labels[i as usize], label::UNKNOWN | label::NOT_ROAD) {
+            continue;
+        }
+        let Some(offset) = lane.offset_m(sweep.points[i as usize]) else {
+            continue;
+        };
+        if offset <= params.lane_half_width_m {
+            lane_points.push((j, offset));
+        }
+    }
+    if lane_points.is_empty() {
+        return Vec::new();
+    }
+    // The side of the centre a point is on: the sign of its azimuth from the nearest one.
+    let centre = lane_points
+        .iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|&(j, _)| sweep.rings.azimuth[ring[j] as usize])
+        .unwrap_or(0.0);
+    for &(j, offset) in &lane_points {
+        if !flat(j) {
+            continue;
+        }
+        let side = usize::from(
+            crate::sensor::wrap_pi(sweep.rings.azimuth[ring[j] as usize] - centre) < 0.0,
+        );
+        if best[side].is_none_or(|(o, _)| offset < o) {
+            best[side] = Some((offset, j));
+        }
+    }
+    best.iter().flatten().map(|&(_, j)| j).collect()
+}
+
 /// Where the path crosses the ring: the first path point whose horizontal distance from the
 /// sensor reaches the ring's range at that azimuth. Returns the ring position nearest to it
-/// and its height above the path there.
-fn crossing(points: &[[f32; 3]], ring: &[u32], path: &[[f64; 3]]) -> Option<(usize, f64)> {
+/// and that path point.
+fn crossing(points: &[[f32; 3]], ring: &[u32], path: &[[f64; 3]]) -> Option<(usize, [f64; 3])> {
     if ring.len() < 8 {
         return None;
     }
@@ -175,14 +376,14 @@ fn crossing(points: &[[f32; 3]], ring: &[u32], path: &[[f64; 3]]) -> Option<(usi
         let p = points[ring[pick] as usize];
         let ring_rho = planar(f64::from(p[0]), f64::from(p[1]));
         if rho >= ring_rho {
-            return Some((pick, f64::from(p[2]) - q[2]));
+            return Some((pick, *q));
         }
     }
     None
 }
 
 fn walk_ring(
-    points: &[[f32; 3]],
+    sweep: &Sweep<'_>,
     ring: &[u32],
     j0: usize,
     params: &WalkParams,
@@ -190,11 +391,12 @@ fn walk_ring(
     stops: &mut [usize; 5],
     beyond_curb: &mut Vec<u32>,
 ) {
+    let points = sweep.points;
     let n = ring.len();
     labels[ring[j0] as usize] = label::ROAD;
     let mut walked = 1usize;
     for dir in [1isize, -1] {
-        let stop = walk_side(points, ring, j0, dir, params, labels, &mut walked);
+        let stop = walk_side(sweep, ring, j0, dir, params, labels, &mut walked);
         if let Some((_, why)) = stop {
             stops[why as usize] += 1;
         }
@@ -211,8 +413,8 @@ fn walk_ring(
                 Some(&mut marked),
             );
             let n = ring.len() as isize;
-            let last_road = points[ring[(j_stop as isize - dir).rem_euclid(n) as usize] as usize];
-            beyond_curb.extend(curb_beyond(points, &marked, last_road));
+            let last_road = ring[(j_stop as isize - dir).rem_euclid(n) as usize] as usize;
+            beyond_curb.extend(curb_beyond(sweep, &marked, last_road));
         }
         if walked >= n {
             break;
@@ -222,7 +424,7 @@ fn walk_ring(
 
 /// Walks one way from `j0`; returns the stop position and why.
 fn walk_side(
-    points: &[[f32; 3]],
+    sweep: &Sweep<'_>,
     ring: &[u32],
     j0: usize,
     dir: isize,
@@ -230,18 +432,26 @@ fn walk_side(
     labels: &mut [u8],
     walked: &mut usize,
 ) -> Option<(usize, Stop)> {
+    let points = sweep.points;
     let n = ring.len() as isize;
     let at = |j: isize| ring[j.rem_euclid(n) as usize] as usize;
     let p = |j: isize| {
         let q = points[at(j)];
         [f64::from(q[0]), f64::from(q[1]), f64::from(q[2])]
     };
+    let z = |j: isize| sweep.z(at(j));
     let max_cos = params.max_angle_change_deg.to_radians().cos();
     // Heights and arc positions of the road walked on this side, newest last.
     let start = p(j0 as isize);
     let start_azimuth = start[1].atan2(start[0]);
     let max_turn = params.max_azimuth_deg.to_radians();
-    let mut heights: Vec<f64> = vec![start[2]];
+    // Segments long enough that range noise cannot bend them: on a far ring neighbouring
+    // returns are centimetres apart and a few centimetres of noise would turn a short segment
+    // by tens of degrees.
+    let segment_m = params
+        .segment_m
+        .max(planar(start[0], start[1]) * params.segment_per_range);
+    let mut heights: Vec<f64> = vec![z(j0 as isize)];
     let mut trail: Vec<isize> = vec![j0 as isize];
     let mut arc = 0.0;
     let mut j = j0 as isize;
@@ -257,12 +467,13 @@ fn walk_side(
         }
         let window = heights.len().min(params.height_window.max(1));
         let road_z = heights[heights.len() - window..].iter().sum::<f64>() / window as f64;
-        if (b[2] - road_z).abs() >= params.curb_height_m {
+        let b_z = z(next);
+        if (b_z - road_z).abs() >= params.curb_height_m {
             return Some((next.rem_euclid(n) as usize, Stop::Curb));
         }
         if let (Some(a), Some(c)) = (
-            back_by(&trail, &p, params.segment_m),
-            ahead_by(next, dir, n, &p, params.segment_m),
+            back_by(&trail, &p, segment_m),
+            ahead_by(next, dir, n, &p, segment_m),
         ) {
             let v1 = sub(b, a);
             let v2 = sub(c, b);
@@ -271,11 +482,10 @@ fn walk_side(
                 // The segments span a few decimetres, so the bend is first seen up to a
                 // segment before the corner. Stop at the sharpest point within that segment;
                 // the points before it are still road.
-                let corner = sharpest(next, dir, n, &p, params.segment_m);
+                let corner = sharpest(next, dir, n, &p, segment_m);
                 let mut k = next;
                 while k != corner {
-                    let q = p(k);
-                    if (q[2] - road_z).abs() >= params.curb_height_m {
+                    if (z(k) - road_z).abs() >= params.curb_height_m {
                         return Some((k.rem_euclid(n) as usize, Stop::Curb));
                     }
                     labels[at(k)] = label::ROAD;
@@ -292,7 +502,7 @@ fn walk_side(
         }
         labels[at(next)] = label::ROAD;
         *walked += 1;
-        heights.push(b[2]);
+        heights.push(b_z);
         trail.push(next);
         j = next;
     }
@@ -390,10 +600,11 @@ fn mark_beyond(
 /// The points of one stop's non-road run (in ring order from the stop) that are a curb and
 /// the sidewalk behind it, or none when the run is not a low step.
 fn curb_beyond<'a>(
-    points: &[[f32; 3]],
+    sweep: &Sweep<'_>,
     marked: &'a [u32],
-    last_road: [f32; 3],
+    last_road: usize,
 ) -> impl Iterator<Item = u32> + 'a {
+    let points = sweep.points;
     let Some(&first) = marked.first() else {
         return [].iter().copied();
     };
@@ -405,9 +616,8 @@ fn curb_beyond<'a>(
             planar(f64::from(q[0] - stop[0]), f64::from(q[1] - stop[1])) <= CURB_EXTENT_M
         })
         .count();
-    let rises = marked[..near]
-        .iter()
-        .map(|&i| f64::from(points[i as usize][2] - last_road[2]));
+    let road_z = sweep.z(last_road);
+    let rises = marked[..near].iter().map(|&i| sweep.z(i as usize) - road_z);
     let (lo, hi) = rises.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
         (lo.min(r), hi.max(r))
     });
@@ -554,5 +764,82 @@ mod tests {
             &mut labels,
         );
         assert_eq!((s.rings_walked, s.rings_blocked), (2, 1));
+    }
+
+    #[test]
+    fn a_ring_whose_path_crossing_is_blocked_is_seeded_on_the_ground_beside_it() {
+        // A car (0.5 m up) standing on the path across |y| < 0.9 m, as when stopped in a queue.
+        let (mut points, rings) = street(3600);
+        for p in &mut points {
+            if p[0] > 0.0 && p[1].abs() < 0.9 {
+                p[2] = -1.3;
+            }
+        }
+        let heights: Vec<f32> = points.iter().map(|p| p[2] + 1.8).collect();
+        let sweep = Sweep {
+            points: &points,
+            rings: &rings,
+            ground_rings: 1,
+            heights: Some(&heights),
+        };
+        let mut labels = vec![label::UNKNOWN; points.len()];
+        let s = walk_sweep(
+            &sweep,
+            &straight_path(),
+            &WalkParams::default(),
+            &mut labels,
+            &mut Vec::new(),
+        );
+        assert_eq!((s.rings_walked, s.rings_blocked, s.side_seeds), (1, 1, 2));
+        let mut beside = [0usize; 2];
+        for (p, l) in points.iter().zip(&labels) {
+            if *l == label::ROAD {
+                assert!(p[1].abs() >= 0.9 && p[1].abs() < 3.5, "road label at {p:?}");
+            }
+            // The lane beside the car, clear of the edge margins, is road on both sides.
+            if p[0] > 0.0 && (1.1..1.4).contains(&p[1].abs()) {
+                assert_eq!(*l, label::ROAD, "missed road at {p:?}");
+                beside[usize::from(p[1] > 0.0)] += 1;
+            }
+        }
+        assert!(beside[0] > 10 && beside[1] > 10, "{beside:?}");
+        // Without the plane (the old quorum rule, one ring) the ring's only start is the car's.
+        let mut labels = vec![label::UNKNOWN; points.len()];
+        let s = walk(
+            &points,
+            &rings,
+            1,
+            &straight_path(),
+            &WalkParams::default(),
+            &mut labels,
+        );
+        assert_eq!(s.side_seeds, 0);
+    }
+
+    #[test]
+    fn seeds_never_start_off_the_lane_ahead_or_off_the_ground() {
+        // The whole ring ahead is a wall 0.5 m up except a strip of ground 5 m to the left
+        // (outside the lane): no seed.
+        let (mut points, rings) = street(3600);
+        for p in &mut points {
+            p[2] = if p[1] < 4.5 { -1.3 } else { -1.8 };
+        }
+        let heights: Vec<f32> = points.iter().map(|p| p[2] + 1.8).collect();
+        let sweep = Sweep {
+            points: &points,
+            rings: &rings,
+            ground_rings: 1,
+            heights: Some(&heights),
+        };
+        let mut labels = vec![label::UNKNOWN; points.len()];
+        let s = walk_sweep(
+            &sweep,
+            &straight_path(),
+            &WalkParams::default(),
+            &mut labels,
+            &mut Vec::new(),
+        );
+        assert_eq!((s.rings_walked, s.side_seeds), (0, 0));
+        assert!(labels.iter().all(|&l| l == label::UNKNOWN));
     }
 }
