@@ -315,6 +315,19 @@ pub enum SimFormat {
     Bag,
 }
 
+/// Lidar model of `roadtruth simulate`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SimLidar {
+    /// Velodyne VLP-16: 16 beams, −15° … +15°, ring 0 lowest.
+    Vlp16,
+    /// Velodyne HDL-32E: 32 beams, −30.67° … +10.67°, ring 0 lowest.
+    Hdl32,
+    /// Velodyne HDL-64E: 64 beams, −24.8° … +2.0°, ring 0 lowest.
+    Hdl64,
+    /// Ouster OS-64: 64 beams, ±22.5°, ring 0 HIGHEST (Ouster numbering).
+    Os64,
+}
+
 /// `roadtruth simulate`.
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
@@ -361,6 +374,55 @@ pub struct SimulateArgs {
     /// Leave out the moving cars (the one ahead and the one cutting in): a static scene.
     #[arg(long)]
     pub no_moving_car: bool,
+
+    /// Come to a standstill at this drive time (s) behind a queue of 3 stationary cars in the
+    /// lane (replaces the default 3 s stop line; a queue drive has no moving cars).
+    #[arg(long)]
+    pub stop_at: Option<f64>,
+
+    /// How long the stop of `--stop-at` lasts (s); then the queue pulls away and the vehicle
+    /// follows.
+    #[arg(long, default_value_t = 10.0, requires = "stop_at")]
+    pub stop_for: f64,
+
+    /// Come to a standstill behind a queue this many seconds before the end and stay stopped
+    /// to the end.
+    #[arg(long)]
+    pub stop_at_end: Option<f64>,
+
+    /// The lidar model (beams, elevations, ring numbering).
+    #[arg(long, value_enum, default_value = "vlp16")]
+    pub lidar: SimLidar,
+
+    /// Yaw of the lidar on the vehicle (°, counter-clockwise seen from above: at 90 its +x
+    /// points left). nuScenes-style (x right, y forward) is -90.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub lidar_yaw_deg: f64,
+
+    /// Pitch of the lidar mount (°, positive tilts its front down).
+    #[arg(long, default_value_t = 7.0, allow_negative_numbers = true)]
+    pub lidar_pitch_deg: f64,
+
+    /// Height of the lidar above the road (m, 1.5–2.5).
+    #[arg(long, default_value_t = 1.9)]
+    pub lidar_height_m: f64,
+
+    /// Write no odometry: no `/odom`, `/tf` or `/truth/odom`.
+    #[arg(long)]
+    pub no_odometry: bool,
+
+    /// Write no base_link edges: `/tf_static` holds only velodyne → camera.
+    #[arg(long)]
+    pub no_base_link_tf: bool,
+
+    /// Write no `/gnss/fix`.
+    #[arg(long)]
+    pub no_gnss: bool,
+
+    /// Paint zebra crossings across the road (one on each side of the loop; the first 33 m
+    /// ahead of the start).
+    #[arg(long)]
+    pub zebra: bool,
 
     /// Print a JSON summary on stdout.
     #[arg(long)]

@@ -6,11 +6,12 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use roadtruth_simulator::SimError;
-use roadtruth_simulator::drive::{Params, write_drive};
+use roadtruth_simulator::drive::{LidarMount, Params, Publish, StopParams, write_drive};
 use roadtruth_simulator::geo::parse_iso8601;
+use roadtruth_simulator::lidar::{LidarModel, LidarParams};
 use roadtruth_simulator::output::Format;
 
-use crate::cli::{SimFormat, SimulateArgs};
+use crate::cli::{SimFormat, SimLidar, SimulateArgs};
 use crate::exit::Failure;
 
 /// Runs the command.
@@ -31,6 +32,31 @@ pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
         height: args.height,
         camera_hz: args.camera_hz,
         moving_car: !args.no_moving_car,
+        stops: StopParams {
+            at_s: args.stop_at,
+            for_s: args.stop_for,
+            at_end_s: args.stop_at_end,
+        },
+        lidar: LidarParams {
+            model: match args.lidar {
+                SimLidar::Vlp16 => LidarModel::Vlp16,
+                SimLidar::Hdl32 => LidarModel::Hdl32,
+                SimLidar::Hdl64 => LidarModel::Hdl64,
+                SimLidar::Os64 => LidarModel::Os64,
+            },
+            ..LidarParams::default()
+        },
+        lidar_mount: LidarMount {
+            yaw_deg: args.lidar_yaw_deg,
+            pitch_deg: args.lidar_pitch_deg,
+            height_m: args.lidar_height_m,
+        },
+        publish: Publish {
+            odometry: !args.no_odometry,
+            base_link_tf: !args.no_base_link_tf,
+            gnss: !args.no_gnss,
+        },
+        zebra: args.zebra,
         ..Params::default()
     };
     let tty = std::io::stderr().is_terminal();

@@ -19,6 +19,11 @@
 //!
 //! Every message's log time is its header stamp. A sweep is stamped at its first firing; a
 //! camera frame is taken half-way through a sweep.
+//!
+//! [`Publish`] leaves topics out to imitate other rigs: without odometry there is no `/odom`,
+//! `/tf` or `/truth/odom` (the truth pose would otherwise be taken for the odometry); without
+//! the base_link edges `/tf_static` holds one transform, `velodyne` → `camera`; without GNSS
+//! there is no `/gnss/fix`. Topics left out are not declared in the file at all.
 
 use std::path::Path;
 
@@ -37,10 +42,13 @@ use crate::geo::{self, GeoOrigin, SunPosition};
 use crate::lidar::{self, LidarParams, Scan};
 use crate::output::{Format, Output, TopicId};
 use crate::raycast::Solid;
+pub use crate::rig::LidarMount;
 use crate::rig::Rig;
 use crate::rng::Noise;
 use crate::scene::{Layout, Scene};
-use crate::trajectory::{DrivingParams, Gnss, GnssReading, Odometer, Trajectory, imu_sample};
+use crate::trajectory::{
+    DrivingParams, Gnss, GnssReading, Odometer, Trajectory, imu_sample, stop_for_time,
+};
 
 /// Everything that decides a drive. Same `Params` → same bytes.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
@@ -70,6 +78,79 @@ pub struct Params {
     pub driving: DrivingParams,
     pub lidar: LidarParams,
     pub camera: CameraParams,
+    /// Stops behind queues of stationary cars (none by default).
+    #[serde(default)]
+    pub stops: StopParams,
+    /// Where the lidar sits on the vehicle: yaw, pitch, height.
+    #[serde(default)]
+    pub lidar_mount: LidarMount,
+    /// Which rig topics are written.
+    #[serde(default)]
+    pub publish: Publish,
+    /// Zebra crossings painted across the road ([`crate::scene::ZEBRA_AT_M`]).
+    #[serde(default)]
+    pub zebra: bool,
+}
+
+/// Stops behind a queue of [`crate::trajectory::QUEUE_CARS`] stationary cars standing in the
+/// ego lane, the nearest car's rear [`crate::trajectory::QUEUE_GAP_M`] ahead of the ego's
+/// front bumper at the stop. The vehicle brakes smoothly (at most `driving.brake_m_s2` on the
+/// way in) so that it stands still at the given time. A drive with a queue has no moving
+/// cars (they would drive into it): `moving_car` is ignored.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct StopParams {
+    /// Drive time (s) at which the vehicle comes to a standstill behind a queue, mid-drive;
+    /// the queue's stop replaces the default stop line. It waits `for_s`, then the queue
+    /// pulls away and the vehicle drives on behind it.
+    pub at_s: Option<f64>,
+    /// How long the mid-drive stop lasts (s).
+    pub for_s: f64,
+    /// Seconds before the end of the drive at which the vehicle comes to a standstill behind
+    /// a queue and stays to the end. If that moment falls inside another stop, the final stop
+    /// begins with that one.
+    pub at_end_s: Option<f64>,
+}
+
+impl Default for StopParams {
+    fn default() -> Self {
+        Self {
+            at_s: None,
+            for_s: 10.0,
+            at_end_s: None,
+        }
+    }
+}
+
+impl StopParams {
+    /// True when any queue stop is asked for.
+    #[must_use]
+    pub const fn any(&self) -> bool {
+        self.at_s.is_some() || self.at_end_s.is_some()
+    }
+}
+
+/// Which rig topics the drive writes (all by default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct Publish {
+    /// `/odom`, `/tf` (odom → base_link) and `/truth/odom`.
+    pub odometry: bool,
+    /// base_link's edges in `/tf_static`; without them `/tf_static` carries only
+    /// `velodyne` → `camera`.
+    pub base_link_tf: bool,
+    /// `/gnss/fix`.
+    pub gnss: bool,
+}
+
+impl Default for Publish {
+    fn default() -> Self {
+        Self {
+            odometry: true,
+            base_link_tf: true,
+            gnss: true,
+        }
+    }
 }
 
 /// The default start: a winter afternoon in Sydney, when the sun is low and shadows are long.
@@ -92,6 +173,10 @@ impl Default for Params {
             driving: DrivingParams::default(),
             lidar: LidarParams::default(),
             camera: CameraParams::default(),
+            stops: StopParams::default(),
+            lidar_mount: LidarMount::default(),
+            publish: Publish::default(),
+            zebra: false,
         }
     }
 }
@@ -148,22 +233,71 @@ impl Simulator {
         if !params.road_widths_m.iter().all(|w| (6.0..=9.0).contains(w)) {
             return Err(bad("road_widths_m", "each must be in [6, 9]"));
         }
+        let m = &params.lidar_mount;
+        let (lo, hi) = crate::rig::LIDAR_HEIGHTS_M;
+        if !(lo..=hi).contains(&m.height_m) {
+            return Err(bad("lidar_mount.height_m", "must be in [1.5, 2.5] m"));
+        }
+        if !(m.yaw_deg.abs() <= 360.0) {
+            return Err(bad("lidar_mount.yaw_deg", "must be in [-360, 360]°"));
+        }
+        if !(m.pitch_deg.abs() <= 30.0) {
+            return Err(bad("lidar_mount.pitch_deg", "must be in [-30, 30]°"));
+        }
+        let st = &params.stops;
+        if let Some(at) = st.at_s {
+            if !(at >= 0.0 && at < params.seconds) {
+                return Err(bad("stops.at_s", "must be in [0, seconds)"));
+            }
+            if !(st.for_s > 0.0 && at + st.for_s <= params.seconds) {
+                return Err(bad(
+                    "stops.for_s",
+                    "must be > 0 and the stop must end within the drive (--stop-at-end stops to the end)",
+                ));
+            }
+        }
+        if let Some(d) = st.at_end_s {
+            if !(d > 0.0 && d < params.seconds) {
+                return Err(bad("stops.at_end_s", "must be in (0, seconds)"));
+            }
+            if let Some(at) = st.at_s
+                && params.seconds - d < at + st.for_s
+            {
+                return Err(bad(
+                    "stops.at_end_s",
+                    "the final stop must begin after the mid-drive stop ends",
+                ));
+            }
+        }
         let scene = Scene::campus(Layout {
             road_half_widths_m: params.road_widths_m.map(|w| w / 2.0),
+            zebra: params.zebra,
             ..Layout::default()
         });
-        let trajectory = Trajectory::plan(
-            scene.layout.centerline,
-            &params.driving,
-            params.seconds + 1.0,
-        );
+        let centerline = scene.layout.centerline;
+        let mut driving = params.driving;
+        let mut queued = Vec::new();
+        if let Some(at) = st.at_s {
+            driving.stop_at_m = stop_for_time(centerline, &driving, at, false);
+            driving.stop_s = st.for_s;
+            queued.push(driving.stop_at_m);
+        }
+        if let Some(d) = st.at_end_s {
+            let at_m = stop_for_time(centerline, &driving, params.seconds - d, true);
+            driving.end_stop_at_m = Some(at_m);
+            queued.push(at_m);
+        }
+        let mut trajectory = Trajectory::plan(centerline, &driving, params.seconds + 1.0);
+        if st.any() {
+            trajectory = trajectory.with_queues(&queued);
+        }
         let origin = GeoOrigin {
             latitude_deg: params.latitude_deg,
             longitude_deg: params.longitude_deg,
             altitude_m: params.altitude_m,
         };
         Ok(Self {
-            rig: Rig::paper(params.width, params.height),
+            rig: Rig::with_lidar(params.width, params.height, &params.lidar_mount),
             noise: Noise::new(params.seed),
             camera_period_ticks: period.round() as u64,
             params,
@@ -244,11 +378,11 @@ impl Simulator {
     /// Renders camera frame `k` with `exposure` (`None`: the settled auto-exposure).
     pub fn frame(&self, k: u64, exposure: Option<f64>) -> Result<Frame> {
         let t = self.frame_tick(k) as f64 * TICK_S;
-        let moving: Vec<Solid> = if self.params.moving_car {
-            self.trajectory.moving_cars(t).to_vec()
-        } else {
-            Vec::new()
-        };
+        let moving: Vec<Solid> = self
+            .trajectory
+            .traffic(t, self.params.moving_car)
+            .as_slice()
+            .to_vec();
         let sun = self.sun(t)?;
         Ok(camera::render(
             &self.scene,
@@ -282,9 +416,25 @@ impl Simulator {
         }
     }
 
-    /// The static transforms of the rig.
+    /// True when the moving cars are in the scene (not with a queue stop).
+    #[must_use]
+    pub const fn moving_cars(&self) -> bool {
+        self.params.moving_car && !self.params.stops.any()
+    }
+
+    /// The static transforms of the rig (only `velodyne` → `camera` without the base_link
+    /// edges).
     #[must_use]
     pub fn static_transforms(&self, stamp: Stamp) -> Vec<StampedTransform> {
+        if !self.params.publish.base_link_tf {
+            return vec![StampedTransform {
+                stamp,
+                parent_frame: lidar::FRAME.into(),
+                child_frame: CAMERA_FRAME.into(),
+                parent_from_child: self.rig.base_from_lidar.inverse() * self.rig.base_from_camera,
+                is_static: true,
+            }];
+        }
         let t = |child: &str, parent_from_child: Isometry3<f64>| StampedTransform {
             stamp,
             parent_frame: BASE_FRAME.into(),
@@ -333,15 +483,34 @@ pub struct DriveSummary {
     pub mean_overexposed_road: f64,
     /// Per frame: stamp and the camera's numbers.
     pub frame_stats: Vec<(i64, FrameStats)>,
+    /// Drive times (s, start and end) in which the vehicle stands still (below
+    /// 0.05 m/s) for at least half a second: the stop line's wait, queue stops.
+    pub stationary_s: Vec<[f64; 2]>,
+    /// Drive times (s) at which a stop behind a queue begins.
+    pub queue_stops_s: Vec<f64>,
+    /// The moving cars (lead, cutting in) are in the scene.
+    pub moving_cars: bool,
+    /// The lidar model (`vlp16`, `hdl32`, `hdl64`, `os64`), its beams and columns.
+    pub lidar_model: String,
+    pub lidar_beams: usize,
+    pub lidar_columns: usize,
+    /// Mean points per sweep on `/lidar/points`.
+    pub mean_points_per_scan: f64,
+    /// How the lidar sits on the vehicle.
+    pub lidar_mount: LidarMount,
+    /// Which rig topics were written.
+    pub publish: Publish,
+    /// Zebra crossings on the road.
+    pub zebra: bool,
 }
 
 struct Topics {
     tf_static: TopicId,
-    tf: TopicId,
-    odom: TopicId,
-    truth_odom: TopicId,
+    tf: Option<TopicId>,
+    odom: Option<TopicId>,
+    truth_odom: Option<TopicId>,
     imu: TopicId,
-    gnss: TopicId,
+    gnss: Option<TopicId>,
     points: TopicId,
     lidar_truth: TopicId,
     image: TopicId,
@@ -352,14 +521,24 @@ struct Topics {
     seg_boundary: TopicId,
 }
 
-fn topics(out: &mut Output) -> Result<Topics> {
+fn topics(out: &mut Output, publish: Publish) -> Result<Topics> {
+    let odometry = publish.odometry;
     Ok(Topics {
         tf_static: out.add_topic("/tf_static", MsgKind::TfMessage)?,
-        tf: out.add_topic("/tf", MsgKind::TfMessage)?,
-        odom: out.add_topic("/odom", MsgKind::Odometry)?,
-        truth_odom: out.add_topic("/truth/odom", MsgKind::Odometry)?,
+        tf: odometry
+            .then(|| out.add_topic("/tf", MsgKind::TfMessage))
+            .transpose()?,
+        odom: odometry
+            .then(|| out.add_topic("/odom", MsgKind::Odometry))
+            .transpose()?,
+        truth_odom: odometry
+            .then(|| out.add_topic("/truth/odom", MsgKind::Odometry))
+            .transpose()?,
         imu: out.add_topic("/imu/data", MsgKind::Imu)?,
-        gnss: out.add_topic("/gnss/fix", MsgKind::NavSatFix)?,
+        gnss: publish
+            .gnss
+            .then(|| out.add_topic("/gnss/fix", MsgKind::NavSatFix))
+            .transpose()?,
         points: out.add_topic("/lidar/points", MsgKind::PointCloud2)?,
         lidar_truth: out.add_topic("/lidar/truth", MsgKind::PointCloud2)?,
         image: out.add_topic("/camera/image_raw", MsgKind::Image)?,
@@ -393,13 +572,14 @@ pub fn write_drive(
 ) -> Result<DriveSummary> {
     let sim = Simulator::new(params.clone())?;
     let mut out = Output::create(path, format)?;
-    let tp = topics(&mut out)?;
+    let tp = topics(&mut out, params.publish)?;
     let mut odometer = Odometer::new(sim.noise);
     let mut gnss = Gnss::new(sim.noise);
     let mut exposure: Option<f64> = None;
     let mut frame_stats = Vec::new();
     let ticks = sim.total_ticks();
     let (w, h) = (params.width, params.height);
+    let (mut points, mut scans) = (0_u64, 0_u64);
     for tick in 0..ticks {
         let t = tick as f64 * TICK_S;
         let stamp = sim.stamp(tick);
@@ -423,10 +603,12 @@ pub fn write_drive(
                 linear_acceleration_m_s2: accel,
             }),
         )?;
-        if tick % 2 == 0 {
+        if tick % 2 == 0
+            && let (Some(odom), Some(truth_odom), Some(tf)) = (tp.odom, tp.truth_odom, tp.tf)
+        {
             let pose = odometer.pose();
             out.write(
-                tp.odom,
+                odom,
                 stamp,
                 &Payload::Odometry(Odometry {
                     stamp,
@@ -438,7 +620,7 @@ pub fn write_drive(
                 }),
             )?;
             out.write(
-                tp.truth_odom,
+                truth_odom,
                 stamp,
                 &Payload::Odometry(Odometry {
                     stamp,
@@ -454,7 +636,7 @@ pub fn write_drive(
                 }),
             )?;
             out.write(
-                tp.tf,
+                tf,
                 stamp,
                 &Payload::Transforms(vec![StampedTransform {
                     stamp,
@@ -465,7 +647,9 @@ pub fn write_drive(
                 }]),
             )?;
         }
-        if tick % 100 == 0 {
+        if tick % 100 == 0
+            && let Some(gnss_topic) = tp.gnss
+        {
             let antenna = (sim.trajectory.pose(t) * sim.rig.base_from_gnss)
                 .translation
                 .vector;
@@ -495,11 +679,15 @@ pub fn write_drive(
                     covariance_type: 0,
                 },
             };
-            out.write(tp.gnss, stamp, &Payload::Gnss(fix))?;
+            out.write(gnss_topic, stamp, &Payload::Gnss(fix))?;
+        }
+        if tick % 100 == 0 {
             progress(t);
         }
         if tick % 10 == 0 && tick / 10 < sim.scan_count() {
             let scan = sim.scan(tick / 10);
+            points += scan.cloud.points.len() as u64;
+            scans += 1;
             out.write(tp.points, stamp, &Payload::PointCloud(scan.cloud))?;
             out.write(tp.lidar_truth, stamp, &Payload::PointCloud(scan.truth))?;
         }
@@ -568,5 +756,20 @@ pub fn write_drive(
             .sum::<f64>()
             / n,
         frame_stats,
+        stationary_s: sim
+            .trajectory
+            .stationary(params.seconds, 0.5)
+            .into_iter()
+            .map(|(a, b)| [a, b])
+            .collect(),
+        queue_stops_s: sim.trajectory.queue_stop_times(),
+        moving_cars: sim.moving_cars(),
+        lidar_model: params.lidar.model.name().into(),
+        lidar_beams: params.lidar.model.beams().len(),
+        lidar_columns: params.lidar.model.columns(),
+        mean_points_per_scan: points as f64 / scans.max(1) as f64,
+        lidar_mount: params.lidar_mount,
+        publish: params.publish,
+        zebra: params.zebra,
     })
 }

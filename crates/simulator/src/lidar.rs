@@ -1,10 +1,18 @@
-//! A Velodyne VLP-16 by ray casting: 16 beams from −15° to +15° (2° apart), 0.2° azimuth steps
-//! at 10 Hz, each firing cast from the sensor's pose at its own time, so the sweep carries the
-//! vehicle's motion as a real one does (the pipeline's deskew must undo it).
+//! A spinning lidar by ray casting, each firing cast from the sensor's pose at its own time, so
+//! the sweep carries the vehicle's motion as a real one does (the pipeline's deskew must undo
+//! it). Four models ([`LidarModel`]), all at 10 Hz:
+//!
+//! | model | beams | elevations | azimuth step | `ring` numbering |
+//! | --- | --- | --- | --- | --- |
+//! | `vlp16` (default) | 16 | −15° … +15°, 2° apart | 0.2° (1,800 columns) | 0 = lowest (Velodyne driver) |
+//! | `hdl32` | 32 | −30.67° … +10.67°, 1.333° apart | 0.25° (1,440) | 0 = lowest (Velodyne driver) |
+//! | `hdl64` | 64 | +2.0° … −8.33° (32, 1/3° apart), −8.83° … −24.8° (32, 0.515° apart) | 0.3° (1,200) | 0 = lowest (Velodyne driver) |
+//! | `os64` | 64 | +22.5° … −22.5°, 45/63° apart | 0.3516° (1,024) | 0 = HIGHEST (Ouster: channel 0 at the top) |
 //!
 //! Points are in the sensor's frame *at their firing time* (what a Velodyne driver
 //! publishes), ordered by firing. `time` is seconds after the scan's stamp (the sweep's first
-//! firing, so 0 ≤ time < 0.1); `ring` 0 is the lowest beam. Returns closer than 0.9 m or
+//! firing, so 0 ≤ time < 0.1); the Velodyne models fire their lasers one after another within a
+//! column, the Ouster fires a column's 64 channels at once. Returns closer than 0.9 m or
 //! farther than 100 m, rays into the sky and random dropouts give no point.
 
 use nalgebra::Vector3;
@@ -29,9 +37,114 @@ pub const SWEEP_S: f64 = 0.1;
 /// Time between two lasers of one firing sequence (s).
 pub const LASER_STEP_S: f64 = 2.304e-6;
 
+/// The lidar's make and model: its beams, columns and ring numbering.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LidarModel {
+    /// Velodyne VLP-16.
+    #[default]
+    Vlp16,
+    /// Velodyne HDL-32E.
+    Hdl32,
+    /// Velodyne HDL-64E.
+    Hdl64,
+    /// Ouster OS-64 (rings numbered top-down).
+    Os64,
+}
+
+/// One laser: its elevation (°) and the `ring` the sensor's driver gives its points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Beam {
+    pub elevation_deg: f64,
+    pub ring: u16,
+}
+
+impl LidarModel {
+    /// The lasers in firing order.
+    #[must_use]
+    pub fn beams(self) -> Vec<Beam> {
+        match self {
+            Self::Vlp16 => ELEVATIONS_DEG
+                .iter()
+                .map(|&e| Beam {
+                    elevation_deg: e,
+                    ring: ((e + 15.0) / 2.0).round() as u16,
+                })
+                .collect(),
+            // Fired interleaved as the HDL-32E does: −30.67, −9.33, −29.33, −8.00, …
+            Self::Hdl32 => (0..32u16)
+                .map(|i| {
+                    let ring = if i % 2 == 0 { i / 2 } else { 16 + i / 2 };
+                    Beam {
+                        elevation_deg: -30.67 + f64::from(ring) * (41.34 / 31.0),
+                        ring,
+                    }
+                })
+                .collect(),
+            // The upper and lower blocks' lasers alternately.
+            Self::Hdl64 => (0..64u16)
+                .map(|i| {
+                    let k = f64::from(i / 2);
+                    let (elevation_deg, ring) = if i % 2 == 0 {
+                        (2.0 - k * (10.33 / 31.0), 63 - i / 2)
+                    } else {
+                        (-8.83 - k * ((24.8 - 8.83) / 31.0), 31 - i / 2)
+                    };
+                    Beam {
+                        elevation_deg,
+                        ring,
+                    }
+                })
+                .collect(),
+            Self::Os64 => (0..64u16)
+                .map(|ring| Beam {
+                    elevation_deg: 22.5 - f64::from(ring) * (45.0 / 63.0),
+                    ring,
+                })
+                .collect(),
+        }
+    }
+
+    /// Firings (columns) per revolution.
+    #[must_use]
+    pub const fn columns(self) -> usize {
+        match self {
+            Self::Vlp16 => COLUMNS,
+            Self::Hdl32 => 1440,
+            Self::Hdl64 => 1200,
+            Self::Os64 => 1024,
+        }
+    }
+
+    /// Time between two lasers of one column (s).
+    #[must_use]
+    pub const fn laser_step_s(self) -> f64 {
+        match self {
+            Self::Vlp16 => LASER_STEP_S,
+            Self::Hdl32 => 1.152e-6,
+            Self::Hdl64 => 0.7e-6,
+            Self::Os64 => 0.0,
+        }
+    }
+
+    /// The model's name as the CLI spells it.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Vlp16 => "vlp16",
+            Self::Hdl32 => "hdl32",
+            Self::Hdl64 => "hdl64",
+            Self::Os64 => "os64",
+        }
+    }
+}
+
 /// Noise and limits of the lidar.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LidarParams {
+    /// The sensor model: beams, columns, ring numbering (default VLP-16).
+    #[serde(default)]
+    pub model: LidarModel,
     /// σ of the range noise (m); the VLP-16's datasheet says ±3 cm.
     pub range_noise_m: f64,
     /// Probability that a return is lost, on top of grazing-angle losses.
@@ -43,6 +156,7 @@ pub struct LidarParams {
 impl Default for LidarParams {
     fn default() -> Self {
         Self {
+            model: LidarModel::Vlp16,
             range_noise_m: 0.015,
             dropout: 0.01,
             min_range_m: 0.9,
@@ -64,6 +178,9 @@ pub struct Scan {
     /// The true class of each point.
     pub classes: Vec<Class>,
 }
+
+/// The reflectivity of zebra-crossing paint (glass beads: far brighter than asphalt).
+pub const PAINT_REFLECTIVITY: f64 = 100.0;
 
 fn reflectivity(class: Class) -> f64 {
     match class {
@@ -87,7 +204,8 @@ struct Return {
 }
 
 /// Sweeps once, starting at drive time `start_s` (stamped `stamp`). `index` numbers the scan
-/// for the noise; `moving_car` puts the lead car and the car cutting in in the scene.
+/// for the noise; `moving_car` puts the lead car and the car cutting in in the scene (see
+/// [`Trajectory::traffic`]: queues' cars take their place).
 #[must_use]
 #[allow(
     clippy::too_many_arguments,
@@ -104,16 +222,20 @@ pub fn sweep(
     index: u64,
     moving_car: bool,
 ) -> Scan {
-    let columns: Vec<Vec<Return>> = (0..COLUMNS)
+    let beams = params.model.beams();
+    let n_cols = params.model.columns();
+    let n_beams = beams.len() as u64;
+    let laser_step_s = params.model.laser_step_s();
+    let columns: Vec<Vec<Return>> = (0..n_cols)
         .into_par_iter()
         .map(|col| {
-            let mut out = Vec::with_capacity(16);
+            let mut out = Vec::with_capacity(beams.len());
             // Clockwise seen from above, starting behind the vehicle.
-            let azimuth =
-                std::f64::consts::PI - std::f64::consts::TAU * col as f64 / COLUMNS as f64;
+            let azimuth = std::f64::consts::PI - std::f64::consts::TAU * col as f64 / n_cols as f64;
             let (sa, ca) = azimuth.sin_cos();
-            for (laser, elev) in ELEVATIONS_DEG.iter().enumerate() {
-                let dt = SWEEP_S * col as f64 / COLUMNS as f64 + LASER_STEP_S * laser as f64;
+            for (laser, beam) in beams.iter().enumerate() {
+                let elev = &beam.elevation_deg;
+                let dt = SWEEP_S * col as f64 / n_cols as f64 + laser_step_s * laser as f64;
                 let t = start_s + dt;
                 let world_from_lidar = traj.pose(t) * rig.base_from_lidar;
                 let (se, ce) = elev.to_radians().sin_cos();
@@ -122,17 +244,11 @@ pub fn sweep(
                     origin: world_from_lidar.translation.vector,
                     dir: world_from_lidar.rotation * dir_l,
                 };
-                let cars;
-                let moving: &[_] = if moving_car {
-                    cars = traj.moving_cars(t);
-                    &cars
-                } else {
-                    &[]
-                };
-                let Some(hit) = scene.cast(&ray, moving, params.max_range_m) else {
+                let traffic = traj.traffic(t, moving_car);
+                let Some(hit) = scene.cast(&ray, traffic.as_slice(), params.max_range_m) else {
                     continue;
                 };
-                let i = (index * COLUMNS as u64 + col as u64) * 16 + laser as u64;
+                let i = (index * n_cols as u64 + col as u64) * n_beams + laser as u64;
                 let cos_inc = hit.normal.dot(&ray.dir).abs();
                 // Grazing returns are weak and often lost.
                 let lost = params.dropout + 0.3 * (1.0 - cos_inc).powi(8);
@@ -144,7 +260,12 @@ pub fn sweep(
                     continue;
                 }
                 let p = dir_l * range;
-                let intensity = (reflectivity(hit.class) * (0.3 + 0.7 * cos_inc)
+                let rho = if hit.paint {
+                    PAINT_REFLECTIVITY
+                } else {
+                    reflectivity(hit.class)
+                };
+                let intensity = (rho * (0.3 + 0.7 * cos_inc)
                     + 2.0 * noise.gaussian(Stream::LidarIntensity, i))
                 .clamp(0.0, 255.0)
                 .round();
@@ -155,7 +276,7 @@ pub fn sweep(
                         z: p.z as f32,
                         intensity: intensity as f32,
                     },
-                    ring: ((elev + 15.0) / 2.0).round() as u16,
+                    ring: beam.ring,
                     time_s: dt as f32,
                     exact: ray.at(hit.t),
                     class: hit.class,

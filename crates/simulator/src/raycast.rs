@@ -63,6 +63,8 @@ pub struct Hit {
     pub normal: Vector3<f64>,
     pub class: Class,
     pub albedo: [f32; 3],
+    /// Zebra-crossing paint: the lidar sees it far brighter than asphalt.
+    pub paint: bool,
 }
 
 impl Shape {
@@ -237,6 +239,7 @@ fn hit(s: &Solid, ray: &Ray, t: f64, n: Vector3<f64>) -> Hit {
         normal,
         class: s.class,
         albedo: s.albedo,
+        paint: false,
     }
 }
 

@@ -58,6 +58,39 @@ pub struct Rig {
 
 /// Lidar pitch (°, nose down).
 pub const LIDAR_PITCH_DEG: f64 = 7.0;
+/// Lidar height above the road (m).
+pub const LIDAR_HEIGHT_M: f64 = 1.9;
+/// Heights the rig supports (m).
+pub const LIDAR_HEIGHTS_M: (f64, f64) = (1.5, 2.5);
+/// The lidar yaw that gives a nuScenes-style lidar frame (x right, y forward) (°).
+pub const NUSCENES_LIDAR_YAW_DEG: f64 = -90.0;
+
+/// How the lidar sits on the vehicle, 0.4 m ahead of `base_link`.
+///
+/// The sensor is first turned by `yaw_deg` about its vertical axis, counter-clockwise seen
+/// from above (right-handed about z up: at +90° the lidar's +x points to the vehicle's left,
+/// at −90° to its right), then the whole mount is pitched `pitch_deg` nose down about the
+/// vehicle's lateral axis, so the tilt is always towards the vehicle's front. nuScenes' lidar
+/// frame (x right, y forward) is `yaw_deg` = −90 ([`NUSCENES_LIDAR_YAW_DEG`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct LidarMount {
+    /// Yaw of the sensor on the vehicle (°, counter-clockwise seen from above).
+    pub yaw_deg: f64,
+    /// Pitch of the mount (°, positive tilts the front down).
+    pub pitch_deg: f64,
+    /// Height of the sensor's origin above the road (m, 1.5–2.5).
+    pub height_m: f64,
+}
+
+impl Default for LidarMount {
+    fn default() -> Self {
+        Self {
+            yaw_deg: 0.0,
+            pitch_deg: LIDAR_PITCH_DEG,
+            height_m: LIDAR_HEIGHT_M,
+        }
+    }
+}
 /// Camera pitch (°, nose down).
 pub const CAMERA_PITCH_DEG: f64 = 15.0;
 /// Camera horizontal field of view (°).
@@ -67,6 +100,12 @@ impl Rig {
     /// The paper's rig with a camera of `width` × `height` pixels.
     #[must_use]
     pub fn paper(width: u32, height: u32) -> Self {
+        Self::with_lidar(width, height, &LidarMount::default())
+    }
+
+    /// The paper's rig with the lidar mounted as `mount` says.
+    #[must_use]
+    pub fn with_lidar(width: u32, height: u32, mount: &LidarMount) -> Self {
         // A positive rotation about y turns the forward axis downwards.
         let pitch = |deg: f64| UnitQuaternion::from_euler_angles(0.0, f64::to_radians(deg), 0.0);
         // Columns: the optical x, y, z axes in body axes.
@@ -75,8 +114,13 @@ impl Rig {
         ));
         Self {
             base_from_lidar: Isometry3::from_parts(
-                Translation3::new(0.4, 0.0, 1.9),
-                pitch(LIDAR_PITCH_DEG),
+                Translation3::new(0.4, 0.0, mount.height_m),
+                if mount.yaw_deg == 0.0 {
+                    pitch(mount.pitch_deg)
+                } else {
+                    pitch(mount.pitch_deg)
+                        * UnitQuaternion::from_euler_angles(0.0, 0.0, mount.yaw_deg.to_radians())
+                },
             ),
             base_from_camera: Isometry3::from_parts(
                 Translation3::new(1.6, 0.0, 1.45),
@@ -109,5 +153,34 @@ mod tests {
         let (u, v) = c.project(&c.ray(100.0, 50.0)).expect("in front");
         assert!((u - 100.0).abs() < 1e-9 && (v - 50.0).abs() < 1e-9);
         assert!((c.fx - 402.77).abs() < 0.01);
+    }
+
+    #[test]
+    fn the_nuscenes_yaw_puts_lidar_x_to_the_right_and_y_forward() {
+        let mount = LidarMount {
+            yaw_deg: NUSCENES_LIDAR_YAW_DEG,
+            pitch_deg: 0.0,
+            height_m: 2.1,
+        };
+        let rig = Rig::with_lidar(960, 604, &mount);
+        let x = rig.base_from_lidar.rotation * Vector3::x();
+        let y = rig.base_from_lidar.rotation * Vector3::y();
+        assert!((x - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12, "{x}");
+        assert!((y - Vector3::new(1.0, 0.0, 0.0)).norm() < 1e-12, "{y}");
+        assert!((rig.base_from_lidar.translation.z - 2.1).abs() < 1e-12);
+        // Pitched, the tilt stays towards the vehicle's front whatever the yaw.
+        let pitched = Rig::with_lidar(
+            960,
+            604,
+            &LidarMount {
+                pitch_deg: 7.0,
+                ..mount
+            },
+        );
+        let forward = pitched.base_from_lidar.rotation * Vector3::y();
+        assert!(
+            (forward.z + 7f64.to_radians().sin()).abs() < 1e-12,
+            "{forward}"
+        );
     }
 }

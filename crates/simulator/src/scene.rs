@@ -208,7 +208,20 @@ pub struct Layout {
     /// The car park: x range on the northern side, roof height.
     pub car_park_x_m: (f64, f64),
     pub car_park_roof_m: f64,
+    /// Zebra crossings across the road at [`ZEBRA_AT_M`] (paint on the road plane: class road).
+    pub zebra: bool,
 }
+
+/// Where the zebra crossings start along the centre line (m from the middle of the southern
+/// side, anticlockwise): one on each straight side, each within one quadrant. The first is
+/// 33 m ahead of the start, so the default drive meets it 20–30 m ahead at 2–4 s.
+pub const ZEBRA_AT_M: [f64; 4] = [33.0, 125.0, 200.0, 356.0];
+/// A crossing's band along the road (m).
+pub const ZEBRA_BAND_M: f64 = 3.0;
+/// A stripe's width, and the gap between two (m).
+pub const ZEBRA_STRIPE_M: f64 = 0.5;
+/// Unpainted road between the stripes and each curb (m).
+pub const ZEBRA_CURB_M: f64 = 0.25;
 
 impl Default for Layout {
     /// A 150 × 100 m loop (centre line), 7.5, 9, 6 and 8 m of road, 2.5 m sidewalks, a 50 m
@@ -224,6 +237,7 @@ impl Default for Layout {
             sidewalk_m: 2.5,
             car_park_x_m: (-30.0, 20.0),
             car_park_roof_m: 3.4,
+            zebra: false,
         }
     }
 }
@@ -236,6 +250,8 @@ pub const CURB_OUTER_M: f64 = 0.14;
 
 const ALBEDO_ROAD: [f32; 3] = [0.09, 0.09, 0.10];
 const ALBEDO_MARKING: [f32; 3] = [0.65, 0.65, 0.62];
+/// Zebra-crossing paint, fresh and bright.
+pub const ALBEDO_ZEBRA: [f32; 3] = [0.80, 0.80, 0.77];
 const ALBEDO_SIDEWALK: [f32; 3] = [0.32, 0.31, 0.29];
 const ALBEDO_CURB: [f32; 3] = [0.42, 0.41, 0.39];
 const ALBEDO_GRASS: [f32; 3] = [0.10, 0.19, 0.05];
@@ -463,6 +479,7 @@ impl Scene {
                             normal: n,
                             class: Class::Sidewalk,
                             albedo: ALBEDO_CURB,
+                            paint: false,
                         });
                     }
                     if d.z < 0.0 {
@@ -485,10 +502,14 @@ impl Scene {
 
     fn ground_hit(&self, ray: &Ray, t: f64, normal: Vector3<f64>) -> Hit {
         let p = ray.at(t);
+        let mut paint = false;
         let (class, albedo) = match self.ground(p.x, p.y) {
             Ground::Road => (
                 Class::Road,
-                if self.is_marking(p.x, p.y) {
+                if self.layout.zebra && self.is_zebra(p.x, p.y) {
+                    paint = true;
+                    ALBEDO_ZEBRA
+                } else if self.is_marking(p.x, p.y) {
                     ALBEDO_MARKING
                 } else {
                     ALBEDO_ROAD
@@ -503,7 +524,43 @@ impl Scene {
             normal,
             class,
             albedo,
+            paint,
         }
+    }
+
+    /// The zebra crossings (with [`Layout::zebra`]): for each, the point on the centre line
+    /// where its band starts and the road's heading there (x, y, heading rad), and its half
+    /// width of road (m).
+    #[must_use]
+    pub fn zebra_crossings(&self) -> Vec<(f64, f64, f64, f64)> {
+        if !self.layout.zebra {
+            return Vec::new();
+        }
+        ZEBRA_AT_M
+            .iter()
+            .map(|&s| {
+                let (x, y, yaw, _) = self.layout.centerline.point_at(s);
+                let mid = self.layout.centerline.point_at(s + ZEBRA_BAND_M / 2.0);
+                (x, y, yaw, self.road_half_width(mid.0, mid.1))
+            })
+            .collect()
+    }
+
+    /// True on a zebra stripe: within a crossing's band, [`ZEBRA_STRIPE_M`] wide stripes
+    /// along the road with gaps as wide, from [`ZEBRA_CURB_M`] inside one curb to as far
+    /// inside the other.
+    #[must_use]
+    pub fn is_zebra(&self, x: f64, y: f64) -> bool {
+        ZEBRA_AT_M.iter().any(|&s| {
+            let (x0, y0, yaw, _) = self.layout.centerline.point_at(s);
+            let along = (x - x0) * yaw.cos() + (y - y0) * yaw.sin();
+            if !(0.0..ZEBRA_BAND_M).contains(&along) {
+                return false;
+            }
+            let w = self.road_half_width(x, y) - ZEBRA_CURB_M;
+            let d = self.lateral_offset(x, y);
+            d.abs() < w && (d + w).rem_euclid(2.0 * ZEBRA_STRIPE_M) < ZEBRA_STRIPE_M
+        })
     }
 
     /// A dashed centre line: 3 m dashes every 9 m, 12 cm wide.

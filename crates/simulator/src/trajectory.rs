@@ -24,8 +24,14 @@ pub struct DrivingParams {
     /// Lateral acceleration allowed in the corners (m/s²).
     pub lateral_m_s2: f64,
     /// Arc length of the stop line along the lane (m) and how long the vehicle waits (s).
+    /// A queue stop (`drive::StopParams::at_s`) moves this line to where the queue stands.
     pub stop_at_m: f64,
     pub stop_s: f64,
+    /// Arc length of a final stop along the lane (m): the vehicle stops there and stays
+    /// stopped to the end of the drive (`drive::StopParams::at_end_s` places it). `None`: no
+    /// final stop.
+    #[serde(default)]
+    pub end_stop_at_m: Option<f64>,
 }
 
 impl Default for DrivingParams {
@@ -38,6 +44,7 @@ impl Default for DrivingParams {
             lateral_m_s2: 2.0,
             stop_at_m: 120.0,
             stop_s: 3.0,
+            end_stop_at_m: None,
         }
     }
 }
@@ -66,19 +73,99 @@ pub struct Trajectory {
     lane: RoundedRect,
     /// (arc length, speed, acceleration) at each profile step.
     profile: Vec<(f64, f64, f64)>,
+    stops: Vec<PlannedStop>,
+    queues: Vec<Queue>,
+}
+
+/// A stop the planned vehicle reaches.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannedStop {
+    /// The stop's arc length along the lane (m; the vehicle stands within 2 cm before it).
+    pub at_m: f64,
+    /// How long it waits (s; infinite for the final stop).
+    pub wait_s: f64,
+    /// Drive time its wait begins (s).
+    pub start_s: f64,
+}
+
+/// A queue of stationary cars ahead of one stop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Queue {
+    /// The ego's arc length at the stop (m).
+    stop_m: f64,
+    /// Drive time the standstill begins (s).
+    start_s: f64,
+    /// After the wait the queue drives off ahead of the ego (false at the final stop).
+    drives_off: bool,
+}
+
+/// Below this speed (m/s) the vehicle counts as stationary.
+pub const STATIONARY_M_S: f64 = 0.05;
+/// Cars in a queue.
+pub const QUEUE_CARS: usize = 3;
+/// From the ego's front bumper to the nearest queue car's rear at the stop (m).
+pub const QUEUE_GAP_M: f64 = 6.0;
+/// Between one queue car's front and the next one's rear (m).
+pub const QUEUE_SPACING_M: f64 = 2.5;
+/// The ego's front bumper ahead of `base_link` (m).
+pub const EGO_FRONT_M: f64 = 2.3;
+/// A car's length (m), as [`car`] builds it.
+pub const CAR_LENGTH_M: f64 = 4.5;
+/// When the ego drives on, each queue car moves this many metres per metre the ego drives,
+/// so the queue pulls away ahead of it.
+const QUEUE_DRIVE_OFF: f64 = 1.5;
+/// A queue car is in the scene while its centre is less than this far ahead of the ego along
+/// the lane (m): the queue appears out of sight and leaves out of the lidar's range.
+const QUEUE_IN_SCENE_M: f64 = 150.0;
+const QUEUE_COLOURS: [[f32; 3]; QUEUE_CARS] =
+    [[0.05, 0.10, 0.35], [0.70, 0.68, 0.62], [0.60, 0.05, 0.04]];
+/// The most solids [`Trajectory::traffic`] returns.
+pub const MAX_TRAFFIC: usize = 6;
+
+/// The cars that move (or stand in queues) at one time: at most [`MAX_TRAFFIC`] solids.
+#[derive(Debug, Clone, Copy)]
+pub struct Traffic {
+    solids: [Solid; MAX_TRAFFIC],
+    len: usize,
+}
+
+impl Traffic {
+    fn push(&mut self, s: Solid) {
+        if self.len < MAX_TRAFFIC {
+            self.solids[self.len] = s;
+            self.len += 1;
+        }
+    }
+
+    /// The solids.
+    #[must_use]
+    pub fn as_slice(&self) -> &[Solid] {
+        &self.solids[..self.len]
+    }
 }
 
 impl Trajectory {
     /// Plans `seconds` of driving on the lane of `centerline`.
+    ///
+    /// The vehicle stops at the stop line (`stop_at_m`) for `stop_s`, then at the final stop
+    /// (`end_stop_at_m`) for good, in the order of their arc lengths; a stop already passed
+    /// more than a metre without stopping is skipped.
     #[must_use]
     pub fn plan(centerline: RoundedRect, p: &DrivingParams, seconds: f64) -> Self {
         let lane = centerline.offset(p.lane_offset_m);
         let steps = (seconds / PROFILE_DT_S).ceil() as usize + 2;
         let mut profile = Vec::with_capacity(steps);
+        let mut stops = vec![(p.stop_at_m, p.stop_s)];
+        if let Some(end) = p.end_stop_at_m {
+            stops.push((end, f64::INFINITY));
+            stops.sort_by(|a, b| a.0.total_cmp(&b.0));
+        }
+        let mut stop_times: Vec<Option<f64>> = vec![None; stops.len()];
+        let mut next = 0;
         let (mut s, mut v) = (0.0_f64, 0.0_f64);
         let mut waited: Option<f64> = None;
         let dt = PROFILE_DT_S;
-        for _ in 0..steps {
+        for step in 0..steps {
             // The fastest speed from which every constraint ahead can still be met by braking.
             let mut allowed = p.max_speed_m_s;
             for i in 0..=60 {
@@ -89,12 +176,22 @@ impl Trajectory {
                     allowed = allowed.min((limit * limit + 2.0 * p.brake_m_s2 * ahead).sqrt());
                 }
             }
-            let stopped_long_enough = waited.is_some_and(|w| w >= p.stop_s);
-            if !stopped_long_enough {
-                let to_stop = p.stop_at_m - s;
+            while next < stops.len() && waited.is_none() && stops[next].0 - s < -1.0 {
+                next += 1;
+            }
+            if let Some(&(stop_at_m, stop_s)) = stops.get(next) {
+                let to_stop = stop_at_m - s;
                 if to_stop < 0.02 && v < 0.05 {
                     allowed = 0.0;
-                    *waited.get_or_insert(0.0) += dt;
+                    if stop_times[next].is_none() {
+                        stop_times[next] = Some(step as f64 * dt);
+                    }
+                    let w = waited.get_or_insert(0.0);
+                    *w += dt;
+                    if *w >= stop_s {
+                        next += 1;
+                        waited = None;
+                    }
                 } else if to_stop > 0.0 {
                     allowed = allowed.min((2.0 * p.brake_m_s2 * to_stop).sqrt());
                 }
@@ -107,7 +204,85 @@ impl Trajectory {
             s += v * dt + 0.5 * a * dt * dt;
             v = (v + a * dt).max(0.0);
         }
-        Self { lane, profile }
+        let stops = stops
+            .iter()
+            .zip(stop_times)
+            .filter_map(|(&(at_m, wait_s), t)| {
+                t.map(|start_s| PlannedStop {
+                    at_m,
+                    wait_s,
+                    start_s,
+                })
+            })
+            .collect();
+        Self {
+            lane,
+            profile,
+            stops,
+            queues: Vec::new(),
+        }
+    }
+
+    /// The stops the vehicle reached, in drive order.
+    #[must_use]
+    pub fn stops(&self) -> &[PlannedStop] {
+        &self.stops
+    }
+
+    /// Puts a queue of [`QUEUE_CARS`] stationary cars in the lane ahead of each stop the
+    /// vehicle reached whose arc length is in `at_m`: the nearest car's rear [`QUEUE_GAP_M`]
+    /// ahead of the ego's front bumper once it stands. Queue cars replace the moving cars in
+    /// [`Trajectory::traffic`].
+    #[must_use]
+    pub fn with_queues(mut self, at_m: &[f64]) -> Self {
+        self.queues = self
+            .stops
+            .iter()
+            .filter(|stop| at_m.iter().any(|a| a.to_bits() == stop.at_m.to_bits()))
+            .map(|stop| Queue {
+                stop_m: self.state(stop.start_s).s_m,
+                start_s: stop.start_s,
+                drives_off: stop.wait_s.is_finite(),
+            })
+            .collect();
+        self
+    }
+
+    /// Drive times (s) at which the stops behind queues begin.
+    #[must_use]
+    pub fn queue_stop_times(&self) -> Vec<f64> {
+        self.queues.iter().map(|q| q.start_s).collect()
+    }
+
+    /// Intervals of drive time (start, end, s) in which the vehicle is stationary (speed
+    /// below [`STATIONARY_M_S`]) for at least `min_s`, within the first `seconds`.
+    #[must_use]
+    pub fn stationary(&self, seconds: f64, min_s: f64) -> Vec<(f64, f64)> {
+        let mut out = Vec::new();
+        let mut from: Option<f64> = None;
+        let last = ((seconds / PROFILE_DT_S).round() as usize).min(self.profile.len());
+        for (i, &(_, v, a)) in self.profile[..last].iter().enumerate() {
+            let t = i as f64 * PROFILE_DT_S;
+            // Stationary over the whole step: at rest at its start and not accelerating.
+            let still = v < STATIONARY_M_S && v + a * PROFILE_DT_S < STATIONARY_M_S;
+            match (still, from) {
+                (true, None) => from = Some(t),
+                (false, Some(f)) => {
+                    if t - f >= min_s {
+                        out.push((f, t));
+                    }
+                    from = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(f) = from {
+            let end = last as f64 * PROFILE_DT_S;
+            if end - f >= min_s {
+                out.push((f, end));
+            }
+        }
+        out
     }
 
     /// The lane the vehicle follows.
@@ -195,6 +370,103 @@ impl Trajectory {
     pub fn moving_cars(&self, t: f64) -> [Solid; 2] {
         [self.lead_car(t), self.cut_in_car(t)]
     }
+
+    /// Every car that is not part of the static scene at `t`: the queues' cars when there
+    /// are queues ([`Trajectory::with_queues`]), else the moving cars if `moving`.
+    #[must_use]
+    pub fn traffic(&self, t: f64, moving: bool) -> Traffic {
+        let lead = self.lead_car(t);
+        let mut out = Traffic {
+            solids: [lead; MAX_TRAFFIC],
+            len: 0,
+        };
+        if self.queues.is_empty() {
+            if moving {
+                out.push(lead);
+                out.push(self.cut_in_car(t));
+            }
+            return out;
+        }
+        for (at, albedo) in self.queue_cars(t) {
+            let (x, y, yaw, _) = self.lane.point_at(at);
+            out.push(car(x, y, 0.0, yaw, albedo));
+        }
+        out
+    }
+
+    /// The arc lengths (m) along the lane of the queue cars' centres that are in the scene at
+    /// drive time `t`, nearest queue first, with their colours.
+    #[must_use]
+    pub fn queue_cars(&self, t: f64) -> Vec<(f64, [f32; 3])> {
+        let ego = self.state(t).s_m;
+        let mut out = Vec::new();
+        for q in &self.queues {
+            let moved = if q.drives_off {
+                (ego - q.stop_m).max(0.0) * QUEUE_DRIVE_OFF
+            } else {
+                0.0
+            };
+            for (i, albedo) in QUEUE_COLOURS.iter().enumerate() {
+                let at = q.stop_m
+                    + EGO_FRONT_M
+                    + QUEUE_GAP_M
+                    + CAR_LENGTH_M / 2.0
+                    + i as f64 * (CAR_LENGTH_M + QUEUE_SPACING_M)
+                    + moved;
+                let ahead = at - ego;
+                if ahead > 0.0 && ahead < QUEUE_IN_SCENE_M {
+                    out.push((at, *albedo));
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The arc length (m) of a stop line at which the vehicle, driving as `p` says (with `p`'s
+/// own stop line and final stop), begins to stand still at drive time `at_s` (to the profile's
+/// 10 ms), found by bisection: stopping further along takes longer. With `end` the placed stop
+/// is the final one (`end_stop_at_m`), else the stop line (`stop_at_m`, waiting `p.stop_s`).
+#[must_use]
+pub fn stop_for_time(centerline: RoundedRect, p: &DrivingParams, at_s: f64, end: bool) -> f64 {
+    let with = |at_m: f64| {
+        let mut q = *p;
+        if end {
+            q.end_stop_at_m = Some(at_m);
+        } else {
+            q.stop_at_m = at_m;
+        }
+        q
+    };
+    let horizon = at_s + 2.0;
+    // Stop time of the placed stop, or infinity when it is not reached in the horizon.
+    let time_of = |at_m: f64| {
+        Trajectory::plan(centerline, &with(at_m), horizon)
+            .stops()
+            .iter()
+            .find(|s| s.at_m.to_bits() == at_m.to_bits())
+            .map_or(f64::INFINITY, |s| s.start_s)
+    };
+    // Without the placed stop the vehicle gets no further than this by `at_s`.
+    let free = {
+        let mut q = *p;
+        if end {
+            q.end_stop_at_m = None;
+        } else {
+            q.stop_at_m = f64::INFINITY;
+        }
+        Trajectory::plan(centerline, &q, horizon).state(at_s).s_m
+    };
+    let (mut lo, mut hi) = (0.0, free + 1.0);
+    while hi - lo > 1e-4 {
+        let mid = f64::midpoint(lo, hi);
+        if time_of(mid) <= at_s + 1e-9 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
 }
 
 /// When the car cutting in starts to move into the ego lane, and how long the move takes (s).
