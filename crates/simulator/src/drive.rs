@@ -238,10 +238,10 @@ impl Simulator {
         if !(lo..=hi).contains(&m.height_m) {
             return Err(bad("lidar_mount.height_m", "must be in [1.5, 2.5] m"));
         }
-        if !(m.yaw_deg.abs() <= 360.0) {
+        if !(-360.0..=360.0).contains(&m.yaw_deg) {
             return Err(bad("lidar_mount.yaw_deg", "must be in [-360, 360]°"));
         }
-        if !(m.pitch_deg.abs() <= 30.0) {
+        if !(-30.0..=30.0).contains(&m.pitch_deg) {
             return Err(bad("lidar_mount.pitch_deg", "must be in [-30, 30]°"));
         }
         let st = &params.stops;

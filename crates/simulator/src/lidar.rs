@@ -68,7 +68,7 @@ impl LidarModel {
                 .iter()
                 .map(|&e| Beam {
                     elevation_deg: e,
-                    ring: ((e + 15.0) / 2.0).round() as u16,
+                    ring: f64::midpoint(e, 15.0).round() as u16,
                 })
                 .collect(),
             // Fired interleaved as the HDL-32E does: −30.67, −9.33, −29.33, −8.00, …

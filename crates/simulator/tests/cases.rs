@@ -79,7 +79,7 @@ fn a_stop_at_behind_a_queue_stands_still_for_its_time_with_cars_ahead_then_drive
     let (start, run) = stationary_run(&sim, 1.0, 30.0);
     eprintln!("stationary from {start:.2} s for {run:.2} s");
     assert!((start - 8.0).abs() <= 0.05, "stands still at 8 s: {start}");
-    assert!(run >= 11.9 && run < 12.2, "for 12 s: {run}");
+    assert!((11.9..12.2).contains(&run), "for 12 s: {run}");
     // Decelerating smoothly: never harder than 1.5 × the braking limit, no jump in speed.
     for i in 1..800 {
         let (a, b) = (
@@ -421,6 +421,7 @@ fn the_zebra_crossing_is_bright_road_at_road_height_and_ahead_early_in_the_drive
             (at(a) - 8.0).abs().total_cmp(&(at(b) - 8.0).abs())
         })
         .expect("frames");
+    let scan = sim.scan(k);
     let (mut zebra_i, mut asphalt_i, mut max_dz) = (Vec::new(), Vec::new(), 0.0_f64);
     for (i, p) in scan.exact_world.iter().enumerate() {
         if scan.classes[i] != Class::Road {
@@ -430,7 +431,10 @@ fn the_zebra_crossing_is_bright_road_at_road_height_and_ahead_early_in_the_drive
         if sim.scene.is_zebra(p.x, p.y) {
             zebra_i.push(intensity);
             max_dz = max_dz.max(p.z.abs());
-            assert_eq!(scan.truth.points[i].intensity, f32::from(Class::Road.id()));
+            assert_eq!(
+                scan.truth.points[i].intensity.to_bits(),
+                f32::from(Class::Road.id()).to_bits()
+            );
         } else if (p.x - x0).hypot(p.y - y0) < 8.0 {
             asphalt_i.push(intensity);
         }
