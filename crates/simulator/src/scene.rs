@@ -553,8 +553,10 @@ impl Scene {
     pub fn is_zebra(&self, x: f64, y: f64) -> bool {
         ZEBRA_AT_M.iter().any(|&s| {
             let (x0, y0, yaw, _) = self.layout.centerline.point_at(s);
-            let along = (x - x0) * yaw.cos() + (y - y0) * yaw.sin();
-            if !(0.0..ZEBRA_BAND_M).contains(&along) {
+            let (sy, cy) = yaw.sin_cos();
+            let along = (x - x0) * cy + (y - y0) * sy;
+            let across = (y - y0) * cy - (x - x0) * sy;
+            if !(0.0..ZEBRA_BAND_M).contains(&along) || across.abs() > 6.0 {
                 return false;
             }
             let w = self.road_half_width(x, y) - ZEBRA_CURB_M;

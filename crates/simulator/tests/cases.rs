@@ -13,6 +13,7 @@ use roadtruth_simulator::drive::{LidarMount, Params, Publish, Simulator, StopPar
 use roadtruth_simulator::lidar::{LidarModel, LidarParams};
 use roadtruth_simulator::output::Format;
 use roadtruth_simulator::rig::NUSCENES_LIDAR_YAW_DEG;
+use roadtruth_simulator::scene::ZEBRA_AT_M;
 use roadtruth_simulator::trajectory::{EGO_FRONT_M, STATIONARY_M_S};
 
 fn small(seconds: f64) -> Params {
@@ -394,6 +395,36 @@ fn the_zebra_crossing_is_bright_road_at_road_height_and_ahead_early_in_the_drive
     // Ahead of the vehicle 20–30 m at some moment of the first 10 s.
     let crossings = sim.scene.zebra_crossings();
     assert_eq!(crossings.len(), 4);
+    // Paint only in the four bands, about half of each band painted.
+    let c = sim.scene.layout.centerline;
+    let steps = (c.length() / 0.1) as u32;
+    let (mut painted, mut in_bands) = (0u32, 0u32);
+    for i in 0..steps {
+        let s = f64::from(i) * 0.1 + 0.05;
+        let band = ZEBRA_AT_M.iter().any(|&a| (a..a + 3.0).contains(&s));
+        for j in -20..=20 {
+            // Out from the centre line (right of the anticlockwise heading is outwards).
+            let (x0, y0, yaw, _) = c.point_at(s);
+            let d = f64::from(j) * 0.2 + 0.01;
+            let (x, y) = (x0 + d * yaw.sin(), y0 - d * yaw.cos());
+            if sim.scene.ground(x, y) != roadtruth_simulator::scene::Ground::Road {
+                continue;
+            }
+            if band {
+                in_bands += 1;
+            }
+            if sim.scene.is_zebra(x, y) {
+                assert!(
+                    band,
+                    "paint outside the crossings at s = {s:.2}, offset {j}"
+                );
+                painted += 1;
+            }
+        }
+    }
+    let share = f64::from(painted) / f64::from(in_bands);
+    eprintln!("{share:.2} of the crossings' road painted");
+    assert!((0.35..0.6).contains(&share), "{share}");
     let (x0, y0, _, _) = crossings[0];
     let ahead_at = (0..100)
         .map(|i| f64::from(i) * 0.1)
