@@ -335,6 +335,17 @@ fn road_points_are_patchwork_ground_and_cover_its_ground_in_the_lane_ahead() {
             }
         }
         for (i, cloud) in clouds.iter().enumerate() {
+            if cloud.ring_count() < 64 {
+                // The stopped excerpt's last scan (frame 77 of the drive) is cut short in the
+                // shared data: 69,719 points, its 20 lowest lasers missing.
+                println!(
+                    "{rel} frame {i}: {} rings, {} points: not a whole sweep, left out",
+                    cloud.ring_count(),
+                    cloud.points.len()
+                );
+                assert_eq!((rel, i), (STOPPED, 7), "an incomplete sweep");
+                continue;
+            }
             let base_from_lidar = tf.lookup("imu_link", &cloud.frame_id).expect("calibrated");
             let s =
                 roadtruth_pipeline::scan::process(cloud, &base_from_lidar, Some(&poses), &params)

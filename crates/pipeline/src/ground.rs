@@ -32,6 +32,9 @@ const DRAW_INLIER_M: f64 = 0.04;
 const BELOW_M: f64 = 0.5;
 /// The refinement keeps points this close (m).
 const REFINE_M: f64 = 0.06;
+/// A plane that fewer candidates than this share support is no ground plane (a sweep whose
+/// low rings are missing, or that sees only cars around it).
+const MIN_SUPPORT: f64 = 0.15;
 /// Azimuth sectors per ring for the candidates.
 const SECTORS: usize = 90;
 /// Horizontal range of the candidates (m): nearer returns are the vehicle itself, farther ones
@@ -172,7 +175,7 @@ pub fn fit(
         .filter(|p| (plane.normal.dot(p) + plane.d).abs() <= INLIER_M)
         .count();
     plane.support = support as f64 / candidates.len() as f64;
-    (support >= 10).then_some(plane)
+    (support >= 10 && plane.support >= MIN_SUPPORT).then_some(plane)
 }
 
 /// The lowest return of each (ring, azimuth sector) within the candidates' range.
