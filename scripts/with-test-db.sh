@@ -4,7 +4,7 @@
 # The command sees DATABASE_URL (a superuser, as #[sqlx::test] needs) and ROADTRUTH_TEST_PG_DIR.
 # initdb refuses to run as root: as root the cluster runs as the unprivileged `postgres` user.
 # Without PostgreSQL or PostGIS the command still runs, without DATABASE_URL: tests that need the
-# database print SKIP.
+# database print SKIP (under CI, `CI` set, it fails instead).
 set -euo pipefail
 
 BIN="${ROADTRUTH_PG_BIN:-/usr/lib/postgresql/15/bin}"
@@ -13,6 +13,13 @@ if [ -n "${DATABASE_URL:-}" ]; then
   exec "$@"
 fi
 if [ ! -x "$BIN/initdb" ] || [ ! -f /usr/share/postgresql/15/extension/postgis.control ]; then
+  case "${CI:-}" in
+    "" | 0 | false | FALSE | False) ;;
+    *)
+      echo "== test db: FAILED: no PostgreSQL 15 + PostGIS here (apt-get install -y postgresql-15-postgis-3); CI requires them" >&2
+      exit 3
+      ;;
+  esac
   echo "== test db: SKIP: no PostgreSQL 15 + PostGIS here (apt-get install -y postgresql-15-postgis-3); database tests will skip" >&2
   exec "$@"
 fi

@@ -1,8 +1,10 @@
 //! End-to-end tests of the `roadtruth` binary: real processes, real files, exit codes.
-#![allow(clippy::print_stderr, reason = "skips print why")]
 
 use std::path::PathBuf;
 use std::process::Command;
+
+#[path = "support/skip.rs"]
+mod skip;
 
 use serde_json::Value;
 
@@ -19,7 +21,7 @@ fn shared(rel: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!("SKIP: {} is absent", p.display());
+        skip::skip_or_fail(format_args!("{} is absent", p.display()));
         None
     }
 }

@@ -1,10 +1,11 @@
 //! End-to-end tests of `roadtruth labels`: a simulated drive exported by the binary, its files
 //! read back by numpy and Pillow as other tools would, and bad input refused with a clear error.
 
-#![allow(clippy::print_stderr, reason = "skip reasons")]
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
+
+#[path = "support/skip.rs"]
+mod skip;
 
 use serde_json::Value;
 
@@ -147,14 +148,14 @@ fn labels_writes_images_labels_points_and_a_card_that_numpy_and_pillow_read() {
         assert!(leftovers.is_empty(), "{leftovers:?}");
 
         let Some(py) = python() else {
-            eprintln!("SKIP: the Python check (no .venv/bin/python; set ROADTRUTH_PYTHON)");
+            skip::skip_or_fail("the Python check (no .venv/bin/python; set ROADTRUTH_PYTHON)");
             continue;
         };
         if !has_numpy_and_pillow(&py) {
-            eprintln!(
-                "SKIP: the Python check ({} lacks numpy or Pillow; pip install -r scripts/requirements.txt)",
+            skip::skip_or_fail(format_args!(
+                "the Python check ({} lacks numpy or Pillow; pip install -r scripts/requirements.txt)",
                 py.display()
-            );
+            ));
             continue;
         }
         let read = succeed(Command::new(&py).args(["-c", READER]).arg(&out));

@@ -1,31 +1,35 @@
 //! `roadtruth model check` end to end: the real binary on the ESPNet manifest and a KITTI image.
 #![allow(
     clippy::print_stdout,
-    reason = "SKIP lines and measured numbers are the test's report"
+    reason = "measured numbers are the test's report"
 )]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+#[path = "support/skip.rs"]
+mod skip;
+use skip::skip_or_fail;
+
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The shared data, the ONNX file and the runtime library, or SKIP.
+/// The shared data, the ONNX file and the runtime library, or `skip_or_fail`.
 fn inputs() -> Option<(PathBuf, PathBuf)> {
     let shared = std::env::var_os("ROADTRUTH_SHARED_DATA")
         .map_or_else(|| repo().join("../shared/data"), PathBuf::from);
     let onnx = shared.join("models/espnet_cityscapes/espnet_p2_q8.onnx");
     let image = shared.join("kitti/raw/2011_09_26_drive_0052_sync/image_02/data/0000000000.png");
     if !onnx.is_file() || !image.is_file() {
-        println!(
-            "SKIP: no ESPNet model or KITTI image under {}",
+        skip_or_fail(format_args!(
+            "no ESPNet model or KITTI image under {}",
             shared.display()
-        );
+        ));
         return None;
     }
     if let Err(e) = roadtruth_segmentation::runtime::resolve_library(None) {
-        println!("SKIP: {e}");
+        skip_or_fail(e);
         return None;
     }
     Some((onnx, image))
@@ -75,14 +79,37 @@ fn model_check_reports_shapes_road_fraction_and_timings_as_json_and_writes_the_o
         j["ms_per_image"]
     );
     assert!(road > 0.05 && road < 0.5, "{road}");
-    assert!(j["ms_per_image"].as_f64().expect("ms") > 0.0);
+    // The timings (figures, never bounded here): one run was timed, the per-image time is a
+    // measured duration and its three stages are parts of it.
+    let t = &j["timing"];
+    assert_eq!(t["runs"], 1, "{t}");
+    let ms = |v: &serde_json::Value, name: &str| {
+        let x = v[name].as_f64().unwrap_or(f64::NAN);
+        assert!(x.is_finite() && x > 0.0, "{name} is not a duration: {v}");
+        x
+    };
+    let per_image = ms(&j, "ms_per_image");
+    let stages: f64 = ["preprocess_ms", "inference_ms", "postprocess_ms"]
+        .iter()
+        .map(|name| ms(t, name))
+        .sum();
     assert!(
-        j["golden"]
-            .as_array()
-            .expect("golden")
-            .iter()
-            .all(|g| g["passed"] == true)
+        stages <= per_image,
+        "the stages ({stages} ms) fit in the image's {per_image} ms: {t}"
     );
+    ms(t, "session_ms");
+    // Every golden case of the manifest was run, and passed.
+    let manifest =
+        std::fs::read_to_string(repo().join("models/espnet_p2_q8.toml")).expect("manifest");
+    let cases = manifest
+        .lines()
+        .filter(|l| l.trim() == "[[golden]]")
+        .count();
+    let golden = j["golden"].as_array().expect("golden");
+    assert!(cases >= 1, "the manifest has golden cases");
+    assert_eq!(golden.len(), cases, "{golden:?}");
+    assert!(golden.iter().all(|g| g["passed"] == true), "{golden:?}");
+    assert_eq!(j["ok"], true);
     let overlay = image::open(dir.path().join("overlay.png")).expect("overlay written");
     assert_eq!((overlay.width(), overlay.height()), (1242, 375));
 }

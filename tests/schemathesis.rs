@@ -3,15 +3,13 @@
 //! ones — and checks that none gets a 5xx and that every response (status, content type, body)
 //! is what the document says. The server is `roadtruth demo` (embedded database, a simulated
 //! drive evaluated with two models), so the ids it finds lead to real rows.
-#![allow(
-    clippy::print_stderr,
-    reason = "tests print why they skip and what they measured"
-)]
+#![allow(clippy::print_stderr, reason = "tests print what they measured")]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use support::skip::skip_or_fail;
 use support::{get, start_demo, stop};
 
 mod support;
@@ -55,15 +53,15 @@ fn count_requests(ndjson: &Path) -> (u64, u64) {
 #[test]
 fn schemathesis_finds_no_server_error_and_no_response_outside_the_document() {
     if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
-        eprintln!("SKIP: PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)");
+        skip_or_fail("PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)");
         return;
     }
     let schemathesis = venv_bin("schemathesis");
     if !schemathesis.is_file() {
-        eprintln!(
-            "SKIP: {} is absent (make setup installs scripts/requirements.txt)",
+        skip_or_fail(format_args!(
+            "{} is absent (make setup installs scripts/requirements.txt)",
             schemathesis.display()
-        );
+        ));
         return;
     }
     let tmp = tempfile::tempdir().expect("tempdir");

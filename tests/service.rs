@@ -3,12 +3,12 @@
 //! `roadtruth demo` from start to a served result, and its map dashboard in a real browser:
 //! `web/tests/e2e.mjs` drives headless Chromium through the page with Playwright (sign in, the
 //! map by band, a frame's panel, drawn regions, charts, compare, exports, an upload and an
-//! evaluation) and writes its steps to `results.json`; steps that need a route the server
-//! does not have are skipped by the script, which says so.
+//! evaluation) and writes its steps to `results.json`; outside CI, steps that need a route the
+//! server does not have are skipped by the script, which says so; under CI each is required.
 //!
 //! The database comes from `DATABASE_URL` (`make test` starts a throwaway cluster); each test
 //! makes a database of its own in it. The demo tests run the embedded cluster instead.
-#![allow(clippy::print_stderr, reason = "tests print why they skip")]
+#![allow(clippy::print_stderr, reason = "the browser test prints its steps")]
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 
 use sqlx::{Connection as _, PgConnection};
 use support::browser::{chromium, missing_browser};
+use support::skip::skip_or_fail;
 use support::{fresh_database, get, roadtruth, rt, start_demo, stop};
 
 mod support;
@@ -299,7 +300,7 @@ fn a_worker_killed_mid_evaluation_is_replaced_and_every_frame_is_written_once_as
 #[test]
 fn workers_carry_on_when_the_database_restarts_mid_run() {
     if std::env::var_os("DATABASE_URL").is_none() {
-        eprintln!("SKIP: DATABASE_URL is not set (no PostgreSQL here)");
+        skip_or_fail("DATABASE_URL is not set (no PostgreSQL here)");
         return;
     }
     let tmp = tempfile::tempdir().expect("tempdir");
@@ -350,7 +351,7 @@ fn workers_carry_on_when_the_database_restarts_mid_run() {
 #[test]
 fn the_demo_serves_two_evaluated_models_within_minutes() {
     if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
-        eprintln!("SKIP: PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)");
+        skip_or_fail("PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)");
         return;
     }
     let tmp = tempfile::tempdir().expect("tempdir");
@@ -418,7 +419,7 @@ fn the_demo_serves_two_evaluated_models_within_minutes() {
 /// Steps that need only what every server has; they must pass, not be skipped.
 const CORE_STEPS: &[&str] = &[
     "sign in with the token",
-    "the map shows the frames in the four band colours",
+    "the map draws each frame in its band's colour and the legend shows all four",
     "the page loads nothing from outside the server (works offline)",
     "clicking a red point opens its panel with the overlay image",
     "the band filter hides the other bands",
@@ -429,6 +430,16 @@ const CORE_STEPS: &[&str] = &[
     "two evaluations side by side on synced maps",
     "the models × drives table marks the best model per drive",
     "the colour-blind palette recolours the map and the legend",
+];
+
+/// Steps that need a route (e2e.mjs reads the server's OpenAPI document): outside CI one may
+/// be skipped, saying which route is missing; under CI each must pass like the core steps.
+const ROUTE_STEPS: &[&str] = &[
+    "the region statistics equal the API's",
+    "the difference map has cells",
+    "a recording's conditions and tags are edited on the page",
+    "a drive uploads through the file input with a progress bar to 100 %",
+    "an evaluation starts from the page and its progress reaches the end",
 ];
 
 fn root() -> PathBuf {
@@ -448,7 +459,7 @@ fn missing_prerequisite() -> Option<String> {
 #[test]
 fn the_dashboard_shows_the_demo_drives_by_band_in_a_real_browser() {
     if let Some(why) = missing_prerequisite() {
-        eprintln!("SKIP: {why}");
+        skip_or_fail(why);
         return;
     }
     let tmp = tempfile::tempdir().expect("tempdir");
@@ -512,6 +523,17 @@ fn the_dashboard_shows_the_demo_drives_by_band_in_a_real_browser() {
     };
     for name in CORE_STEPS {
         assert_eq!(status_of(name), "passed", "step {name:?}");
+    }
+    for name in ROUTE_STEPS {
+        let status = status_of(name);
+        if support::skip::under_ci() {
+            assert_eq!(status, "passed", "step {name:?} (CI requires every step)");
+        } else {
+            assert!(
+                status == "passed" || status == "skipped",
+                "step {name:?}: {status}"
+            );
+        }
     }
     let failed: Vec<_> = steps.iter().filter(|s| s["status"] == "failed").collect();
     assert!(failed.is_empty(), "failed steps: {failed:#?}");

@@ -6,10 +6,7 @@
 //!
 //! Needs `DATABASE_URL` (`make test` starts a throwaway cluster) and a Python with `tuspy`
 //! (`ROADTRUTH_PYTHON`, else `.venv`); SKIPs without them. About 2.1 GB of disk in a tempdir.
-#![allow(
-    clippy::print_stderr,
-    reason = "tests print why they skip, and the figures"
-)]
+#![allow(clippy::print_stderr, reason = "tests print the figures")]
 
 use std::io::{BufWriter, Write as _};
 use std::path::{Path, PathBuf};
@@ -19,6 +16,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use sqlx::{Connection as _, PgConnection};
+use support::skip::skip_or_fail;
 use support::{fresh_database, roadtruth, rt, stop};
 
 mod support;
@@ -26,7 +24,7 @@ mod support;
 /// The padding attachment: with the 2 s drive, the file is a little over 2 GiB.
 const PADDING_BYTES: u64 = 2 * 1024 * 1024 * 1024 + 12_345;
 
-/// The venv's Python with tuspy, or `None` (SKIP).
+/// The venv's Python with tuspy, or `None` (`skip_or_fail`).
 fn python_with_tuspy() -> Option<PathBuf> {
     let py = std::env::var_os("ROADTRUTH_PYTHON").map_or_else(
         || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python"),
@@ -38,10 +36,10 @@ fn python_with_tuspy() -> Option<PathBuf> {
             .status()
             .is_ok_and(|s| s.success());
     if !has {
-        eprintln!(
-            "SKIP: no Python with tuspy at {} (pip install -r scripts/requirements.txt, or set ROADTRUTH_PYTHON)",
+        skip_or_fail(format_args!(
+            "no Python with tuspy at {} (pip install -r scripts/requirements.txt, or set ROADTRUTH_PYTHON)",
             py.display()
-        );
+        ));
     }
     has.then_some(py)
 }

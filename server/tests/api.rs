@@ -3,6 +3,9 @@
 
 use std::time::Duration;
 
+#[path = "../../tests/support/skip.rs"]
+mod skip;
+
 use axum::Router;
 use axum::body::Body;
 use axum::http::{HeaderMap, Method, Request, StatusCode, header};
@@ -259,7 +262,7 @@ async fn the_dashboard_and_its_settings_are_public_and_the_api_is_not() {
         .and_then(|rest| rest.split('"').next())
         .filter(|src| src.starts_with("/assets/"))
     else {
-        eprintln!("SKIP (part): web/dist is not built, so / is the placeholder page");
+        skip::skip_or_fail("(the asset part) web/dist is not built, so / is the placeholder page");
         return;
     };
     let asset = send(&app, get_req(script, None)).await;

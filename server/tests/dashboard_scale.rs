@@ -5,10 +5,7 @@
 //! tile. The times are printed as figures, never asserted; what is asserted is that the map
 //! really fetched tiles, got them and drew frames at every step.
 
-#![allow(
-    clippy::print_stderr,
-    reason = "the test reports its figures and why it skips"
-)]
+#![allow(clippy::print_stderr, reason = "the test reports its figures")]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -24,6 +21,8 @@ use sqlx::PgPool;
 #[path = "../../tests/support/browser.rs"]
 mod browser;
 mod scale;
+#[path = "../../tests/support/skip.rs"]
+mod skip;
 use browser::{chromium, missing_browser};
 
 fn root() -> PathBuf {
@@ -36,7 +35,7 @@ fn root() -> PathBuf {
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn the_map_over_a_million_frames_loads_and_draws_its_tiles_at_city_zoom(pool: PgPool) {
     if let Some(why) = missing_browser(&root()) {
-        eprintln!("SKIP: {why}");
+        skip::skip_or_fail(why);
         return;
     }
     let store = Store::from_pool(pool);
@@ -133,7 +132,15 @@ async fn the_map_over_a_million_frames_loads_and_draws_its_tiles_at_city_zoom(po
             step["rendered"].as_u64().unwrap_or(0) > 0,
             "{name}: no frame was drawn: {step}"
         );
-        for status in step["tile_statuses"].as_array().into_iter().flatten() {
+        // Each step goes to tiles the map has not loaded yet, so it fetches some, and all of
+        // them answer.
+        assert!(
+            step["tile_requests"].as_u64().unwrap_or(0) > 0,
+            "{name}: no tile was fetched: {step}"
+        );
+        let statuses = step["tile_statuses"].as_array().expect("tile_statuses");
+        assert!(!statuses.is_empty(), "{name}: {step}");
+        for status in statuses {
             assert!(
                 status == 200 || status == 304,
                 "{name}: a tile answered {status}"
@@ -143,15 +150,16 @@ async fn the_map_over_a_million_frames_loads_and_draws_its_tiles_at_city_zoom(po
     // The evaluation is shown from vector tiles, fitted to its 4 km drive without its frames
     // in the page; its frames arrive afterwards for the filters.
     assert_eq!(first["source"], "tiles", "{first}");
-    assert!(first["tile_requests"].as_u64().unwrap_or(0) > 0, "{first}");
-    assert!(
-        result["city_zoom"]["tile_requests"].as_u64().unwrap_or(0) > 0,
-        "zooming out to the city fetched no tile"
-    );
     assert!(
         first["zoom"]
             .as_f64()
-            .is_some_and(|z| (12.0..16.0).contains(&z))
+            .is_some_and(|z| (12.0..16.0).contains(&z)),
+        "{first}"
     );
-    assert!(first["frames_in_page_ms"].as_u64().is_some(), "{first}");
+    // ... and every one of its frames reached the page afterwards.
+    assert_eq!(
+        first["frames_in_page"].as_u64(),
+        Some(scale::FRAMES_PER_DRIVE),
+        "{first}"
+    );
 }

@@ -2,9 +2,9 @@
 //! band, score and conditions, frames.csv, region statistics and saved regions, comparisons,
 //! vector tiles and TileJSON. Every expected value is computed here from the rows written.
 
-#![allow(clippy::print_stdout, reason = "the ogrinfo test says why it skips")]
-
 mod common;
+#[path = "../../tests/support/skip.rs"]
+mod skip;
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -759,7 +759,7 @@ async fn ogrinfo_reads_frames_geojson_and_a_regions_frames_geojson(pool: PgPool)
         .output()
         .is_err()
     {
-        println!("SKIP: ogrinfo (Debian gdal-bin) is not installed");
+        skip::skip_or_fail("ogrinfo (Debian gdal-bin) is not installed");
         return;
     }
     let store = Store::from_pool(pool);

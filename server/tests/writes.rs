@@ -1,9 +1,11 @@
 //! The routes that change things, against a real PostgreSQL + PostGIS (`#[sqlx::test]`):
 //! evaluations (create, cancel, live events), a frame's overlay, models (label topic as JSON,
 //! ONNX as multipart, delete), recording tags and conditions, CORS, and tokens.
-#![allow(clippy::print_stderr, reason = "a test prints why it skips")]
 
 use std::path::PathBuf;
+
+#[path = "../../tests/support/skip.rs"]
+mod skip;
 
 use axum::Router;
 use axum::body::Body;
@@ -491,7 +493,9 @@ async fn label_topic_models_are_stored_once_and_deleted_only_when_unused(pool: P
 fn espnet() -> Result<(String, PathBuf), String> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let manifest = root.join("models/espnet_p2_q3.toml");
-    let weights = root.join("../shared/data/models/espnet_cityscapes/espnet_p2_q3.onnx");
+    let shared = std::env::var_os("ROADTRUTH_SHARED_DATA")
+        .map_or_else(|| root.join("../shared/data"), PathBuf::from);
+    let weights = shared.join("models/espnet_cityscapes/espnet_p2_q3.onnx");
     if !weights.is_file() {
         return Err(format!("{} is absent", weights.display()));
     }
@@ -527,7 +531,7 @@ async fn an_onnx_model_is_checked_by_its_golden_cases_before_it_is_stored(pool: 
     let (manifest, weights) = match espnet() {
         Ok(found) => found,
         Err(why) => {
-            eprintln!("SKIP an_onnx_model_is_checked…: {why}");
+            skip::skip_or_fail(why);
             return;
         }
     };

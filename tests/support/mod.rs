@@ -1,6 +1,5 @@
 //! Helpers shared by the end-to-end tests of this folder (each binary uses some of them).
 #![allow(dead_code, reason = "each test binary uses a part of these")]
-#![allow(clippy::print_stderr, reason = "they say why a test skips")]
 
 use std::io::{BufRead as _, Read as _, Write as _};
 use std::path::Path;
@@ -10,6 +9,9 @@ use std::time::{Duration, Instant};
 use sqlx::{Connection as _, PgConnection};
 
 pub mod browser;
+pub mod skip;
+
+use skip::skip_or_fail;
 
 /// The `roadtruth` binary, logging at info, not reading a data directory from the environment.
 pub fn roadtruth() -> Command {
@@ -26,10 +28,10 @@ pub fn rt() -> tokio::runtime::Runtime {
         .expect("runtime")
 }
 
-/// A fresh database on the test cluster, or `None` (SKIP) without one.
+/// A fresh database on the test cluster, or `None` (`skip_or_fail`) without one.
 pub fn fresh_database(name: &str) -> Option<String> {
     let Ok(base) = std::env::var("DATABASE_URL") else {
-        eprintln!("SKIP: DATABASE_URL is not set (run through `make test`)");
+        skip_or_fail("DATABASE_URL is not set (run through `make test`)");
         return None;
     };
     let db = format!("e2e_{name}_{}", std::process::id());

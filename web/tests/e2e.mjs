@@ -1,13 +1,14 @@
 // The dashboard end to end in headless Chromium (Playwright), against a running roadtruth
 // (`roadtruth demo`): sign in, see the frames by band, open a frame, draw a region, chart,
-// compare, export, upload, evaluate. Run by tests/dashboard.rs:
+// compare, export, upload, evaluate. Run by tests/service.rs
+// (`the_dashboard_shows_the_demo_drives_by_band_in_a_real_browser`):
 //
 //   node web/tests/e2e.mjs URL TOKEN OUTDIR [RECORDING_FILE]
 //
 // Writes OUTDIR/results.json ({steps: [{name, status: passed|failed|skipped, detail}], perf})
-// and screenshots; exits 1 when any step failed. Steps that need a route the server does not
-// have (read from its OpenAPI document) are skipped with that reason, so the script runs
-// before and after those routes land.
+// and screenshots; exits 1 when any step failed. Outside CI, steps that need a route the server
+// does not have (read from its OpenAPI document) are skipped with that reason; under CI (`CI`
+// set, not `false`/`0`) every step is required, so a missing route fails its step.
 
 import { chromium } from 'playwright-core';
 import { mkdirSync, readFileSync, writeFileSync } from 'node:fs';
@@ -21,6 +22,7 @@ if (!url || !token || !outDir) {
 mkdirSync(outDir, { recursive: true });
 const origin = new URL(url).origin;
 
+const underCi = !['', '0', 'false'].includes((process.env.CI ?? '').trim().toLowerCase());
 const steps = [];
 const perf = {};
 const started = Date.now();
@@ -32,6 +34,11 @@ function log(...args) {
 async function step(name, fn, { needs } = {}) {
   if (needs) {
     const missing = needs.filter((p) => !routes.has(p));
+    if (missing.length > 0 && underCi) {
+      steps.push({ name, status: 'failed', detail: `CI requires this step; the server has no ${missing.join(', ')}` });
+      log('FAIL', name, '—', `CI requires this step; the server has no ${missing.join(', ')}`);
+      return undefined;
+    }
     if (missing.length > 0) {
       steps.push({ name, status: 'skipped', detail: `the server has no ${missing.join(', ')}` });
       log('SKIP', name, '—', `the server has no ${missing.join(', ')}`);
@@ -165,7 +172,17 @@ await step('sign in with the token', async () => {
   return 'a wrong token is refused, the right one signs in';
 });
 
-await step('the map shows the frames in the four band colours', async () => {
+/** The legend's four band swatches, as the browser computes their colour (`rgb(r, g, b)`). */
+async function legendSwatches() {
+  return page.evaluate(() => [...document.querySelectorAll('#legend .legend-row .dot')].slice(0, 4).map((d) => getComputedStyle(d).backgroundColor));
+}
+
+/** `#rrggbb` as the browser writes a computed colour. */
+function rgb(hex) {
+  return `rgb(${[1, 3, 5].map((i) => parseInt(hex.slice(i, i + 2), 16)).join(', ')})`;
+}
+
+await step('the map draws each frame in its band\'s colour and the legend shows all four', async () => {
   await page.waitForFunction(() => document.getElementById('map-status')?.dataset.evaluation);
   await showOnMap(worst.id);
   const t0 = Date.now();
@@ -176,13 +193,25 @@ await step('the map shows the frames in the four band colours', async () => {
   assert(rendered.length > 0, 'frames are rendered');
   for (const b of want) assert(got.has(b), `band ${b} is rendered (rendered: ${[...got]})`);
   assert(new Set(rendered.map((f) => f.frame_index)).size === expected.length, `every frame is rendered (${new Set(rendered.map((f) => f.frame_index)).size} of ${expected.length})`);
+  // Each drawn point carries its own frame's band, and the layer colours band b with palette[b].
+  const bandOf = new Map(expected.map((f) => [f.properties.frame_index, f.properties.band ?? 0]));
+  const wrong = rendered.filter((f) => (f.band ?? 0) !== bandOf.get(f.frame_index));
+  assert(wrong.length === 0, `${wrong.length} points carry another frame's band (frame ${wrong[0]?.frame_index})`);
+  const expression = await page.evaluate(() => window.__roadtruth.map.getPaintProperty('frames-circles', 'circle-color'));
+  const paper = await page.evaluate(() => window.__roadtruth.palette());
+  for (const b of [1, 2, 3, 4]) {
+    const at = expression.indexOf(b, 2);
+    assert(at > 0 && expression[at + 1] === paper[b], `the layer colours band ${b} ${paper[b]} (${JSON.stringify(expression)})`);
+  }
+  const swatches = await legendSwatches();
+  assert(JSON.stringify(swatches) === JSON.stringify([1, 2, 3, 4].map((b) => rgb(paper[b]))), `the legend shows the four band colours (${swatches})`);
   // The colours on screen: decode the screenshot in the page and count pixels near each band's colour.
   const shot = await page.screenshot({ path: join(outDir, 'map.png'), clip: await mapRect() });
   const palette = await page.evaluate(() => window.__roadtruth.palette());
   const counts = await countColours(shot, palette);
   for (const b of want) if (b >= 1) assert(counts[b] > 0, `band ${b}'s colour ${palette[b]} is on screen (${JSON.stringify(counts)})`);
   perf.query_ms = Date.now() - t0;
-  return { bands_in_data: [...want].sort(), bands_rendered: [...got].sort(), pixels_per_band: counts, frames: expected.length };
+  return { bands_in_data: [...want].sort(), bands_rendered: [...got].sort(), pixels_per_band: counts, frames: expected.length, legend: swatches };
 });
 
 /** Pixels of a PNG (decoded by the browser) within a small distance of each band colour. */
@@ -218,7 +247,8 @@ await step('the page loads nothing from outside the server (works offline)', asy
 
 await step('clicking a red point opens its panel with the overlay image', async () => {
   const rendered = await page.evaluate(() => window.__roadtruth.renderedFrames());
-  const red = rendered.find((f) => f.band === 4) ?? rendered.find((f) => f.band === 3) ?? rendered[0];
+  const red = rendered.find((f) => f.band === 4);
+  assert(red, `a red (band 4) point is on the map (bands drawn: ${[...new Set(rendered.map((f) => f.band))]})`);
   const box = await mapRect();
   const xy = await page.evaluate((c) => window.__roadtruth.map.project(c), red.coordinates);
   await page.mouse.click(box.x + xy.x, box.y + xy.y);
@@ -231,7 +261,7 @@ await step('clicking a red point opens its panel with the overlay image', async 
   });
   await page.screenshot({ path: join(outDir, 'frame-panel.png') });
   assert(panel.overlay === 'loaded' && panel.width > 0, `the overlay loaded (${panel.overlay}, ${panel.width} px)`);
-  assert(panel.band === String(red.band), `the panel is the clicked band-${red.band} frame (got band ${panel.band})`);
+  assert(panel.band === '4', `the panel is the clicked red frame's (got band ${panel.band})`);
   for (const word of ['validation', 'precision', 'IoU', 'truth quality', 'exposure', 'shadow', 'sun', 'time', 'position']) {
     assert(panel.text.includes(word), `the panel shows ${word}`);
   }
@@ -412,15 +442,20 @@ await step('the models × drives table marks the best model per drive', async ()
 });
 
 await step('the colour-blind palette recolours the map and the legend', async () => {
+  const paperColours = await page.evaluate(() => window.__roadtruth.palette());
   await page.selectOption('#palette', 'colorblind');
   await mapIdle();
   const colour = await page.evaluate(() => JSON.stringify(window.__roadtruth.map.getPaintProperty('frames-circles', 'circle-color')));
   const palette = await page.evaluate(() => window.__roadtruth.palette());
   const shot = await page.screenshot({ path: join(outDir, 'map-colorblind.png'), clip: await mapRect() });
   const counts = await countColours(shot, palette);
+  const swatches = await legendSwatches();
   await page.selectOption('#palette', 'paper');
+  await page.waitForFunction((want) => [...document.querySelectorAll('#legend .legend-row .dot')].slice(0, 4).map((d) => getComputedStyle(d).backgroundColor).join() === want, [1, 2, 3, 4].map((b) => rgb(paperColours[b])).join());
   assert(colour.includes(palette[4]) && counts[4] > 0, `the red band is ${palette[4]} on screen (${JSON.stringify(counts)})`);
-  return counts;
+  for (const b of [1, 2, 3, 4]) assert(palette[b] !== paperColours[b], `band ${b} changes colour`);
+  assert(JSON.stringify(swatches) === JSON.stringify([1, 2, 3, 4].map((b) => rgb(palette[b]))), `the legend shows the colour-blind colours (${swatches}; palette ${JSON.stringify(palette)})`);
+  return { counts, legend: swatches };
 });
 
 await step('a recording\'s conditions and tags are edited on the page', async () => {

@@ -101,6 +101,7 @@ const first = {
   idle_ms: shownIdleMs,
   wall_ms: shownMs,
   frames_in_page_ms: await framesLoaded,
+  frames_in_page: await page.evaluate((id) => window.__roadtruth.state.frames.get(id)?.length ?? 0, evaluation),
   zoom: Number(camera.zoom.toFixed(2)),
   tile_requests: fetched.length,
   tile_ms_max: Math.round(Math.max(0, ...fetched.map((t) => t.ms))),

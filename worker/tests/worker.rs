@@ -1,10 +1,12 @@
 //! The worker against a real PostgreSQL + PostGIS and real object stores: results equal the
 //! offline evaluation, the local and S3 stores give identical bytes, bad input fails its own
 //! job, and retries end in `failed` with the error kept.
-#![allow(clippy::print_stderr, reason = "tests print why they skip")]
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+
+#[path = "../../tests/support/skip.rs"]
+mod skip;
 
 use roadtruth_evaluate::{EvalOptions, Event, Model as ModelSpec};
 use roadtruth_objects::{ObjectKey, Objects};
@@ -358,7 +360,7 @@ fn shared_kitti() -> Option<PathBuf> {
     if drive.is_dir() {
         Some(drive)
     } else {
-        eprintln!("SKIP: {} is absent", drive.display());
+        skip::skip_or_fail(format_args!("{} is absent", drive.display()));
         None
     }
 }

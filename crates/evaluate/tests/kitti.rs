@@ -1,14 +1,13 @@
 //! Real data: the KITTI raw excerpt (drive 0052, HDL-64E, a multi-lane road under an overpass
 //! with traffic ahead) and the bags of its first three frames written by `rosbags`.
 
-#![allow(
-    clippy::print_stdout,
-    clippy::print_stderr,
-    reason = "reports its measurements and skips"
-)]
+#![allow(clippy::print_stdout, reason = "reports its measurements")]
 
 #[path = "../../pipeline/tests/support/patchwork.rs"]
 mod patchwork;
+#[path = "../../../tests/support/skip.rs"]
+mod skip;
+use skip::skip_or_fail;
 
 use std::path::{Path, PathBuf};
 
@@ -26,10 +25,10 @@ fn shared(rel: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!(
-            "SKIP: {} is absent (set ROADTRUTH_SHARED_DATA)",
+        skip_or_fail(format_args!(
+            "{} is absent (set ROADTRUTH_SHARED_DATA)",
             p.display()
-        );
+        ));
         None
     }
 }
@@ -138,13 +137,20 @@ fn the_bags_and_the_kitti_folder_of_the_same_frames_give_the_same_scores() {
     trivial_labels(&labels, 3, 1242, 375);
     let (_, reference) = run(&folder, &labels, Params::default());
     assert_eq!(reference.iter().filter(|r| r.scores.is_some()).count(), 3);
+    // All three bags or none: a missing one skips the whole test (fails it under CI) before any
+    // comparison, rather than passing on the bags that happened to be there.
+    let mut bags = Vec::new();
     for bag in [
         "bags/kitti_2011_09_26_0052_ros1_bz2.bag",
         "bags/kitti_2011_09_26_0052_mcap",
         "bags/kitti_2011_09_26_0052_sqlite3",
     ] {
         let Some(path) = shared(bag) else { return };
-        let (_, records) = run(&path, &labels, Params::default());
+        bags.push((bag, path));
+    }
+    assert_eq!(bags.len(), 3);
+    for (bag, path) in &bags {
+        let (_, records) = run(path, &labels, Params::default());
         assert_eq!(records.len(), 3, "{bag}");
         for (a, b) in reference.iter().zip(&records) {
             println!(
@@ -180,11 +186,14 @@ fn road_points_of_the_walk_are_patchwork_ground() {
 
     let Some(drive) = shared(DRIVE) else { return };
     let Some(py) = patchwork::python() else {
-        eprintln!("SKIP: no Python venv (.venv or ROADTRUTH_PYTHON)");
+        skip_or_fail("no Python venv (.venv or ROADTRUTH_PYTHON)");
         return;
     };
     if !patchwork::has_patchwork(&py) {
-        eprintln!("SKIP: pypatchworkpp is not installed in {}", py.display());
+        skip_or_fail(format_args!(
+            "pypatchworkpp is not installed in {}",
+            py.display()
+        ));
         return;
     }
     let scans: Vec<PathBuf> = (0..9)

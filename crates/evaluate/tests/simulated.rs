@@ -199,7 +199,7 @@ fn shadow_blind_mask(truth: &FrameTruth) -> Option<RoadMask> {
 }
 
 #[test]
-fn without_the_occlusion_test_road_labels_land_on_the_car_ahead() {
+fn road_labels_land_on_the_car_ahead_without_the_occlusion_test_and_no_worse_with_deskew() {
     let (on, _, [ok_on, n_on, _, _]) = exact_run(Params::default());
     let mut no_deskew = Params::default();
     no_deskew.deskew.enabled = false;
@@ -212,7 +212,22 @@ fn without_the_occlusion_test_road_labels_land_on_the_car_ahead() {
         off.p10_validation_pct
     );
     // On this drive the camera looks where the sweep is mid-way, so deskew changes little
-    // here; crates/pipeline/tests/refinements.rs measures it where it matters.
+    // here (0.9997 both ways; p10 99.960 with, 99.958 without); crates/pipeline/tests/
+    // refinements.rs measures it where it matters. Here it must not make the labels worse.
+    let (precision_on, precision_off) = (fraction(ok_on, n_on), fraction(ok_off, n_off));
+    assert!(
+        precision_on >= precision_off - 1e-4,
+        "deskew lowers the road labels' precision: {precision_on:.5} vs {precision_off:.5}"
+    );
+    let (p10_on, p10_off) = (
+        on.p10_validation_pct.expect("scored frames"),
+        off.p10_validation_pct.expect("scored frames"),
+    );
+    assert!(
+        p10_on >= p10_off,
+        "deskew lowers the p10 score: {p10_on:.4} vs {p10_off:.4}"
+    );
+    assert!(precision_on > 0.999, "{precision_on}");
 
     // The car cutting in (8–11 s) and then driving ahead: without the occlusion test, road
     // points seen behind it land on its pixels.

@@ -10,6 +10,9 @@
 
 #[path = "../../pipeline/tests/support/patchwork.rs"]
 mod patchwork;
+#[path = "../../../tests/support/skip.rs"]
+mod skip;
+use skip::skip_or_fail;
 
 use std::path::{Path, PathBuf};
 
@@ -26,10 +29,10 @@ fn shared(rel: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!(
-            "SKIP: {} is absent (set ROADTRUTH_SHARED_DATA)",
+        skip_or_fail(format_args!(
+            "{} is absent (set ROADTRUTH_SHARED_DATA)",
             p.display()
-        );
+        ));
         None
     }
 }
@@ -81,14 +84,14 @@ fn read_u32(path: &Path) -> Vec<u32> {
 fn kitti_points_labelled_road_are_ground_for_patchwork() {
     let Some(drive) = shared(DRIVE) else { return };
     let Some(py) = patchwork::python() else {
-        eprintln!("SKIP: no Python (set ROADTRUTH_PYTHON or run scripts/setup.sh)");
+        skip_or_fail("no Python (set ROADTRUTH_PYTHON or run scripts/setup.sh)");
         return;
     };
     if !patchwork::has_patchwork(&py) {
-        eprintln!(
-            "SKIP: {} cannot import pypatchworkpp (pip install -r scripts/requirements.txt)",
+        skip_or_fail(format_args!(
+            "{} cannot import pypatchworkpp (pip install -r scripts/requirements.txt)",
             py.display()
-        );
+        ));
         return;
     }
     let tmp = tempfile::tempdir().expect("tmp");

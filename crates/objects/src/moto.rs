@@ -1,14 +1,18 @@
 //! A moto S3 server on 127.0.0.1 for tests (feature `test-support`).
 //!
 //! moto comes from the project's Python venv (`scripts/requirements.txt`), found at
-//! `ROADTRUTH_VENV` or `<workspace>/.venv`. When it is absent, [`MotoServer::start`] prints a
-//! `SKIP:` line and returns `None`, so tests can return early.
+//! `ROADTRUTH_VENV` or `<workspace>/.venv`. When it is absent, [`MotoServer::start`] skips
+//! through the workspace's one skip helper (`tests/support/skip.rs`: a `SKIP:` line, a failure
+//! under CI) and returns `None`, so tests can return early.
 
 use std::io::{Read, Write};
 use std::net::{Ipv4Addr, SocketAddr, TcpListener, TcpStream};
 use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
+
+#[path = "../../../tests/support/skip.rs"]
+mod skip;
 
 use crate::error::ObjectsError;
 use crate::store::Objects;
@@ -91,15 +95,14 @@ impl MotoServer {
     }
 
     /// Starts moto on a free loopback port, waits until it answers and creates [`BUCKET`].
-    /// `Ok(None)`, after printing `SKIP: <why>`, when the venv has no moto_server.
-    #[allow(clippy::print_stderr, reason = "tests report a skip on stderr")]
+    /// `Ok(None)`, after `SKIP: <why>` (a panic under CI), when the venv has no moto_server.
     pub fn start() -> Result<Option<Self>, MotoError> {
         let bin = Self::venv().join("bin").join("moto_server");
         if !bin.is_file() {
-            eprintln!(
-                "SKIP: {} is absent (install scripts/requirements.txt into the venv)",
+            skip::skip_or_fail(format_args!(
+                "{} is absent (install scripts/requirements.txt into the venv)",
                 bin.display()
-            );
+            ));
             return Ok(None);
         }
         // The free port is found by binding and releasing it, so another process may take it

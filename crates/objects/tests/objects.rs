@@ -472,8 +472,14 @@ fn bad_keys_and_bad_urls_are_refused() {
             Ok(_) => panic!("{bad} accepted"),
         }
     }
-    assert!(Objects::from_url_with("memory://", &[("region", "x")]).is_err());
-    assert!(Objects::from_url_with("s3://bucket", &[("no_such_option", "x")]).is_err());
+    for (url, option) in [("memory://", "region"), ("s3://bucket", "no_such_option")] {
+        match Objects::from_url_with(url, &[(option, "x")]) {
+            Err(e @ ObjectsError::InvalidUrl { .. }) => {
+                assert!(e.to_string().contains(option), "{url}: {e}");
+            }
+            other => panic!("{url} with {option}: {other:?}"),
+        }
+    }
 }
 
 #[tokio::test]

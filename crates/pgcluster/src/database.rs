@@ -78,14 +78,17 @@ pub(crate) fn check_name(name: &str) -> Result<(), ClusterError> {
 #[cfg(test)]
 mod tests {
     use super::check_name;
+    use crate::ClusterError;
 
     #[test]
     fn database_names_are_plain_identifiers() {
         assert!(check_name("roadtruth").is_ok());
         assert!(check_name("road_truth-2").is_ok());
-        assert!(check_name("").is_err());
-        assert!(check_name("a'; drop").is_err());
-        assert!(check_name("x\"y").is_err());
-        assert!(check_name(&"a".repeat(64)).is_err());
+        for bad in ["", "a'; drop", "x\"y", &"a".repeat(64)] {
+            match check_name(bad) {
+                Err(ClusterError::InvalidDatabaseName { name }) => assert_eq!(name, bad),
+                other => panic!("{bad:?}: {other:?}"),
+            }
+        }
     }
 }

@@ -1,6 +1,5 @@
 //! The embedded cluster against the system's PostgreSQL 15 + PostGIS: init, attach, restart,
 //! stale pid recovery and the errors a user sees when something is missing.
-#![allow(clippy::print_stderr, reason = "SKIP reasons go to the test log")]
 
 use std::fs;
 use std::os::unix::fs::PermissionsExt;
@@ -9,16 +8,20 @@ use std::process::Command;
 
 use roadtruth_pgcluster::{Cluster, ClusterError, ClusterOptions, DEBIAN_BIN_DIR};
 
-/// Whether the PostgreSQL 15 binaries are here; prints the SKIP reason when not.
+#[path = "../../../tests/support/skip.rs"]
+mod skip;
+use skip::skip_or_fail;
+
+/// Whether the PostgreSQL 15 binaries are here; `skip_or_fail` when not.
 fn postgres_present() -> bool {
     let initdb = Path::new(DEBIAN_BIN_DIR).join("initdb");
     if initdb.exists() {
         true
     } else {
-        eprintln!(
-            "SKIP: {} is absent (apt-get install -y postgresql-15)",
+        skip_or_fail(format_args!(
+            "{} is absent (apt-get install -y postgresql-15)",
             initdb.display()
-        );
+        ));
         false
     }
 }
@@ -294,7 +297,7 @@ fn as_root_a_dir_postgres_cannot_enter_is_named_in_the_error() {
         .map(str::to_string)
         .expect("Uid line");
     if uid_line.split_whitespace().nth(2) != Some("0") {
-        eprintln!("SKIP: not root, so the server runs as us and no traversal check applies");
+        skip_or_fail("not root, so the server runs as us and no traversal check applies");
         return;
     }
     let tmp = open_tempdir();

@@ -125,8 +125,12 @@ mod tests {
     #[test]
     fn every_digit_and_letter_has_its_own_glyph() {
         let unknown = glyph('\u{1F600}');
+        let mut drawn_by = std::collections::BTreeMap::new();
         for c in ('0'..='9').chain('A'..='Z').chain("%.:-/".chars()) {
-            assert_ne!(glyph(c), unknown, "{c}");
+            assert_ne!(glyph(c), unknown, "{c} is drawn as the unknown glyph");
+            if let Some(other) = drawn_by.insert(glyph(c), c) {
+                panic!("{c} and {other} share one glyph");
+            }
         }
         assert_eq!(glyph('a'), glyph('A'));
     }

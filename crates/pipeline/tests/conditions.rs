@@ -218,5 +218,9 @@ fn params_round_trip_through_toml_and_reject_unknown_keys() {
     let partial: ConditionParams = toml::from_str("over_exposed_luma = 240.0").expect("parses");
     assert!((partial.over_exposed_luma - 240.0).abs() < 1e-12);
     assert_eq!(partial.min_shadow_samples, p.min_shadow_samples);
-    assert!(toml::from_str::<ConditionParams>("over_exposed = 1.0").is_err());
+    let e = toml::from_str::<ConditionParams>("over_exposed = 1.0").expect_err("unknown field");
+    assert!(
+        e.to_string().contains("unknown field `over_exposed`"),
+        "{e}"
+    );
 }

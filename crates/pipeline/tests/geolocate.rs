@@ -1,6 +1,9 @@
 //! Geolocation (SPEC §4 step 11) on a synthetic drive with exact truth: 1 Hz GNSS, 50 Hz
 //! odometry in a frame rotated 37° and offset from ENU, with 0.5 % scale error and yaw drift.
 
+#[path = "../../../tests/support/skip.rs"]
+mod skip;
+
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use roadtruth_pipeline::geolocate::{
     GeolocateParams, Geolocator, Located, PositionSource, TangentPlane,
@@ -303,7 +306,8 @@ fn params_and_sources_serialise_as_documented() {
     let p = GeolocateParams::default();
     let text = toml::to_string(&p).expect("serialisable");
     assert_eq!(toml::from_str::<GeolocateParams>(&text).expect("parses"), p);
-    assert!(toml::from_str::<GeolocateParams>("max_gap = 1.0").is_err());
+    let e = toml::from_str::<GeolocateParams>("max_gap = 1.0").expect_err("unknown field");
+    assert!(e.to_string().contains("unknown field `max_gap`"), "{e}");
 
     let row = Row {
         a: PositionSource::Gnss,
@@ -326,11 +330,10 @@ fn shared_data() -> Option<std::path::PathBuf> {
 /// devkit's `/odom` (relative to frame 0's pose, so rotated about 90° from ENU: the car drives
 /// south), 9 frames at 10 Hz over 2 m.
 #[test]
-#[allow(clippy::print_stderr)] // a skip says why
 fn the_real_kitti_oxts_track_is_reproduced_through_a_held_out_fix() {
     use roadtruth_recording::{Payload, Recording};
     let Some(data) = shared_data() else {
-        eprintln!("SKIP: ../shared/data not found (set ROADTRUTH_SHARED_DATA)");
+        skip::skip_or_fail("../shared/data not found (set ROADTRUTH_SHARED_DATA)");
         return;
     };
     let drive = data.join("kitti/raw/2011_09_26_drive_0052_sync");

@@ -1,5 +1,8 @@
 //! The overlay triptych (SPEC §4 step 11): geometry, truth dots, prediction tint, text, JPEG.
 
+#[path = "../../../tests/support/skip.rs"]
+mod skip;
+
 use std::path::PathBuf;
 
 use image::{Rgb, RgbImage};
@@ -13,6 +16,29 @@ fn grey(width: u32, height: u32) -> RgbImage {
 
 fn set(truth: &mut TruthImage, u: u32, v: u32, value: u8) {
     truth.data[(v * truth.width + u) as usize] = value;
+}
+
+/// The mean absolute difference per channel of `a` (at `x` + offset) and `b` over a region;
+/// `b` may be a panel-sized image (its columns are `x` modulo its width).
+fn mean_abs_difference(
+    a: &RgbImage,
+    b: &RgbImage,
+    xs: std::ops::Range<u32>,
+    ys: std::ops::Range<u32>,
+) -> f64 {
+    let (mut sum, mut n) = (0u64, 0u64);
+    for y in ys {
+        for x in xs.clone() {
+            let (pa, pb) = (a.get_pixel(x, y), b.get_pixel(x % b.width(), y));
+            sum +=
+                pa.0.iter()
+                    .zip(pb.0)
+                    .map(|(&u, v)| u64::from(u.abs_diff(v)))
+                    .sum::<u64>();
+            n += 3;
+        }
+    }
+    sum as f64 / n.max(1) as f64
 }
 
 /// Pixels that differ between the same region of two images.
@@ -178,10 +204,9 @@ fn shared_data() -> Option<PathBuf> {
 /// A real KITTI frame with a made-up truth and prediction (a trapezoid ahead of the car), so
 /// the figure can be looked at: set ROADTRUTH_OVERLAY_DIR to keep the JPEG.
 #[test]
-#[allow(clippy::print_stderr)] // a skip says why
 fn a_kitti_frame_makes_a_readable_triptych() {
     let Some(data) = shared_data() else {
-        eprintln!("SKIP: ../shared/data not found (set ROADTRUTH_SHARED_DATA)");
+        skip::skip_or_fail("../shared/data not found (set ROADTRUTH_SHARED_DATA)");
         return;
     };
     let png = data.join("kitti/raw/2011_09_26_drive_0052_sync/image_02/data/0000000000.png");
@@ -209,17 +234,69 @@ fn a_kitti_frame_makes_a_readable_triptych() {
         }
     }
     let p = OverlayParams::default();
-    let out = triptych(
-        &rgb,
-        &truth,
-        Some(&mask),
-        "93.4 %",
-        "frame 0  t 1317046775.668 s  kitti 2011_09_26_drive_0052",
-        &p,
-    );
-    assert_eq!(out.width(), 1920);
+    let caption = "frame 0  t 1317046775.668 s  kitti 2011_09_26_drive_0052";
+    let out = triptych(&rgb, &truth, Some(&mask), "93.4 %", caption, &p);
+    let (pw, ph) = panel_size(w, h, &p);
+    assert_eq!((out.width(), pw), (1920, 640));
     let bytes = encode_jpeg(&out, p.jpeg_quality).expect("encodes");
-    assert!(bytes.len() > 50_000, "{} bytes", bytes.len());
+    let back = image::load_from_memory(&bytes)
+        .expect("the JPEG decodes")
+        .to_rgb8();
+    assert_eq!(back.dimensions(), out.dimensions());
+    // Readable: the JPEG is the triptych up to a few grey levels.
+    let jpeg_error = mean_abs_difference(&back, &out, 0..out.width(), 0..out.height());
+    assert!(jpeg_error < 4.0, "JPEG error {jpeg_error:.2} grey levels");
+    // Panel 1 is the camera frame, scaled (below its "camera" title).
+    let camera = image::imageops::resize(&rgb, pw, ph, image::imageops::FilterType::Triangle);
+    let camera_error = mean_abs_difference(&back, &camera, 0..pw, 30..ph);
+    assert!(
+        camera_error < 4.0,
+        "camera panel vs the frame: {camera_error:.2} grey levels"
+    );
+    // Panel 2 shows the truth dots in their colours, road under the road rows only.
+    let near = |c: &Rgb<u8>, want: [u8; 3]| {
+        c.0.iter()
+            .zip(want)
+            .map(|(&a, b)| u32::from(a.abs_diff(b)))
+            .sum::<u32>()
+            < 60
+    };
+    let count = |want: [u8; 3], rows: std::ops::Range<u32>| {
+        rows.flat_map(|y| (pw..2 * pw).map(move |x| (x, y)))
+            .filter(|&(x, y)| near(back.get_pixel(x, y), want))
+            .count()
+    };
+    let top_of_road = 200 * ph / h;
+    let road_dots = count(p.road_color, top_of_road..ph);
+    let non_road_dots = count(p.non_road_color, top_of_road..ph);
+    assert!(road_dots > 2000, "{road_dots} road-dot pixels");
+    assert!(non_road_dots > 500, "{non_road_dots} non-road-dot pixels");
+    let above = count(p.road_color, 30..top_of_road.saturating_sub(3));
+    assert!(above < 50, "{above} road-dot pixels above the lidar rows");
+    // Panel 3 tints the predicted road (bottom centre) and leaves the sky as it is.
+    let tint = back.get_pixel(2 * pw + pw / 2, ph - 10);
+    assert!(
+        i32::from(tint.0[2]) > i32::from(tint.0[0]) + 30,
+        "the road ahead is tinted: {tint:?}"
+    );
+    let above_road = mean_abs_difference(
+        &back,
+        &camera,
+        2 * pw + pw / 2..3 * pw,
+        ph / 4..top_of_road - 5,
+    );
+    assert!(
+        above_road < 4.0,
+        "above the road the prediction panel is the frame: {above_road:.2} grey levels"
+    );
+    // The headline is written on panel 3 and the caption under the panels.
+    let plain = triptych(&rgb, &truth, Some(&mask), "", "", &p);
+    assert!(differing(&plain, &out, 2 * pw, 3 * pw) > 200, "no headline");
+    let caption_pixels = (ph..out.height())
+        .flat_map(|y| (0..3 * pw).map(move |x| (x, y)))
+        .filter(|&(x, y)| out.get_pixel(x, y) != plain.get_pixel(x, y))
+        .count();
+    assert!(caption_pixels > 300, "{caption_pixels} caption pixels");
     if let Some(dir) = std::env::var_os("ROADTRUTH_OVERLAY_DIR") {
         std::fs::write(PathBuf::from(dir).join("kitti_triptych.jpg"), &bytes).expect("writable");
     }

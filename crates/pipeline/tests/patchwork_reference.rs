@@ -2,10 +2,13 @@
 //! are plausible (share of points, height below the sensor) and reproducible, so a later test
 //! can hold roadtruth's road labels against them. Skips when Python, `pypatchworkpp` or the
 //! data is absent.
-#![allow(clippy::print_stderr)] // per-scan numbers and SKIP reasons go to the test log
+#![allow(clippy::print_stderr)] // per-scan numbers go to the test log
 
 #[path = "support/patchwork.rs"]
 mod patchwork;
+#[path = "../../../tests/support/skip.rs"]
+mod skip;
+use skip::skip_or_fail;
 
 use std::path::{Path, PathBuf};
 
@@ -17,14 +20,14 @@ const KITTI_VELODYNE: &str = "kitti/raw/2011_09_26_drive_0052_sync/velodyne_poin
 /// The KITTI scans in frame order and a temp dir, or `None` after printing why the test skips.
 fn setup() -> Option<(Vec<PathBuf>, tempfile::TempDir)> {
     let Some(py) = patchwork::python() else {
-        eprintln!("SKIP: no Python (set ROADTRUTH_PYTHON or run scripts/setup.sh)");
+        skip_or_fail("no Python (set ROADTRUTH_PYTHON or run scripts/setup.sh)");
         return None;
     };
     if !patchwork::has_patchwork(&py) {
-        eprintln!(
-            "SKIP: {} cannot import pypatchworkpp (pip install -r scripts/requirements.txt)",
+        skip_or_fail(format_args!(
+            "{} cannot import pypatchworkpp (pip install -r scripts/requirements.txt)",
             py.display()
-        );
+        ));
         return None;
     }
     let data = std::env::var_os("ROADTRUTH_SHARED_DATA").map_or_else(
@@ -33,10 +36,10 @@ fn setup() -> Option<(Vec<PathBuf>, tempfile::TempDir)> {
     );
     let dir = data.join(KITTI_VELODYNE);
     let Ok(entries) = std::fs::read_dir(&dir) else {
-        eprintln!(
-            "SKIP: {} is absent (set ROADTRUTH_SHARED_DATA)",
+        skip_or_fail(format_args!(
+            "{} is absent (set ROADTRUTH_SHARED_DATA)",
             dir.display()
-        );
+        ));
         return None;
     };
     let mut scans: Vec<PathBuf> = entries
@@ -125,6 +128,13 @@ fn patchwork_ground_lies_a_sensor_height_below_the_kitti_lidar() {
         assert!(
             (median + KITTI_SENSOR_HEIGHT_M).abs() <= 0.3,
             "{}: ground median z {median} m is not within 0.3 m of -{KITTI_SENSOR_HEIGHT_M} m",
+            stem(scan)
+        );
+        // Not only the middle: most of the ground lies there (0.85–0.89 on these scans; kerbs,
+        // ramps and the road's camber make the rest).
+        assert!(
+            near >= 0.8,
+            "{}: only {near:.4} of the ground lies within 0.3 m of -{KITTI_SENSOR_HEIGHT_M} m",
             stem(scan)
         );
     }

@@ -2,10 +2,12 @@
 //! message of a simulated drive, with the expected counts. Skips, saying why, when python3 or
 //! the packages are absent. The interpreter is `ROADTRUTH_PYTHON`, else the project's `.venv`
 //! (`make setup` and `.ci/run` create it from `scripts/requirements.txt`), else `python3`.
-#![allow(clippy::print_stderr, reason = "skips print why")]
 
 use std::path::Path;
 use std::process::Command;
+
+#[path = "../../../tests/support/skip.rs"]
+mod skip;
 
 use roadtruth_simulator::drive::{Params, write_drive};
 use roadtruth_simulator::output::Format;
@@ -29,10 +31,10 @@ fn python_has_readers() -> bool {
         .output()
         .is_ok_and(|o| o.status.success());
     if !ok {
-        eprintln!(
-            "SKIP: {} lacks mcap, mcap-ros2-support or rosbags (run `make setup`)",
+        skip::skip_or_fail(format_args!(
+            "{} lacks mcap, mcap-ros2-support or rosbags (run `make setup`)",
             python().display()
-        );
+        ));
     }
     ok
 }

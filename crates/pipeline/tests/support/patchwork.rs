@@ -4,7 +4,7 @@
 //! segmenter; see docs/reference-patchwork.md) and reads its `<stem>.ground.u8` files back: one
 //! byte per point of the `.bin`, in file order, 1 = ground, 0 = not ground. Include it with
 //! `#[path = "support/patchwork.rs"] mod patchwork;`. Nothing here prints: when `python()` or
-//! `has_patchwork()` says no, the caller prints `SKIP: <reason>` and returns.
+//! `has_patchwork()` says no, the caller calls `skip_or_fail` (tests/support/skip.rs) and returns.
 #![allow(dead_code)] // each including test uses a subset
 
 use std::path::{Path, PathBuf};

@@ -359,8 +359,14 @@ mod tests {
 
     #[test]
     fn stamps_before_1970_or_past_2106_are_refused() {
-        assert!(ros_time(Stamp(-1)).is_err());
-        assert!(ros_time(Stamp((1 << 32) * 1_000_000_000)).is_err());
+        for ns in [-1, (1 << 32) * 1_000_000_000] {
+            let e = ros_time(Stamp(ns)).expect_err("out of range");
+            assert_eq!(e.kind(), io::ErrorKind::InvalidInput, "{e}");
+            assert!(
+                e.to_string().contains("u32-seconds range of ROS time"),
+                "{e}"
+            );
+        }
         assert_eq!(
             ros_time(Stamp(4_000_000_007)).expect("in range"),
             [4, 0, 0, 0, 7, 0, 0, 0]

@@ -1,7 +1,11 @@
 //! Helpers shared by the integration tests of `roadtruth-recording`.
-#![allow(dead_code, clippy::print_stderr)] // each test binary uses a subset; skips print why
+#![allow(dead_code)] // each test binary uses a subset
 
 use std::path::PathBuf;
+
+#[path = "../../../../tests/support/skip.rs"]
+mod skip;
+pub use skip::skip_or_fail;
 
 /// `../shared/data` beside the repository (or `ROADTRUTH_SHARED_DATA`), if present.
 pub fn shared_data() -> Option<PathBuf> {
@@ -15,14 +19,14 @@ pub fn shared_data() -> Option<PathBuf> {
 /// A file or folder under `../shared/data`, or `None` after printing why the test skips.
 pub fn shared_path(rel: &str) -> Option<PathBuf> {
     let Some(dir) = shared_data() else {
-        eprintln!("SKIP: ../shared/data is absent (set ROADTRUTH_SHARED_DATA to run this test)");
+        skip_or_fail("../shared/data is absent (set ROADTRUTH_SHARED_DATA to run this test)");
         return None;
     };
     let p = dir.join(rel);
     if p.exists() {
         Some(p)
     } else {
-        eprintln!("SKIP: {} is absent", p.display());
+        skip_or_fail(format_args!("{} is absent", p.display()));
         None
     }
 }

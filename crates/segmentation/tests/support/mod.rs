@@ -1,12 +1,13 @@
 //! Shared lookups for the integration tests: the shared data, the ESPNet manifests, the ONNX
-//! Runtime library and the Python reference. Each returns `None` after printing `SKIP: reason`.
-#![allow(
-    dead_code,
-    clippy::print_stdout,
-    reason = "test helpers; SKIP lines are the report"
-)]
+//! Runtime library and the Python reference. Each returns `None` after `skip_or_fail` (a `SKIP:`
+//! line; a failure under CI).
+#![allow(dead_code, reason = "test helpers; each binary uses a part")]
 
 use std::path::{Path, PathBuf};
+
+#[path = "../../../../tests/support/skip.rs"]
+mod skip;
+pub use skip::skip_or_fail;
 
 use roadtruth_segmentation::{Manifest, RuntimeOptions};
 
@@ -20,10 +21,10 @@ pub fn shared_data() -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        println!(
-            "SKIP: no shared data at {} (set ROADTRUTH_SHARED_DATA)",
+        skip_or_fail(format_args!(
+            "no shared data at {} (set ROADTRUTH_SHARED_DATA)",
             dir.display()
-        );
+        ));
         None
     }
 }
@@ -36,14 +37,14 @@ pub fn espnet(variant: &str) -> Option<Manifest> {
         let name = m.onnx.file_name().expect("file name").to_owned();
         m.onnx = shared_data()?.join("models/espnet_cityscapes").join(name);
         if !m.onnx.is_file() {
-            println!("SKIP: {} is absent", m.onnx.display());
+            skip_or_fail(format_args!("{} is absent", m.onnx.display()));
             return None;
         }
     }
     Some(m)
 }
 
-/// Runtime options when the ONNX Runtime library can be found, else SKIP.
+/// Runtime options when the ONNX Runtime library can be found, else `skip_or_fail`.
 pub fn runtime() -> Option<RuntimeOptions> {
     match roadtruth_segmentation::runtime::resolve_library(None) {
         Ok(_) => Some(RuntimeOptions {
@@ -51,7 +52,7 @@ pub fn runtime() -> Option<RuntimeOptions> {
             ort_library: None,
         }),
         Err(e) => {
-            println!("SKIP: {e}");
+            skip_or_fail(e);
             None
         }
     }
@@ -59,15 +60,18 @@ pub fn runtime() -> Option<RuntimeOptions> {
 
 pub fn kitti_images() -> Option<Vec<PathBuf>> {
     let dir = shared_data()?.join("kitti/raw/2011_09_26_drive_0052_sync/image_02/data");
-    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .ok()?
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        skip_or_fail(format_args!("{} is absent", dir.display()));
+        return None;
+    };
+    let mut v: Vec<PathBuf> = entries
         .filter_map(Result::ok)
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|e| e == "png"))
         .collect();
     v.sort();
     if v.is_empty() {
-        println!("SKIP: no KITTI images in {}", dir.display());
+        skip_or_fail(format_args!("no KITTI images in {}", dir.display()));
         return None;
     }
     Some(v)
@@ -84,10 +88,10 @@ pub fn python() -> Option<PathBuf> {
     if ok {
         Some(py)
     } else {
-        println!(
-            "SKIP: {} cannot import onnxruntime, numpy and PIL (run `make setup`)",
+        skip_or_fail(format_args!(
+            "{} cannot import onnxruntime, numpy and PIL (run `make setup`)",
             py.display()
-        );
+        ));
         None
     }
 }

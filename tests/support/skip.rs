@@ -1,0 +1,28 @@
+//! The one way a test skips for a missing prerequisite (shared data, the Python venv, PostGIS,
+//! ONNX Runtime, Chromium, a built dashboard), used by every test crate of the workspace: the
+//! root tests through `support`, the others by path
+//! (`#[path = "../../../tests/support/skip.rs"] mod skip;`).
+//!
+//! Outside CI the test prints `SKIP: <why>` and returns, for people without the optional parts.
+//! Under CI (`CI` set, and not `false` or `0`) a missing prerequisite is a failure: the test
+//! panics with `SKIP under CI: <why>`, so a broken install cannot turn into a green run.
+
+/// Whether this is a CI run: `CI` is set to anything but empty, `false` or `0`.
+#[must_use]
+pub fn under_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !matches!(v.trim(), "" | "0" | "false" | "FALSE" | "False"))
+}
+
+/// Reports why the calling test cannot run here: prints `SKIP: <why>` (the caller then returns),
+/// or, under CI, panics so the run fails naming what was missing.
+#[allow(
+    clippy::print_stderr,
+    reason = "the SKIP line is the report of a skipped test"
+)]
+pub fn skip_or_fail(why: impl std::fmt::Display) {
+    assert!(
+        !under_ci(),
+        "SKIP under CI: {why} (CI=true requires every prerequisite; unset CI to skip)"
+    );
+    eprintln!("SKIP: {why}");
+}
