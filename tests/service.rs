@@ -238,7 +238,7 @@ fn four_workers_do_forty_jobs_each_exactly_once() {
     claims.sort_unstable();
     let ids: Vec<i64> = jobs.iter().filter_map(|j| j["id"].as_i64()).collect();
     assert_eq!(claims, ids, "each job claimed exactly once");
-    assert!(busy >= 2, "the work was shared ({busy} workers did jobs)");
+    assert_eq!(busy, 4, "each of the four workers did jobs ({busy} did)");
     for e in evaluations(&url) {
         assert_eq!(e["status"], "succeeded");
         assert_eq!(e["frames_done"], e["frames_total"], "{e}");
