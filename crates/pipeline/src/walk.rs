@@ -183,6 +183,13 @@ pub fn walk_sweep(
     let Some(reference) = reference else {
         return summary;
     };
+    // On the plane a start is held as tightly as a seed beside an obstacle: 20 cm up is the
+    // bottom edge of a car's bumper, and a walk started there runs along the car's face.
+    let tolerance = if sweep.heights.is_some() {
+        params.seed_height_tolerance_m
+    } else {
+        tolerance
+    };
     let lane = sweep.heights.map(|_| LaneIndex::new(path));
     for (ring, start) in members.iter().zip(&starts) {
         let primary = match *start {
