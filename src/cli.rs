@@ -436,9 +436,13 @@ pub struct EvalArgs {
     #[arg(long)]
     pub print_default_params: bool,
 
-    /// Folder for frames.csv, frames.geojson, summary.json and overlays/.
+    /// Folder for frames.csv, frames.geojson, summary.json and overlays/ (new or empty).
     #[arg(long, required_unless_present = "print_default_params")]
     pub out: Option<PathBuf>,
+
+    /// Write into an `--out` folder that is not empty (the results' files are replaced).
+    #[arg(long)]
+    pub force: bool,
 
     /// Exit 1 when the mean validation percentage is below this.
     #[arg(long)]

@@ -217,3 +217,155 @@ fn default_params_print_as_toml_that_reads_back_and_bad_params_are_named() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// Runs `eval` on `drive` with `args` and the `--out` folder; returns (exit code, stderr).
+fn eval_exit(drive: &Path, model: &str, out: &Path, extra: &[&str]) -> (Option<i32>, String) {
+    let run = roadtruth()
+        .arg("eval")
+        .arg(drive)
+        .args(["--model", model, "--overlay-every", "0"])
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("runs");
+    (
+        run.status.code(),
+        String::from_utf8_lossy(&run.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_label_topic_that_is_missing_or_not_class_ids_is_bad_input_naming_the_topics() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let drive = simulate(dir.path());
+    let out = dir.path().join("out");
+
+    // A typo: exit 2, the missing name, the recording's label-image topics, the nearest one.
+    for typo in ["/segmentation/shadowblind", "segmentation/shadow_blind"] {
+        let (code, err) = eval_exit(&drive, &format!("label-topic:{typo}"), &out, &[]);
+        assert_eq!(code, Some(2), "{typo}: {err}");
+        assert!(
+            err.contains(&format!("label topic {typo} is not in the recording"))
+                && err.contains("/segmentation/truth")
+                && err.contains("/segmentation/boundary_noise")
+                && err.contains("did you mean /segmentation/shadow_blind?"),
+            "{err}"
+        );
+        assert!(!out.exists(), "nothing written for a run that cannot start");
+    }
+    // The camera's own rgb8 images are not class ids.
+    let (code, err) = eval_exit(&drive, "label-topic:/camera/image_raw", &out, &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("not a class-id image topic: rgb8"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn eval_out_must_be_a_new_or_empty_folder_unless_forced_and_overlay_every_0_makes_none() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let drive = simulate(dir.path());
+    let model = "label-topic:/segmentation/truth";
+
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "keep").expect("write");
+    let (code, err) = eval_exit(&drive, model, &file, &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("is a file"), "{err}");
+    assert_eq!(err.matches("a-file").count(), 1, "said once: {err}");
+    assert_eq!(std::fs::read_to_string(&file).expect("read"), "keep");
+
+    let full = dir.path().join("full");
+    std::fs::create_dir(&full).expect("mkdir");
+    std::fs::write(full.join("notes.txt"), "mine").expect("write");
+    let (code, err) = eval_exit(&drive, model, &full, &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("is not empty") && err.contains("--force"),
+        "{err}"
+    );
+    assert!(!full.join("frames.csv").exists());
+
+    let (code, err) = eval_exit(&drive, model, &full, &["--force"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(full.join("frames.csv").exists() && full.join("notes.txt").exists());
+    assert!(
+        !full.join("overlays").exists(),
+        "--overlay-every 0 makes no overlays/"
+    );
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_during_eval_exits_130_removes_partials_and_keeps_earlier_results() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let drive = dir.path().join("long.mcap");
+    succeed(
+        roadtruth()
+            .args([
+                "simulate",
+                "--seconds",
+                "20",
+                "--width",
+                "480",
+                "--height",
+                "302",
+                "--out",
+            ])
+            .arg(&drive),
+    );
+    let out = dir.path().join("out");
+    let model = "label-topic:/segmentation/truth";
+    let (code, err) = eval_exit(&drive, model, &out, &[]);
+    assert_eq!(code, Some(0), "{err}");
+    let earlier = std::fs::read(out.join("summary.json")).expect("summary");
+
+    let child = roadtruth()
+        .arg("eval")
+        .arg(&drive)
+        .args([
+            "--model",
+            model,
+            "--overlay-every",
+            "1",
+            "--jobs",
+            "1",
+            "--force",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("spawns");
+    // Interrupt as soon as the run has begun writing its partial files.
+    let started = std::time::Instant::now();
+    while !out.join("frames.csv.partial").exists() {
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(60),
+            "no partial file appeared"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(sent.success());
+    let output = child.wait_with_output().expect("waits");
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted; nothing written"), "{err}");
+    let partials: Vec<_> = std::fs::read_dir(&out)
+        .expect("dir")
+        .filter_map(Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().contains(".partial"))
+        .map(|e| e.file_name())
+        .collect();
+    assert!(partials.is_empty(), "{partials:?}");
+    assert_eq!(
+        std::fs::read(out.join("summary.json")).expect("kept"),
+        earlier,
+        "the earlier complete results stay"
+    );
+}

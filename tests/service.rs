@@ -429,6 +429,9 @@ const CORE_STEPS: &[&str] = &[
     "two evaluations side by side on synced maps",
     "the models × drives table marks the best model per drive",
     "the colour-blind palette recolours the map and the legend",
+    "the map fits the evaluation: every frame in view and clear of the legend and status",
+    "the overlay enlarges on click to its own size and closes again",
+    "a viewer sees no upload box or Start button; a refused upload names the role",
 ];
 
 fn root() -> PathBuf {
@@ -462,6 +465,22 @@ fn the_dashboard_shows_the_demo_drives_by_band_in_a_real_browser() {
     let (demo, address, token) =
         start_demo(&tmp.path().join("data"), &tmp.path().join("demo.log"), 10);
     let url = format!("http://{address}");
+    // A viewer token of the same server, for the steps that check what a viewer sees.
+    let viewer = roadtruth()
+        .env_remove("DATABASE_URL")
+        .args(["token", "create", "--role", "viewer", "--data-dir"])
+        .arg(tmp.path().join("data"))
+        .output()
+        .expect("token create runs");
+    assert!(
+        viewer.status.success(),
+        "{}",
+        String::from_utf8_lossy(&viewer.stderr)
+    );
+    let viewer = String::from_utf8(viewer.stdout)
+        .expect("utf-8")
+        .trim()
+        .to_owned();
 
     let out = tmp.path().join("e2e");
     let run = Command::new("node")
@@ -470,6 +489,7 @@ fn the_dashboard_shows_the_demo_drives_by_band_in_a_real_browser() {
         .arg(&out)
         .arg(&drive)
         .env("CHROMIUM", chromium())
+        .env("ROADTRUTH_VIEWER_TOKEN", &viewer)
         .current_dir(root().join("web"))
         .status()
         .expect("node runs");

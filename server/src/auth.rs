@@ -24,6 +24,8 @@ pub struct RequireRole(pub Role);
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Caller {
     pub role: Role,
+    /// The id of the token (what `owner` columns hold).
+    pub token: uuid::Uuid,
 }
 
 #[derive(Debug, Clone)]
@@ -49,9 +51,9 @@ async fn check(
     next: Next,
 ) -> Result<Response, ApiError> {
     let token = bearer(request.headers())?;
-    let role = gate
+    let (id, role) = gate
         .store
-        .authenticate(token)
+        .authenticate_token(token)
         .await?
         .ok_or(ApiError::InvalidToken)?;
     if role < gate.needed {
@@ -60,7 +62,7 @@ async fn check(
             has: role,
         });
     }
-    request.extensions_mut().insert(Caller { role });
+    request.extensions_mut().insert(Caller { role, token: id });
     Ok(next.run(request).await)
 }
 
@@ -80,6 +82,22 @@ fn bearer(headers: &HeaderMap) -> Result<&str, ApiError> {
         return Err(ApiError::InvalidToken);
     }
     Ok(token)
+}
+
+/// The caller's token as a page needs it.
+#[derive(Debug, serde::Serialize, utoipa::ToSchema)]
+pub struct Session {
+    /// `viewer`, `uploader` or `admin`: what the token may do (viewer < uploader < admin).
+    pub role: &'static str,
+}
+
+/// The role of the request's token, so that a page can hide what the role cannot do.
+#[utoipa::path(get, path = "/api/v1/session", operation_id = "get_session", tag = "meta",
+    responses((status = 200, body = Session)))]
+pub async fn session(caller: Caller) -> axum::Json<Session> {
+    axum::Json(Session {
+        role: caller.role.as_str(),
+    })
 }
 
 impl<S: Send + Sync> FromRequestParts<S> for Caller {

@@ -71,12 +71,17 @@ impl Progress {
     }
 }
 
-/// An evaluation in a list.
+/// An evaluation in a list, with the names of its recording and model (so that two
+/// evaluations can be told apart without a look-up per row).
 #[derive(Debug, Serialize, utoipa::ToSchema)]
 pub struct EvaluationItem {
     #[serde(flatten)]
     pub evaluation: Evaluation,
     pub progress: Progress,
+    /// The recording's display name.
+    pub recording_name: Option<String>,
+    /// The model's name.
+    pub model_name: Option<String>,
 }
 
 impl From<Evaluation> for EvaluationItem {
@@ -84,8 +89,39 @@ impl From<Evaluation> for EvaluationItem {
         Self {
             progress: Progress::of(&evaluation),
             evaluation,
+            recording_name: None,
+            model_name: None,
         }
     }
+}
+
+/// The evaluations as list items, with their recordings' and models' names (one query).
+pub(crate) async fn items(
+    state: &AppState,
+    evaluations: Vec<Evaluation>,
+) -> Result<Vec<EvaluationItem>, ApiError> {
+    let ids: Vec<Uuid> = evaluations.iter().map(|e| e.id).collect();
+    let names: std::collections::HashMap<Uuid, (String, String)> = state
+        .store
+        .evaluation_names(&ids)
+        .await?
+        .into_iter()
+        .map(|(id, recording, model)| (id, (recording, model)))
+        .collect();
+    Ok(evaluations
+        .into_iter()
+        .map(|e| {
+            let (recording_name, model_name) = names
+                .get(&e.id)
+                .cloned()
+                .map_or((None, None), |(r, m)| (Some(r), Some(m)));
+            EvaluationItem {
+                recording_name,
+                model_name,
+                ..EvaluationItem::from(e)
+            }
+        })
+        .collect())
 }
 
 /// Evaluations, newest first, filtered.
@@ -117,7 +153,7 @@ pub async fn list(
         .await?;
     let page = Page::from_overfetch(fetched, limit, |e| e.id.to_string());
     Ok(Json(Page {
-        items: page.items.into_iter().map(EvaluationItem::from).collect(),
+        items: items(&state, page.items).await?,
         next: page.next,
     }))
 }
@@ -194,9 +230,10 @@ pub struct NewEvaluationBody {
         (status = 202, body = EvaluationItem, description = "Queued; follow it at `Location` or its `/events`"),
         (status = 200, body = EvaluationItem, description = "The same evaluation was asked for before"),
         (status = 409, body = Problem, content_type = "application/problem+json", description = "The recording failed to index, so it cannot be evaluated"),
-        (status = 422, body = Problem, content_type = "application/problem+json", description = "No such recording or model, or parameters that are not valid")))]
+        (status = 422, body = Problem, content_type = "application/problem+json", description = "No such recording or model, parameters that are not valid, or a label topic that the indexed recording does not have or that carries no class-id images")))]
 pub async fn create(
     State(state): State<AppState>,
+    caller: crate::auth::Caller,
     ApiJson(body): ApiJson<NewEvaluationBody>,
 ) -> Result<Response, ApiError> {
     let params: Params = match body.params {
@@ -226,6 +263,16 @@ pub async fn create(
     })?;
     let model = model
         .ok_or_else(|| ApiError::Unprocessable(format!("model {} does not exist", body.model)))?;
+    if model.kind == "label_topic"
+        && let Some((Some(summary), _)) = state.store.recording_details(recording.id).await?
+        && let Ok(summary) = serde_json::from_value::<roadtruth_evaluate::RecordingSummary>(summary)
+    {
+        // Checked here when the recording is indexed (else by the worker, as a failure): an
+        // evaluation whose every frame would be `no_prediction` is not started.
+        roadtruth_evaluate::check_label_topic(&model.identity, &summary).map_err(|message| {
+            ApiError::Unprocessable(format!("model {} ({}): {message}", model.id, model.name))
+        })?;
+    }
     if recording.status == "failed" {
         return Err(ApiError::Conflict(format!(
             "recording {} failed to index ({}); upload it again once fixed",
@@ -238,18 +285,23 @@ pub async fn create(
             .await
             .map_err(crate::models::submit_error)?;
     let status = if created {
+        // Who started it may delete it.
+        state
+            .store
+            .set_evaluation_owner(evaluation.id, &caller.token.to_string())
+            .await?;
         StatusCode::ACCEPTED
     } else {
         StatusCode::OK
     };
     let location = HeaderValue::from_str(&format!("/api/v1/evaluations/{}", evaluation.id))
         .map_err(|e| ApiError::Internal(format!("location header: {e}")))?;
-    Ok((
-        status,
-        [(header::LOCATION, location)],
-        Json(EvaluationItem::from(evaluation)),
-    )
-        .into_response())
+    let item = EvaluationItem {
+        recording_name: Some(recording.name.clone()),
+        model_name: Some(model.name.clone()),
+        ..EvaluationItem::from(evaluation)
+    };
+    Ok((status, [(header::LOCATION, location)], Json(item)).into_response())
 }
 
 /// Cancels a queued evaluation at once, a running one at its worker's next heartbeat (a few
@@ -279,5 +331,32 @@ pub async fn cancel(
             evaluation.status
         )));
     }
-    Ok((StatusCode::ACCEPTED, Json(EvaluationItem::from(evaluation))))
+    let item = items(&state, vec![evaluation])
+        .await?
+        .pop()
+        .ok_or_else(|| ApiError::not_found("evaluation", id))?;
+    Ok((StatusCode::ACCEPTED, Json(item)))
+}
+
+/// Deletes a finished, failed or cancelled evaluation with its frames and overlays: the
+/// uploader that started it, or an admin. A model whose evaluations are all deleted can then
+/// be deleted too.
+#[utoipa::path(delete, path = "/api/v1/evaluations/{id}", operation_id = "delete_evaluation", tag = "evaluations",
+    params(("id" = Uuid, Path, description = "The evaluation's id")),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 403, body = Problem, content_type = "application/problem+json", description = "An uploader token that did not start it"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, body = Problem, content_type = "application/problem+json", description = "It is queued or running: cancel it first")))]
+pub async fn delete(
+    State(state): State<AppState>,
+    caller: crate::auth::Caller,
+    ApiPath(id): ApiPath<Uuid>,
+) -> Result<StatusCode, ApiError> {
+    let token = caller.token.to_string();
+    let deletion = state
+        .store
+        .delete_evaluation(id, crate::recordings::deleter(&caller, &token))
+        .await?;
+    crate::recordings::finish_deletion(&state, deletion, "evaluation", id).await
 }

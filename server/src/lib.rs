@@ -170,6 +170,7 @@ pub fn groups() -> Vec<Group> {
             Some(Role::Viewer),
             OpenApiRouter::new()
                 .routes(routes!(openapi::openapi_json))
+                .routes(routes!(auth::session))
                 .routes(routes!(recordings::list))
                 .routes(routes!(recordings::get))
                 .routes(routes!(evaluations::list))
@@ -190,7 +191,9 @@ pub fn groups() -> Vec<Group> {
             OpenApiRouter::new()
                 .routes(routes!(evaluations::create))
                 .routes(routes!(evaluations::cancel))
-                .routes(routes!(recordings::update)),
+                .routes(routes!(recordings::update))
+                .routes(routes!(evaluations::delete))
+                .routes(routes!(recordings::delete)),
         ),
         Group::new(
             Some(Role::Uploader),

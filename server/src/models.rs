@@ -89,7 +89,7 @@ pub struct CreatedModel {
         (NewLabelTopic = "application/json"),
         (NewOnnxForm = "multipart/form-data"))),
     responses(
-        (status = 201, body = CreatedModel, description = "Stored"),
+        (status = 201, body = CreatedModel, description = "Stored; `Location` names it"),
         (status = 200, body = CreatedModel, description = "The same model was stored before"),
         (status = 415, body = Problem, content_type = "application/problem+json"),
         (status = 422, body = Problem, content_type = "application/problem+json", description = "The manifest is wrong, ONNX Runtime refused the model, or a golden case failed")))]
@@ -123,7 +123,14 @@ pub async fn create(State(state): State<AppState>, request: Request) -> Result<R
     } else {
         StatusCode::OK
     };
-    Ok((status, Json(CreatedModel { model, golden })).into_response())
+    let location = axum::http::HeaderValue::from_str(&format!("/api/v1/models/{}", model.id))
+        .map_err(|e| ApiError::Internal(format!("location header: {e}")))?;
+    Ok((
+        status,
+        [(header::LOCATION, location)],
+        Json(CreatedModel { model, golden }),
+    )
+        .into_response())
 }
 
 async fn label_topic(state: &AppState, body: NewLabelTopic) -> Result<(Model, bool), ApiError> {

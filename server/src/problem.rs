@@ -221,6 +221,9 @@ pub enum ApiError {
     /// The token is valid but its role is below what the route needs.
     #[error("this route needs the {needed} role; the token has {has}", needed = .needed.as_str(), has = .has.as_str())]
     Forbidden { needed: Role, has: Role },
+    /// The role may do this, but not to what another token stored.
+    #[error("{0}")]
+    ForbiddenOwner(String),
     /// No such resource.
     #[error("{what} {id} does not exist")]
     NotFound { what: &'static str, id: String },
@@ -255,7 +258,7 @@ impl ApiError {
         match self {
             Self::BadRequest(_) => ProblemKind::BadRequest,
             Self::MissingToken | Self::InvalidToken => ProblemKind::Unauthorized,
-            Self::Forbidden { .. } => ProblemKind::Forbidden,
+            Self::Forbidden { .. } | Self::ForbiddenOwner(_) => ProblemKind::Forbidden,
             Self::NotFound { .. } => ProblemKind::NotFound,
             Self::Conflict(_) => ProblemKind::Conflict,
             Self::UnsupportedMediaType(_) => ProblemKind::UnsupportedMediaType,

@@ -162,3 +162,79 @@ pub async fn update(
         .map(Json)
         .ok_or_else(|| ApiError::not_found("recording", id))
 }
+
+/// Deletes a recording with its evaluations, their frames and overlays, and its file: the
+/// uploader that stored it, or an admin.
+#[utoipa::path(delete, path = "/api/v1/recordings/{id}", operation_id = "delete_recording", tag = "recordings",
+    params(("id" = Uuid, Path, description = "The recording's id")),
+    responses(
+        (status = 204, description = "Deleted, with every evaluation of it"),
+        (status = 403, body = Problem, content_type = "application/problem+json", description = "An uploader token that did not upload it"),
+        (status = 404, body = Problem, content_type = "application/problem+json"),
+        (status = 409, body = Problem, content_type = "application/problem+json", description = "It is being indexed, or an evaluation of it is queued or running")))]
+pub async fn delete(
+    State(state): State<AppState>,
+    caller: crate::auth::Caller,
+    ApiPath(id): ApiPath<Uuid>,
+) -> Result<axum::http::StatusCode, ApiError> {
+    let token = caller.token.to_string();
+    let deletion = state
+        .store
+        .delete_recording(id, deleter(&caller, &token))
+        .await?;
+    finish_deletion(&state, deletion, "recording", id).await
+}
+
+/// Who deletes: an admin anything, an uploader what its token stored.
+pub(crate) fn deleter<'a>(
+    caller: &crate::auth::Caller,
+    token: &'a str,
+) -> roadtruth_store::Deleter<'a> {
+    if caller.role == roadtruth_store::tokens::Role::Admin {
+        roadtruth_store::Deleter::Admin
+    } else {
+        roadtruth_store::Deleter::Owner(token)
+    }
+}
+
+/// After the rows: the files, and the answers kept in memory (tiles, region statistics). A
+/// file that cannot be removed is logged and left (space, not correctness).
+pub(crate) async fn finish_deletion(
+    state: &AppState,
+    deletion: roadtruth_store::Deletion,
+    what: &'static str,
+    id: Uuid,
+) -> Result<axum::http::StatusCode, ApiError> {
+    use roadtruth_store::Deletion;
+    match deletion {
+        Deletion::Deleted { prefixes } => {
+            for prefix in prefixes {
+                let key = match roadtruth_objects::ObjectKey::new(prefix.trim_end_matches('/')) {
+                    Ok(key) => key,
+                    Err(e) => {
+                        tracing::warn!(%id, error = %e, "stored object key");
+                        continue;
+                    }
+                };
+                let removed = if prefix.ends_with('/') {
+                    state.objects.delete_prefix(&key).await
+                } else {
+                    state.objects.delete(&key).await
+                };
+                if let Err(e) = removed
+                    && !e.is_not_found()
+                {
+                    tracing::warn!(%id, key = %key.as_str(), error = %e, "{what} files not deleted");
+                }
+            }
+            state.tiles.clear();
+            state.stats.clear();
+            Ok(axum::http::StatusCode::NO_CONTENT)
+        }
+        Deletion::Busy(why) => Err(ApiError::Conflict(why)),
+        Deletion::NotOwner => Err(ApiError::ForbiddenOwner(format!(
+            "{what} {id} was stored by another token: an uploader deletes only its own, an admin any"
+        ))),
+        Deletion::Missing => Err(ApiError::not_found(what, id)),
+    }
+}

@@ -856,3 +856,230 @@ async fn bad_input_by_hand_is_a_4xx_problem_and_stores_nothing(pool: PgPool) {
         .json();
     assert_eq!(listed["items"].as_array().map(Vec::len), Some(0));
 }
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn an_uploader_deletes_what_it_stored_an_admin_anything_and_everything_of_it_goes(
+    pool: PgPool,
+) {
+    let api = Api::new(pool.clone()).await;
+    let (_, other) = api
+        .store
+        .create_token(Role::Uploader, "other")
+        .await
+        .expect("token");
+    // A recording uploaded by the uploader (a ROS1 bag's first bytes are enough to store it).
+    let upload = Request::post("/api/v1/recordings?name=mine.bag")
+        .header(header::AUTHORIZATION, format!("Bearer {}", api.uploader))
+        .header(header::CONTENT_TYPE, "application/octet-stream")
+        .body(Body::from(b"#ROSBAG V2.0\nnot really a bag".to_vec()))
+        .expect("request");
+    let stored = api.send(upload).await;
+    assert_eq!(stored.status, StatusCode::CREATED, "{:?}", stored.body);
+    let recording: Uuid = stored.json()["id"]
+        .as_str()
+        .and_then(|s| s.parse().ok())
+        .expect("id");
+    let object = api
+        .store
+        .recording(recording)
+        .await
+        .expect("get")
+        .expect("row")
+        .object_key;
+    // Indexed (the index job is not what this test is about).
+    sqlx::query("UPDATE recordings SET status = 'ready' WHERE id = $1")
+        .bind(recording)
+        .execute(&pool)
+        .await
+        .expect("ready");
+    let model_answer = api
+        .call(
+            Method::POST,
+            "/api/v1/models",
+            &api.uploader,
+            Some(json!({"kind": "label_topic", "topic": "/seg/x"})),
+        )
+        .await;
+    assert_eq!(model_answer.status, StatusCode::CREATED);
+    let model_id = model_answer.json()["id"].as_str().expect("id").to_owned();
+    assert_eq!(
+        model_answer
+            .headers
+            .get(header::LOCATION)
+            .map(|v| v.to_str().expect("ascii")),
+        Some(format!("/api/v1/models/{model_id}").as_str()),
+        "POST /models names what it made"
+    );
+    let model: Uuid = model_id.parse().expect("uuid");
+    let created = api.evaluate(recording, model, None).await;
+    assert_eq!(created.status, StatusCode::ACCEPTED);
+    assert_eq!(created.json()["recording_name"], "mine.bag");
+    let evaluation: Uuid = created.json()["id"]
+        .as_str()
+        .and_then(|s| s.parse().ok())
+        .expect("id");
+    let overlay =
+        ObjectKey::new(format!("evaluations/{evaluation}/overlays/000000.jpg")).expect("key");
+    api.objects
+        .put_bytes(&overlay, Bytes::from_static(b"\xff\xd8\xff\xd9"))
+        .await
+        .expect("overlay");
+    let mut row = FrameRow::new();
+    row.insert("frame_index".into(), json!(0));
+    row.insert("stamp_ns".into(), json!(0));
+    row.insert("position_source".into(), json!("none"));
+    api.store
+        .write_frames(evaluation, &[row])
+        .await
+        .expect("frame");
+
+    let delete = |token: String, path: String| {
+        let api = &api;
+        async move { api.call(Method::DELETE, &path, &token, None).await }
+    };
+    let eval_path = format!("/api/v1/evaluations/{evaluation}");
+    let detail = delete(api.uploader.clone(), eval_path.clone())
+        .await
+        .problem(StatusCode::CONFLICT, "conflict");
+    assert!(
+        detail.contains("queued") && detail.contains("cancel"),
+        "{detail}"
+    );
+    api.call(
+        Method::POST,
+        &format!("/api/v1/evaluations/{evaluation}/cancel"),
+        &api.uploader,
+        None,
+    )
+    .await;
+    let detail = delete(other.clone(), eval_path.clone())
+        .await
+        .problem(StatusCode::FORBIDDEN, "forbidden");
+    assert!(detail.contains("another token"), "{detail}");
+    // While the evaluation exists its model cannot go.
+    delete(api.admin.clone(), format!("/api/v1/models/{model}"))
+        .await
+        .problem(StatusCode::CONFLICT, "conflict");
+    assert_eq!(
+        delete(api.uploader.clone(), eval_path.clone()).await.status,
+        StatusCode::NO_CONTENT
+    );
+    delete(api.uploader.clone(), eval_path.clone())
+        .await
+        .problem(StatusCode::NOT_FOUND, "not-found");
+    assert!(
+        api.store
+            .evaluation(evaluation)
+            .await
+            .expect("get")
+            .is_none()
+    );
+    assert!(
+        api.store
+            .frames(evaluation, None, 10)
+            .await
+            .expect("frames")
+            .is_empty()
+    );
+    assert!(
+        !api.objects.exists(&overlay).await.expect("exists"),
+        "overlays go too"
+    );
+    assert_eq!(
+        delete(api.admin.clone(), format!("/api/v1/models/{model}"))
+            .await
+            .status,
+        StatusCode::NO_CONTENT,
+        "its model can be deleted once its evaluations are gone"
+    );
+
+    // The recording: not by another uploader; by its own, with its file.
+    let rec_path = format!("/api/v1/recordings/{recording}");
+    delete(other, rec_path.clone())
+        .await
+        .problem(StatusCode::FORBIDDEN, "forbidden");
+    assert_eq!(
+        delete(api.uploader.clone(), rec_path.clone()).await.status,
+        StatusCode::NO_CONTENT
+    );
+    assert!(api.store.recording(recording).await.expect("get").is_none());
+    assert!(
+        !api.objects
+            .exists(&ObjectKey::new(object).expect("key"))
+            .await
+            .expect("exists"),
+        "the recording's file goes too"
+    );
+    // An admin deletes what no token of its own stored (a recording added by the CLI).
+    let added = api.recording("added-by-cli").await;
+    sqlx::query("UPDATE recordings SET status = 'ready' WHERE id = $1")
+        .bind(added)
+        .execute(&pool)
+        .await
+        .expect("ready");
+    delete(api.uploader.clone(), format!("/api/v1/recordings/{added}"))
+        .await
+        .problem(StatusCode::FORBIDDEN, "forbidden");
+    assert_eq!(
+        delete(api.admin.clone(), format!("/api/v1/recordings/{added}"))
+            .await
+            .status,
+        StatusCode::NO_CONTENT
+    );
+}
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn an_evaluation_of_a_label_topic_the_indexed_recording_lacks_is_422_naming_the_topics(
+    pool: PgPool,
+) {
+    let api = Api::new(pool.clone()).await;
+    let recording = api.recording("indexed").await;
+    // The indexed summary of a drive with two label topics and a camera.
+    let topic = |name: &str, encoding: &str| {
+        json!({"name": name, "message_type": "sensor_msgs/msg/Image", "encoding": "cdr", "count": 10,
+               "first_stamp_ns": 0, "last_stamp_ns": 1, "rate_hz": 5.0, "median_period_s": 0.2,
+               "max_gap_s": 0.2, "max_header_skew_ms": 0.0, "decodable": true, "cloud": null,
+               "image": {"width": 4, "height": 2, "encoding": encoding}})
+    };
+    let summary = json!({"path": "indexed", "format": "mcap", "format_detail": "mcap", "size_bytes": 10,
+        "message_count": 30, "start_ns": 0, "end_ns": 1, "duration_s": 1e-9,
+        "topics": [topic("/camera/image_raw", "rgb8"), topic("/segmentation/shadow_blind", "mono8"), topic("/segmentation/truth", "mono8")],
+        "roles": {"lidar": null, "camera": null, "gnss": null, "odometry": null, "imu": null, "tf": []},
+        "gnss_fixes": 0, "warnings": []});
+    sqlx::query("UPDATE recordings SET status = 'ready', summary = $2 WHERE id = $1")
+        .bind(recording)
+        .bind(&summary)
+        .execute(&pool)
+        .await
+        .expect("indexed");
+    // The summary must parse as the evaluation reads it, or the check is skipped.
+    assert!(
+        serde_json::from_value::<roadtruth_evaluate::RecordingSummary>(summary).is_ok(),
+        "the test's summary is a real summary"
+    );
+    let typo = api.model("/segmentation/shadowblind").await;
+    let detail = api
+        .evaluate(recording, typo, None)
+        .await
+        .problem(StatusCode::UNPROCESSABLE_ENTITY, "unprocessable");
+    assert!(
+        detail.contains("label topic /segmentation/shadowblind is not in the recording")
+            && detail.contains("/segmentation/truth")
+            && detail.contains("did you mean /segmentation/shadow_blind?"),
+        "{detail}"
+    );
+    let camera = api.model("/camera/image_raw").await;
+    let detail = api
+        .evaluate(recording, camera, None)
+        .await
+        .problem(StatusCode::UNPROCESSABLE_ENTITY, "unprocessable");
+    assert!(
+        detail.contains("not a class-id image topic: rgb8"),
+        "{detail}"
+    );
+    let good = api.model("/segmentation/truth").await;
+    assert_eq!(
+        api.evaluate(recording, good, None).await.status,
+        StatusCode::ACCEPTED
+    );
+}

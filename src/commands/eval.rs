@@ -43,12 +43,14 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
     let model: Model = model
         .parse()
         .map_err(|e| Failure::BadInput(anyhow::Error::new(e)))?;
+    check_out(out, args.force)?;
     if args.jobs > 0 {
         // Chunk decompression and the pipeline's parallel parts run on the global pool.
         let _ = rayon::ThreadPoolBuilder::new()
             .num_threads(args.jobs)
             .build_global();
     }
+    let interrupt = on_interrupt();
     let options = EvalOptions {
         params,
         model,
@@ -61,7 +63,7 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         },
         out_dir: Some(out.clone()),
         overlay_every: args.overlay_every,
-        cancel: None,
+        cancel: Some(interrupt.clone()),
         summary: None,
         velodyne_calibration: args.velodyne_calibration.clone(),
         use_odometry: !args.no_odometry,
@@ -81,6 +83,11 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         }
     })
     .map_err(|e| match &e {
+        // The writer removed its partial files; results of an earlier run stay.
+        EvalError::Cancelled => Failure::Interrupted("interrupted; nothing written"),
+        EvalError::NoRole { role, .. } => {
+            Failure::BadInput(anyhow::anyhow!("{e} (name one with --{role}-topic)"))
+        }
         EvalError::Output { .. } => Failure::Environment(e.into()),
         EvalError::Model(m) if m.is_environment() => Failure::Environment(e.into()),
         _ => Failure::BadInput(e.into()),
@@ -97,6 +104,64 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         }
     }
     Ok(())
+}
+
+/// `--out` must be a folder that is new or empty (or `--force`d), never a file: results of
+/// two runs are never mixed silently.
+fn check_out(out: &std::path::Path, force: bool) -> Result<(), Failure> {
+    let bad = |message: String| Err(Failure::BadInput(anyhow::anyhow!(message)));
+    match std::fs::metadata(out) {
+        Ok(meta) if !meta.is_dir() => bad(format!(
+            "--out {}: is a file; eval writes its results into a folder",
+            out.display()
+        )),
+        Ok(_) => {
+            let entries = std::fs::read_dir(out)
+                .with_context(|| format!("--out {}", out.display()))
+                .map_err(Failure::Environment)?;
+            if entries.count() > 0 && !force {
+                bad(format!(
+                    "--out {} already exists and is not empty; name a new or empty folder, \
+                     or add --force to replace the results in it",
+                    out.display()
+                ))
+            } else {
+                Ok(())
+            }
+        }
+        Err(_) => Ok(()),
+    }
+}
+
+/// A flag that turns true on the first Ctrl-C (the evaluation then stops at its next message
+/// and removes its partial files); a second Ctrl-C ends the process at once.
+fn on_interrupt() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let flag = std::sync::Arc::new(AtomicBool::new(false));
+    let Ok(runtime) = tokio::runtime::Builder::new_current_thread()
+        .enable_io()
+        .build()
+    else {
+        return flag;
+    };
+    // Registered here, before the evaluation starts, so no Ctrl-C falls in between.
+    let signal = {
+        let _entered = runtime.enter();
+        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt())
+    };
+    let Ok(mut signal) = signal else {
+        return flag;
+    };
+    let set = flag.clone();
+    std::thread::spawn(move || {
+        runtime.block_on(async {
+            signal.recv().await;
+            set.store(true, Ordering::SeqCst);
+            signal.recv().await;
+        });
+        std::process::exit(130);
+    });
+    flag
 }
 
 fn progress_bar() -> indicatif::ProgressBar {

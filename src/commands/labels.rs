@@ -60,6 +60,9 @@ pub fn run(args: &LabelsArgs) -> Result<(), Failure> {
         }
     })
     .map_err(|e| match &e {
+        LabelError::Drive(EvalError::NoRole { role, .. }) => {
+            Failure::BadInput(anyhow::anyhow!("{e} (name one with --{role}-topic)"))
+        }
         LabelError::Output { .. } | LabelError::Drive(EvalError::Output { .. }) => {
             Failure::Environment(e.into())
         }

@@ -8,6 +8,7 @@ import { token, signOut } from './session';
 export const urls = {
   config: '/config.json',
   openapi: '/api/v1/openapi.json',
+  session: '/api/v1/session',
   recordings: '/api/v1/recordings',
   recording: (id: string) => `/api/v1/recordings/${enc(id)}`,
   uploads: '/api/v1/uploads',
@@ -169,6 +170,9 @@ export interface Evaluation {
   created_at: string;
   finished_at: string | null;
   progress: Progress;
+  /** The names the list carries (absent on an older server, and in progress events). */
+  recording_name?: string | null;
+  model_name?: string | null;
 }
 
 export interface EvaluationDetails extends Evaluation {

@@ -19,10 +19,20 @@ const W = 640;
 const H = 260;
 const M = { top: 16, right: 16, bottom: 44, left: 48 };
 
-/** The histogram of each series, as outlined steps over the bands' colour strip. */
-export function histogramChart(series: Series[], title = 'Validation % per frame'): SVGElement {
-  const svg = s('svg', { viewBox: `0 0 ${W} ${H}`, role: 'img', 'aria-label': title, class: 'chart' });
+/**
+ * The histogram of each series, as outlined steps over the bands' colour strip. With `share`
+ * each series is drawn as the share of its own frames per bin (%), so a long drive does not
+ * flatten a short one.
+ */
+export function histogramChart(input: Series[], title = 'Validation % per frame', share = false): SVGElement {
+  const svg = s('svg', { viewBox: `0 0 ${W} ${H}`, role: 'img', 'aria-label': title, class: 'chart', 'data-share': share });
   svg.append(s('title', {}, title));
+  const series = share
+    ? input.map((x) => {
+        const total = x.histogram.reduce((a, b) => a + b, 0);
+        return { ...x, histogram: x.histogram.map((n) => (total > 0 ? (100 * n) / total : 0)) };
+      })
+    : input;
   const all = series.flatMap((x) => x.histogram);
   const firstBin = series
     .map((x) => x.histogram.findIndex((n) => n > 0))
@@ -30,7 +40,7 @@ export function histogramChart(series: Series[], title = 'Validation % per frame
     .reduce((a, b) => Math.min(a, b), 100);
   // Show from a round number below the lowest score: most drives live in 80–100 %.
   const x0 = Math.max(0, Math.min(80, Math.floor(firstBin / 5) * 5));
-  const max = Math.max(1, ...all);
+  const max = share ? Math.max(1e-9, ...all) : Math.max(1, ...all);
   const x = (pct: number) => M.left + ((pct - x0) / (100 - x0)) * (W - M.left - M.right);
   const y = (n: number) => H - M.bottom - (n / max) * (H - M.top - M.bottom);
 
@@ -51,10 +61,10 @@ export function histogramChart(series: Series[], title = 'Validation % per frame
   }
   svg.append(s('text', { x: (M.left + W - M.right) / 2, y: H - 6, 'text-anchor': 'middle', class: 'label' }, 'validation % (1 % bins)'));
   for (const frac of [0, 0.5, 1]) {
-    const n = Math.round(max * frac);
-    svg.append(s('text', { x: M.left - 6, y: y(n) + 4, 'text-anchor': 'end', class: 'tick' }, `${n}`));
+    const n = share ? max * frac : Math.round(max * frac);
+    svg.append(s('text', { x: M.left - 6, y: y(n) + 4, 'text-anchor': 'end', class: 'tick' }, share ? `${n.toFixed(1)}` : `${n}`));
   }
-  svg.append(s('text', { x: 12, y: (M.top + H - M.bottom) / 2, transform: `rotate(-90 12 ${(M.top + H - M.bottom) / 2})`, 'text-anchor': 'middle', class: 'label' }, 'frames'));
+  svg.append(s('text', { x: 12, y: (M.top + H - M.bottom) / 2, transform: `rotate(-90 12 ${(M.top + H - M.bottom) / 2})`, 'text-anchor': 'middle', class: 'label' }, share ? '% of its frames' : 'frames'));
 
   series.forEach((ser, k) => {
     const colour = SERIES[k % SERIES.length];
@@ -89,9 +99,8 @@ export function conditionChart(
   const left = 130;
   const svg = s('svg', { viewBox: `0 0 ${W} ${height}`, role: 'img', 'aria-label': 'Mean validation % by condition class', class: 'chart' });
   svg.append(s('title', {}, 'Mean validation % by condition class'));
-  // From 50 % unless a mean is lower: a bar must never be cut to nothing.
-  const lowest = Math.min(...series.flatMap((x) => x.means.filter((m): m is number => m !== null)));
-  const x0 = Number.isFinite(lowest) ? Math.min(50, Math.floor(lowest / 10) * 10) : 50;
+  // From 0 %: a bar's length is its mean, so two bars compare by their lengths.
+  const x0 = 0;
   const x = (pct: number) => left + ((Math.max(x0, pct) - x0) / (100 - x0)) * (W - left - 120);
   groups.forEach((g, gi) => {
     const top = M.top + gi * rowH;
@@ -128,17 +137,20 @@ export function comparisonTable(t: ComparisonTable, utcOffset: string): HTMLTabl
       .filter(([, v]) => v !== false && v !== null)
       .map(([k, v]) => (v === true ? k : `${k}: ${v}`))
       .join(', ');
+    const scored = r.cells.filter((c) => c && c.mean_validation_pct !== null).length;
     return h('tr', {},
       h('th', { scope: 'row' }, r.name),
       h('td', {}, r.date ?? '–'),
       h('td', {}, r.start_time ?? '–'),
       h('td', {}, conditions || '–'),
-      ...r.cells.map((c) =>
-        c && c.mean_validation_pct !== null
-          ? h('td', { class: c.best ? 'num best' : 'num', title: c.best ? 'best of this row' : '' },
-              `${fmt(c.mean_validation_pct, 2)} %`, c.best ? h('span', { 'aria-label': 'best' }, ' ★') : null)
-          : h('td', { class: 'num muted' }, '–'),
-      ));
+      ...r.cells.map((c) => {
+        // "Best" compares models: a row with one scored model has none.
+        const best = c?.best === true && scored >= 2;
+        return c && c.mean_validation_pct !== null
+          ? h('td', { class: best ? 'num best' : 'num', title: best ? 'best of this row' : '' },
+              `${fmt(c.mean_validation_pct, 2)} %`, best ? h('span', { 'aria-label': 'best' }, ' ★') : null)
+          : h('td', { class: 'num muted' }, '–');
+      }));
   });
   return h('table', { class: 'table2' }, h('thead', {}, head), h('tbody', {}, ...rows));
 }

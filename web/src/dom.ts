@@ -63,6 +63,38 @@ export function bytes(n: number): string {
 }
 
 /** Saves `blob` as a download named `name`. */
+/** Words for the identifiers the data carries (`poor_exposure`, `dead_reckoning`, …); others
+ * get their underscores turned into spaces. */
+const HUMAN: Record<string, string> = {
+  gnss: 'GNSS',
+  dead_reckoning: 'dead reckoning (odometry through a GNSS gap)',
+  none: 'none',
+  good_quality: 'good quality',
+  poor_exposure: 'poor exposure',
+  direct_sunlight: 'direct sunlight',
+  too_few_lidar_road_pixels: 'too few lidar road pixels',
+  no_prediction: 'no prediction from the model',
+  no_pose: 'no pose',
+  no_scan: 'no lidar scan',
+  no_image: 'no camera image',
+  no_camera_info: 'no camera calibration (CameraInfo)',
+  no_calibration: 'no lidar–camera transform',
+  no_rings: 'no lidar rings',
+  odometry: 'odometry',
+};
+
+/** A human label for a raw identifier of the data; `–` when there is none. */
+export function human(value: unknown): string {
+  if (value === null || value === undefined || value === '') return '–';
+  const s = String(value);
+  return HUMAN[s] ?? s.replace(/_/g, ' ');
+}
+
+/** A file name part from free text: letters, digits, `-` and `.` only. */
+export function slug(text: string): string {
+  return text.normalize('NFKD').replace(/[^A-Za-z0-9.]+/g, '-').replace(/^-+|-+$/g, '').slice(0, 80) || 'evaluation';
+}
+
 export function download(blob: Blob, name: string): void {
   const url = URL.createObjectURL(blob);
   const a = h('a', { href: url, download: name });

@@ -25,7 +25,7 @@ import {
 } from './api';
 import { BANDS, BAND_LABELS, UNSCORED, onPaletteChange, palette, paletteName, setPalette, type PaletteName } from './bands';
 import { comparisonTable, conditionChart, histogramChart, legend } from './charts';
-import { bytes, byId, download, fmt, h } from './dom';
+import { bytes, byId, download, fmt, h, human, slug } from './dom';
 import { RegionDrawer } from './draw';
 import {
   CONDITION_CLASSES,
@@ -43,7 +43,7 @@ import {
   statsOf,
   toCsv,
 } from './frames';
-import { FrameMap } from './map';
+import { DIFFERENCE_STOPS, FrameMap, ONE_SIDE_ONLY } from './map';
 import { onSignOut, signIn, signOut, token } from './session';
 import { readEvents } from './sse';
 import { startUpload } from './upload';
@@ -62,6 +62,8 @@ interface State {
   frames: Map<string, FrameFeature[]>;
   details: Map<string, EvaluationDetails>;
   selection: ReturnType<typeof emptySelection>;
+  /** The token's role (`GET /api/v1/session`); what it cannot do is hidden. */
+  role: 'viewer' | 'uploader' | 'admin';
   /** The last region statistics shown, and where they came from (tests read it). */
   regionStats: { source: 'api' | 'browser'; evaluations: (AreaStats | (LocalStats & { evaluation: string }))[] } | null;
 }
@@ -77,6 +79,7 @@ const state: State = {
   frames: new Map(),
   details: new Map(),
   selection: emptySelection(),
+  role: 'admin',
   regionStats: null,
 };
 
@@ -147,9 +150,35 @@ async function enter(): Promise<void> {
     setUpCompare();
     setUpTable();
     renderLegend();
+    byId('hist-share').addEventListener('change', () => void renderCharts());
     exposeForTests();
   }
+  await applyRole();
   await refreshAll();
+}
+
+/** Whether the token may upload, evaluate and edit (uploader and admin). */
+function canWrite(): boolean {
+  return state.role !== 'viewer';
+}
+
+/** Hides what the token's role cannot do: a viewer sees no upload box, no start form, no
+ * editing of a recording's conditions and no Cancel. */
+async function applyRole(): Promise<void> {
+  try {
+    state.role = (await getJson<{ role: State['role'] }>(urls.session)).role;
+  } catch {
+    state.role = 'admin'; // an older server without the route: show everything, it still says 403
+  }
+  document.body.dataset.role = state.role;
+  const hide = !canWrite();
+  byId('dropzone').closest('section')!.hidden = hide;
+  // The start form: everything of the Evaluations section before its message.
+  const start = byId('eval-start');
+  for (const el of [...start.parentElement!.children]) {
+    if (el.id === 'eval-message') break;
+    if (el.tagName !== 'H2') (el as HTMLElement).hidden = hide;
+  }
 }
 
 // ---------------------------------------------------------------- tabs and palette
@@ -314,7 +343,7 @@ function recordingItem(r: Recording): HTMLElement {
     h('div', { class: 'item-head' }, h('strong', { title: r.name }, r.name), show),
     h('div', { class: 'small muted' },
       `${status} · ${r.format ?? 'format ?'} · ${r.duration_s != null ? `${r.duration_s.toFixed(1)} s` : '–'} · ${bytes(r.size_bytes)}`),
-    h('details', {}, h('summary', { class: 'small' }, 'conditions and tags'), editor));
+    canWrite() ? h('details', {}, h('summary', { class: 'small' }, 'conditions and tags'), editor) : null);
 }
 
 // ---------------------------------------------------------------- upload
@@ -366,8 +395,13 @@ function upload(file: File): void {
       if (recording) byId<HTMLSelectElement>('eval-recording').value = recording;
       void waitForIndex(recording);
     },
-    onError: (message) => {
-      status.textContent = `${file.name}: upload failed (${message}); choose the file again to resume.`;
+    onError: (message, code) => {
+      // Refused for the token (401, 403) or the file (413, 415): choosing it again will not help.
+      const refused = code === 401 || code === 403 || code === 413 || code === 415;
+      const why = code === 403 ? 'uploads need an uploader or admin token' : '';
+      status.textContent = refused
+        ? `${file.name}: upload refused (${message})${why ? `; ${why}` : ''}.`
+        : `${file.name}: upload failed (${message}); choose the file again to resume.`;
     },
   });
 }
@@ -425,8 +459,8 @@ function setUpEvaluate(): void {
 
 function names(e: Evaluation): { model: string; recording: string } {
   return {
-    model: state.models.find((m) => m.id === e.model_id)?.name ?? e.model_id.slice(0, 8),
-    recording: state.recordings.find((r) => r.id === e.recording_id)?.name ?? e.recording_id.slice(0, 8),
+    model: e.model_name ?? state.models.find((m) => m.id === e.model_id)?.name ?? e.model_id.slice(0, 8),
+    recording: e.recording_name ?? state.recordings.find((r) => r.id === e.recording_id)?.name ?? e.recording_id.slice(0, 8),
   };
 }
 
@@ -456,7 +490,7 @@ function evaluationItem(e: Evaluation): HTMLElement {
   const progressText = e.progress?.frames_total
     ? `${e.progress.frames_done}/${e.progress.frames_total} frames`
     : `${e.frames_done} frames`;
-  const cancel = isLive(e) ? h('button', { type: 'button', class: 'small' }, 'Cancel') : null;
+  const cancel = isLive(e) && canWrite() ? h('button', { type: 'button', class: 'small' }, 'Cancel') : null;
   cancel?.addEventListener('click', async () => {
     try {
       await call(urls.cancel(e.id), { method: 'POST' });
@@ -465,9 +499,9 @@ function evaluationItem(e: Evaluation): HTMLElement {
     }
   });
   return h('li', { 'data-evaluation': e.id, 'data-status': e.status },
-    h('div', { class: 'item-head' }, h('label', { class: 'inline' }, show, h('strong', {}, n.model)),
+    h('div', { class: 'item-head' }, h('label', { class: 'inline' }, show, h('strong', { title: n.model }, n.model)),
       h('label', { class: 'inline small' }, chart, 'chart')),
-    h('div', { class: 'small muted' }, n.recording),
+    h('div', { class: 'small muted', title: n.recording }, n.recording),
     h('div', { class: 'row small' },
       h('progress', { max: 1, value: fraction, 'aria-label': `progress of ${n.model}` }),
       h('span', { class: `status status-${e.status}` }, e.status),
@@ -484,7 +518,9 @@ function watch(id: string): void {
     const e = state.evaluations.find((x) => x.id === id);
     if (!e) return;
     Object.assign(e, patch);
-    const li = document.querySelector(`[data-evaluation="${id}"]`);
+    // Only the list's own card: other elements carry `data-evaluation` too (the start
+    // message, the map status, region statistics rows) and must not be replaced by a card.
+    const li = document.querySelector(`#evaluations > li[data-evaluation="${id}"]`);
     li?.replaceWith(evaluationItem(e));
   };
   const finish = async () => {
@@ -634,33 +670,65 @@ async function showFrame(props: Record<string, unknown>): Promise<void> {
     h('table', { class: 'kv' },
       h('tbody', {},
         row('validation', `${fmt(p.validation_pct, 2, ' %')}${band ? ` (band ${band}: ${BAND_LABELS[band as 1]})` : ''}`),
-        p.unscored_reason ? row('unscored', String(p.unscored_reason)) : null,
+        p.unscored_reason ? row('unscored', human(p.unscored_reason)) : null,
         row('precision', pct(p.road_precision)),
         row('IoU', pct(p.road_iou)),
         row('truth quality', `${pct(p.lower_half_coverage)} lower-half coverage, ${p.rings_used ?? '–'} rings, ${p.scans_accumulated ?? '–'} scans`),
         row('exposure', `luma ${fmt(p.mean_luma, 0)}, over ${fmt(p.over_exposed_fraction != null ? p.over_exposed_fraction * 100 : null, 1, ' %')}, under ${fmt(p.under_exposed_fraction != null ? p.under_exposed_fraction * 100 : null, 1, ' %')}`),
-        row('shadow', `${p.shadow_class ?? '–'} (spread ${fmt(p.shadow_spread, 2)})`),
+        row('shadow', `${human(p.shadow_class)} (spread ${fmt(p.shadow_spread, 2)})`),
         row('sun', `elevation ${fmt(p.sun_elevation_deg, 1, '°')}, azimuth ${fmt(p.sun_azimuth_deg, 1, '°')}${p.sun_in_view ? ', in view' : ''}`),
-        row('condition', String(p.suggested_condition ?? '–')),
+        row('condition', human(p.suggested_condition)),
         row('time', stamp),
-        row('position', `${fmt(p.lat, 6)}, ${fmt(p.lon, 6)} (${p.position_source ?? '–'})`),
+        row('position', `${fmt(p.lat, 6)}, ${fmt(p.lon, 6)} (${human(p.position_source)})`),
       )),
   );
   panel.hidden = false;
   panel.dataset.frame = String(index);
   panel.dataset.band = String(band);
   panel.focus();
+  keepClear(p.lon, p.lat, panel);
   try {
     const blob = await (await call(urls.overlay(evaluation, index))).blob();
     img.src = URL.createObjectURL(blob);
     img.addEventListener('load', () => {
       panel.dataset.overlay = 'loaded';
     }, { once: true });
-    imgBox.replaceChildren(img);
+    img.title = 'click to see it full size';
+    img.addEventListener('click', () => enlarge(img.src, img.alt));
+    imgBox.replaceChildren(img, h('p', { class: 'muted small' }, 'Click the image to see it full size.'));
   } catch (err) {
     panel.dataset.overlay = 'missing';
     imgBox.replaceChildren(h('span', { class: 'muted small' }, `no overlay (${err instanceof Error ? err.message : String(err)})`));
   }
+}
+
+/** Moves the map so the clicked point is not under the frame panel (nor at the map's edge). */
+function keepClear(lon: unknown, lat: unknown, panel: HTMLElement): void {
+  if (typeof lon !== 'number' || typeof lat !== 'number') return;
+  const map = mainMap.map;
+  const { width } = map.getContainer().getBoundingClientRect();
+  const free = width - panel.getBoundingClientRect().width;
+  const at = map.project([lon, lat]);
+  if (at.x > free - 40 || at.x < 40) {
+    // Into the middle of the part of the map left uncovered.
+    map.panBy([at.x - free / 2, 0], { duration: 0 });
+  }
+}
+
+/** The overlay at its own size, over the page (a click or Escape closes it). */
+function enlarge(src: string, alt: string): void {
+  const close = () => {
+    box.remove();
+    document.removeEventListener('keydown', onKey);
+  };
+  const onKey = (e: KeyboardEvent) => {
+    if (e.key === 'Escape') close();
+  };
+  const box = h('div', { id: 'overlay-full', class: 'overlay-full', role: 'dialog', 'aria-label': 'overlay, full size' },
+    h('img', { src, alt }));
+  box.addEventListener('click', close);
+  document.addEventListener('keydown', onKey);
+  document.body.append(box);
 }
 
 // ---------------------------------------------------------------- filters
@@ -802,7 +870,8 @@ async function regionStats(): Promise<void> {
 
 function setUpExport(): void {
   const message = byId('export-message');
-  const name = () => `roadtruth-${state.current?.slice(0, 8) ?? 'frames'}`;
+  // The evaluation's name (model, drive) and the start of its id, which tells two apart.
+  const name = () => (state.current ? `${slug(label(state.current).replace(' · ', '-'))}-${state.current.slice(0, 8)}` : 'roadtruth-frames');
   byId('export-geojson').addEventListener('click', async () => {
     if (!state.current) return void (message.textContent = 'Show an evaluation on the map first.');
     const features = selectedFeatures();
@@ -820,13 +889,34 @@ function setUpExport(): void {
     if (!state.current) return void (message.textContent = 'Show an evaluation on the map first.');
     const features = selectedFeatures();
     if (features.length > 0 || (state.frames.get(state.current)?.length ?? 0) > 0) {
-      download(new Blob([toCsv(features.map((f) => f.properties))], { type: 'text/csv' }), `${name()}.csv`);
+      download(new Blob([await selectedCsv(state.current, features)], { type: 'text/csv' }), `${name()}.csv`);
       message.textContent = `${features.length} frames exported.`;
     } else {
       download(await (await call(urls.framesCsv(state.current))).blob(), `${name()}.csv`);
       message.textContent = 'all frames exported.';
     }
   });
+}
+
+/** The selected frames as `frames.csv` has them (its columns in its order, its number
+ * formats): the server's file, its lines kept for the selected frame indices; built in the page
+ * only when the server's file cannot be had. */
+async function selectedCsv(evaluation: string, features: FrameFeature[]): Promise<string> {
+  const keep = new Set(features.map((f) => String(f.properties.frame_index)));
+  try {
+    const text = await (await call(urls.framesCsv(evaluation))).text();
+    const lines = text.split('\n');
+    const header = lines[0].split(',');
+    const at = header.indexOf('frame_index');
+    if (at < 0) throw new Error('frames.csv has no frame_index');
+    const rows = lines.slice(1).filter((l) => l !== '' && keep.has(l.split(',')[at]));
+    return `${[lines[0], ...rows].join('\n')}\n`;
+  } catch {
+    return toCsv(features.map((f) => {
+      const { overlay_key: _internal, ...rest } = f.properties as FrameProps & { overlay_key?: unknown };
+      return rest as FrameProps;
+    }));
+  }
 }
 
 // ---------------------------------------------------------------- charts
@@ -847,7 +937,8 @@ async function renderCharts(): Promise<void> {
     const d = await evaluationDetails(id);
     return { label: label(id), histogram: d.summary?.histogram ?? statsOf((await framesOf(id)).map((f) => f.properties)).histogram };
   }));
-  histBox.replaceChildren(histogramChart(series), legend(series.map((x) => x.label)));
+  const share = byId<HTMLInputElement>('hist-share').checked;
+  histBox.replaceChildren(histogramChart(series, undefined, share), legend(series.map((x) => x.label)));
   const perEval = await Promise.all(ids.map(async (id) => {
     const frames = (await framesOf(id)).filter((f) => !region || inRegion(f.geometry.coordinates as [number, number], region)).map((f) => f.properties);
     const rows = byCondition(frames);
@@ -862,13 +953,24 @@ let compareMaps: [FrameMap, FrameMap] | null = null;
 
 function renderCompareSelects(): void {
   const done = state.evaluations.filter((e) => e.status === 'succeeded');
+  const pair = defaultPair(done);
   for (const [id, pick] of [['compare-a', 0], ['compare-b', 1]] as const) {
     const sel = byId<HTMLSelectElement>(id);
     const keep = sel.value;
-    sel.replaceChildren(...done.map((e) => h('option', { value: e.id }, label(e.id))));
+    sel.replaceChildren(...done.map((e) => h('option', { value: e.id, title: label(e.id) }, label(e.id))));
     if (keep && done.some((e) => e.id === keep)) sel.value = keep;
-    else if (done[pick]) sel.value = done[pick].id;
+    else if (pair[pick]) sel.value = pair[pick].id;
   }
+}
+
+/** What to compare first: the newest two evaluations of one drive with different models (a
+ * comparison of models on the same frames), else the newest two. `done` is newest first. */
+function defaultPair(done: Evaluation[]): Evaluation[] {
+  for (const [i, b] of done.entries()) {
+    const a = done.slice(i + 1).find((x) => x.recording_id === b.recording_id && x.model_id !== b.model_id);
+    if (a) return [a, b];
+  }
+  return done.slice(0, 2);
 }
 
 function setUpCompare(): void {
@@ -886,10 +988,26 @@ async function renderCompare(force = false): Promise<void> {
     syncMaps(compareMaps[0].map, compareMaps[1].map);
     force = true;
   }
-  if (!force || !a || !b) return;
+  if (!force) return;
   const [ma, mb] = compareMaps;
-  const tracks = [...state.tracks.values()];
-  message.textContent = '';
+  const cell = Number(byId<HTMLInputElement>('compare-cell').value);
+  // Bad input clears the last answer: old cells must not pass for the new question's.
+  const refuse = (why: string) => {
+    message.textContent = why;
+    message.dataset.state = 'refused';
+    ma.setCells(null);
+    differenceLegend(false);
+  };
+  if (!a || !b) return refuse('Choose two finished evaluations.');
+  if (a === b) return refuse('A and B are the same evaluation: choose two different ones.');
+  if (mode === 'difference' && !(Number.isFinite(cell) && cell >= 10 && cell <= 5000)) {
+    return refuse(`A cell is 10 to 5000 m wide (got ${byId<HTMLInputElement>('compare-cell').value || 'nothing'}).`);
+  }
+  const ea = state.evaluations.find((e) => e.id === a);
+  const eb = state.evaluations.find((e) => e.id === b);
+  const tracks = [ea, eb].map((e) => (e ? state.tracks.get(e.recording_id) : undefined)).filter((t): t is GeoJSON.LineString => !!t);
+  message.textContent = ea && eb && ea.recording_id !== eb.recording_id ? 'A and B are different drives: cells compare where both drove.' : '';
+  message.dataset.state = 'ok';
   byId('map-b-wrap').hidden = mode === 'difference';
   ma.map.resize();
   mb.map.resize();
@@ -900,8 +1018,11 @@ async function renderCompare(force = false): Promise<void> {
   mb.setTracks(tracks);
   if (mode === 'side') {
     ma.setCells(null);
-    await Promise.all([ma.showEvaluation(a, await framesOf(a)), mb.showEvaluation(b, await framesOf(b))]);
-    ma.fit(tracks);
+    differenceLegend(false);
+    const [fa, fb] = [await framesOf(a), await framesOf(b)];
+    await Promise.all([ma.showEvaluation(a, fa), mb.showEvaluation(b, fb)]);
+    // Both maps show the same view: fit A's map to both evaluations' frames.
+    ma.fit(tracks, fb.map((f) => f.geometry.coordinates));
     return;
   }
   await ma.showEvaluation(null, []);
@@ -911,16 +1032,32 @@ async function renderCompare(force = false): Promise<void> {
   const bbox = coords.length
     ? [Math.min(...coords.map((c) => c[0])), Math.min(...coords.map((c) => c[1])), Math.max(...coords.map((c) => c[0])), Math.max(...coords.map((c) => c[1]))]
     : [bounds.getWest(), bounds.getSouth(), bounds.getEast(), bounds.getNorth()];
-  const cell = Number(byId<HTMLInputElement>('compare-cell').value) || 50;
   try {
     const c = await getJson<Comparison>(urls.compare(a, b, bbox, cell));
     ma.setCells(c.cells);
+    ma.hoverCells();
+    differenceLegend(true);
     const cells = c.cells.features.filter((f) => f.properties?.difference != null);
-    message.textContent = `${cells.length} cells with both; mean A ${fmt(c.evaluations[0]?.mean_validation_pct)} %, B ${fmt(c.evaluations[1]?.mean_validation_pct)} %`;
+    message.textContent = `${message.textContent ? `${message.textContent} ` : ''}${cells.length} cells with both; mean A ${fmt(c.evaluations[0]?.mean_validation_pct)} %, B ${fmt(c.evaluations[1]?.mean_validation_pct)} %`;
   } catch (err) {
-    message.textContent = `No difference map: ${err instanceof Error ? err.message : String(err)}`;
+    refuse(`No difference map: ${err instanceof Error ? err.message : String(err)}`);
   }
-  ma.fit(tracks);
+  ma.fit(tracks, coords);
+}
+
+/** The difference view's legend, on map A (which shows the cells). */
+function differenceLegend(show: boolean): void {
+  const box = byId('map-a').parentElement as HTMLElement;
+  box.querySelector('#difference-legend')?.remove();
+  if (!show) return;
+  const gradient = DIFFERENCE_STOPS.map(([v, colour]) => `${colour} ${((v + 20) / 40) * 100}%`).join(', ');
+  box.append(h('div', { id: 'difference-legend', class: 'legend', 'aria-label': 'Legend of the difference' },
+    h('strong', {}, 'B − A per cell (points)'),
+    h('div', { class: 'ramp', style: `background: linear-gradient(to right, ${gradient})` }),
+    h('div', { class: 'ramp-labels small' }, ...DIFFERENCE_STOPS.map(([v]) => h('span', {}, v > 0 ? `+${v}` : String(v)))),
+    h('div', { class: 'ramp-labels small muted' }, h('span', {}, '← A better'), h('span', {}, 'B better →')),
+    h('div', { class: 'legend-row' }, h('span', { class: 'dot', style: `background:${ONE_SIDE_ONLY};border-radius:2px` }), 'frames of one only'),
+    h('div', { class: 'small muted' }, 'Hover a cell for its values.')));
 }
 
 /** Keeps two maps on the same view. */
@@ -976,6 +1113,7 @@ function exposeForTests(): void {
     renderedFrames: () => mainMap.renderedFrames().map((f) => ({ ...f.properties, coordinates: (f.geometry as GeoJSON.Point).coordinates })),
     source: () => mainMap.sourceKind(),
     compareMaps: () => compareMaps?.map((m) => m.map) ?? [],
+    compareCells: () => compareMaps?.[0].cellCount() ?? 0,
     palette: () => palette(),
   };
 }

@@ -10,6 +10,7 @@ import {
   type GeoJSONSource,
   type LngLatBoundsLike,
   type MapGeoJSONFeature,
+  type PaddingOptions,
   type StyleSpecification,
 } from 'maplibre-gl';
 import workerUrl from 'maplibre-gl/dist/maplibre-gl-worker.mjs?url';
@@ -38,6 +39,11 @@ export function plainStyle(): StyleSpecification {
 
 export type FramesSource = 'tiles' | 'geojson' | 'none';
 
+/** The difference view's colours: B − A in percentage points, red where B is worse. */
+export const DIFFERENCE_STOPS: [number, string][] = [[-20, '#b2182b'], [-5, '#ef8a62'], [0, '#f7f7f7'], [5, '#67a9cf'], [20, '#2166ac']];
+/** A cell with frames of only one of the two evaluations. */
+export const ONE_SIDE_ONLY = '#9ca3af';
+
 export class FrameMap {
   readonly map: maplibregl.Map;
   private ready: Promise<void>;
@@ -47,6 +53,8 @@ export class FrameMap {
   /** The evaluation's frames' extent from its TileJSON (w, s, e, n), for a fit without them. */
   private extent: [number, number, number, number] | null = null;
   onFrameClick: ((props: Record<string, unknown>, feature: MapGeoJSONFeature) => void) | null = null;
+  private cellPopup: maplibregl.Popup | null = null;
+  private cells = 0;
 
   constructor(container: HTMLElement, style: string | null) {
     this.map = new maplibregl.Map({
@@ -104,10 +112,12 @@ export class FrameMap {
       type: 'fill',
       source: CELLS,
       paint: {
+        // A cell with frames of only one evaluation has no difference: grey, not "equal".
         'fill-color': [
-          'interpolate', ['linear'], ['coalesce', ['get', 'difference'], 0],
-          -20, '#b2182b', -5, '#ef8a62', 0, '#f7f7f7', 5, '#67a9cf', 20, '#2166ac',
-        ],
+          'case', ['==', ['typeof', ['get', 'difference']], 'number'],
+          ['interpolate', ['linear'], ['get', 'difference'], ...DIFFERENCE_STOPS.flat()],
+          ONE_SIDE_ONLY,
+        ] as never,
         'fill-opacity': 0.8,
       },
     });
@@ -237,6 +247,12 @@ export class FrameMap {
   setCells(cells: GeoJSON.FeatureCollection | null): void {
     const src = this.map.getSource(CELLS) as GeoJSONSource | undefined;
     src?.setData(cells ?? empty());
+    this.cells = cells?.features.length ?? 0;
+  }
+
+  /** How many difference cells are shown (tests read it). */
+  cellCount(): number {
+    return this.cells;
   }
 
   /** Whether the evaluation's extent is known without its frames (from its TileJSON). */
@@ -244,13 +260,15 @@ export class FrameMap {
     return this.extent !== null;
   }
 
-  /** Zooms to the frames in memory and the tracks, else to the extent of the TileJSON. */
-  fit(tracks: GeoJSON.LineString[] = []): void {
+  /** Zooms to the frames in memory and the tracks (and `more` points), else to the extent of
+   * the TileJSON, with padding that keeps the data clear of what floats over the map. */
+  fit(tracks: GeoJSON.LineString[] = [], more: number[][] = []): void {
     const coords: number[][] = this.features.map((f) => f.geometry.coordinates);
     for (const t of tracks) coords.push(...t.coordinates);
+    coords.push(...more);
     if (coords.length === 0 && this.extent) {
       const [w, s, e, n] = this.extent;
-      this.map.fitBounds([[w, s], [e, n]] as LngLatBoundsLike, { padding: 40, duration: 0, maxZoom: 19.5 });
+      this.map.fitBounds([[w, s], [e, n]] as LngLatBoundsLike, { padding: this.clearance(), duration: 0, maxZoom: 19.5 });
       return;
     }
     if (coords.length === 0) return;
@@ -261,7 +279,63 @@ export class FrameMap {
       s = Math.min(s, y);
       n = Math.max(n, y);
     }
-    this.map.fitBounds([[w, s], [e, n]] as LngLatBoundsLike, { padding: 40, duration: 0, maxZoom: 19.5 });
+    this.map.fitBounds([[w, s], [e, n]] as LngLatBoundsLike, { padding: this.clearance(), duration: 0, maxZoom: 19.5 });
+  }
+
+  /**
+   * Padding that clears every box floating over the map (legend, status line, frame panel,
+   * the map's own controls): each box costs the side it takes the least from — a tall panel
+   * its side, a corner box the narrower of its two edges — plus a margin for the circles.
+   */
+  clearance(): PaddingOptions {
+    const container = this.map.getContainer();
+    const c = container.getBoundingClientRect();
+    const pad = { top: 0, right: 0, bottom: 0, left: 0 };
+    const floating = [
+      ...container.querySelectorAll<HTMLElement>('.maplibregl-ctrl'),
+      ...(container.parentElement?.querySelectorAll<HTMLElement>(':scope > .legend, :scope > .map-status, :scope > .frame-panel') ?? []),
+    ];
+    for (const el of floating) {
+      if (el.hidden || el.offsetParent === null) continue;
+      const r = el.getBoundingClientRect();
+      if (r.width === 0 || r.height === 0 || r.right <= c.left || r.left >= c.right || r.bottom <= c.top || r.top >= c.bottom) continue;
+      const fromLeft = r.right - c.left;
+      const fromRight = c.right - r.left;
+      const fromTop = r.bottom - c.top;
+      const fromBottom = c.bottom - r.top;
+      const horizontal = Math.min(fromLeft, fromRight) / c.width;
+      const vertical = Math.min(fromTop, fromBottom) / c.height;
+      if (horizontal <= vertical) {
+        if (fromLeft <= fromRight) pad.left = Math.max(pad.left, fromLeft);
+        else pad.right = Math.max(pad.right, fromRight);
+      } else if (fromTop <= fromBottom) pad.top = Math.max(pad.top, fromTop);
+      else pad.bottom = Math.max(pad.bottom, fromBottom);
+    }
+    const margin = 16;
+    const out = { top: pad.top + margin, right: pad.right + margin, bottom: pad.bottom + margin, left: pad.left + margin };
+    // A map too small for its boxes: shrink the padding rather than fail the fit.
+    const sx = Math.min(1, (c.width * 0.8) / (out.left + out.right));
+    const sy = Math.min(1, (c.height * 0.8) / (out.top + out.bottom));
+    return { top: out.top * sy, bottom: out.bottom * sy, left: out.left * sx, right: out.right * sx };
+  }
+
+  /** Shows each cell's numbers in a popup while the pointer is over it (difference view). */
+  hoverCells(): void {
+    if (this.cellPopup) return;
+    const popup = new maplibregl.Popup({ closeButton: false, closeOnClick: false, className: 'cell-popup' });
+    this.cellPopup = popup;
+    const pct = (v: unknown) => (typeof v === 'number' ? `${v.toFixed(1)} %` : '–');
+    this.map.on('mousemove', 'cells-fill', (e) => {
+      const p = e.features?.[0]?.properties as Record<string, unknown> | undefined;
+      if (!p) return;
+      const d = typeof p.difference === 'number' ? `${p.difference >= 0 ? '+' : ''}${p.difference.toFixed(1)} points` : 'only one of A and B has frames here';
+      const text = `B − A: ${d}\nA: ${pct(p.mean_a)} (${p.frames_a ?? 0} frames)\nB: ${pct(p.mean_b)} (${p.frames_b ?? 0} frames)`;
+      const node = document.createElement('div');
+      node.className = 'cell-values';
+      node.textContent = text;
+      popup.setLngLat(e.lngLat).setDOMContent(node).addTo(this.map);
+    });
+    this.map.on('mouseleave', 'cells-fill', () => popup.remove());
   }
 
   /** The rendered frame features (tests read them through window.__roadtruth). */

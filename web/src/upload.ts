@@ -20,7 +20,8 @@ export interface UploadProgress {
 export interface UploadHandlers {
   onProgress: (p: UploadProgress) => void;
   onDone: (recording: string | null) => void;
-  onError: (message: string) => void;
+  /** `status`: the HTTP status when the server refused (401, 403, 413, …). */
+  onError: (message: string, status?: number) => void;
 }
 
 /** Starts uploading `file`, resuming a previous upload of the same file; returns the abort. */
@@ -63,7 +64,7 @@ export function startUpload(file: File, handlers: UploadHandlers): () => void {
       }
       handlers.onDone(recording);
     },
-    onError: (error) => handlers.onError(describe(error)),
+    onError: (error) => handlers.onError(describe(error), (error as tus.DetailedError).originalResponse?.getStatus()),
   });
   void upload.findPreviousUploads().then((previous) => {
     if (previous.length > 0) {

@@ -4,6 +4,9 @@
 //
 //   node web/tests/e2e.mjs URL TOKEN OUTDIR [RECORDING_FILE]
 //
+// With ROADTRUTH_VIEWER_TOKEN set (a viewer token of the same server) the page is also checked
+// as a viewer sees it.
+//
 // Writes OUTDIR/results.json ({steps: [{name, status: passed|failed|skipped, detail}], perf})
 // and screenshots; exits 1 when any step failed. Steps that need a route the server does not
 // have (read from its OpenAPI document) are skipped with that reason, so the script runs
@@ -208,6 +211,40 @@ async function countColours(png, palette) {
   }, { b64: png.toString('base64'), palette });
 }
 
+/** Every frame of `id` on screen: inside the map, and under none of the boxes over it. */
+async function framesInView(mapSelector, boxes, id) {
+  const coords = geojsonOf.get(id).features.map((f) => f.geometry.coordinates);
+  return page.evaluate(({ mapSelector, boxes, coords }) => {
+    const el = document.querySelector(mapSelector);
+    const m = el.id === 'map' ? window.__roadtruth.map : window.__roadtruth.compareMaps()[el.id === 'map-a' ? 0 : 1];
+    const r = el.getBoundingClientRect();
+    const covering = boxes.map((sel) => document.querySelector(sel)).filter((b) => b && !b.hidden).map((b) => b.getBoundingClientRect());
+    const radius = 5;
+    const bad = [];
+    for (const c of coords) {
+      const p = m.project(c);
+      const [x, y] = [r.left + p.x, r.top + p.y];
+      const outside = p.x < radius || p.y < radius || p.x > r.width - radius || p.y > r.height - radius;
+      const under = covering.find((b) => x >= b.left - radius && x <= b.right + radius && y >= b.top - radius && y <= b.bottom + radius);
+      if (outside || under) bad.push({ c, x: Math.round(p.x), y: Math.round(p.y), outside, under: !!under });
+    }
+    const b = m.getBounds();
+    return { frames: coords.length, bad: bad.slice(0, 5), badCount: bad.length, bounds: [b.getWest(), b.getSouth(), b.getEast(), b.getNorth()] };
+  }, { mapSelector, boxes, coords });
+}
+
+await step('the map fits the evaluation: every frame in view and clear of the legend and status', async () => {
+  const seen = await framesInView('#map', ['#legend', '#map-status', '#frame-panel'], worst.id);
+  await page.screenshot({ path: join(outDir, 'map-fitted.png'), clip: await mapRect() });
+  // The data's bounds inside the map's visible bounds.
+  const lons = geojsonOf.get(worst.id).features.map((f) => f.geometry.coordinates[0]);
+  const lats = geojsonOf.get(worst.id).features.map((f) => f.geometry.coordinates[1]);
+  const [w, s, e, n] = seen.bounds;
+  assert(Math.min(...lons) > w && Math.max(...lons) < e && Math.min(...lats) > s && Math.max(...lats) < n, `data bounds inside the map's bounds ${seen.bounds}`);
+  assert(seen.badCount === 0, `${seen.badCount} of ${seen.frames} frames are off the map or under a box: ${JSON.stringify(seen.bad)}`);
+  return `${seen.frames} frames in view, none under the legend or the status line`;
+});
+
 await step('the page loads nothing from outside the server (works offline)', async () => {
   const style = await page.evaluate(() => window.__roadtruth.map.getStyle());
   const sources = Object.keys(style.sources);
@@ -237,8 +274,43 @@ await step('clicking a red point opens its panel with the overlay image', async 
   }
   const props = geojsonOf.get(worst.id).features.find((f) => f.properties.frame_index === Number(panel.frame)).properties;
   assert(panel.text.includes(props.validation_pct.toFixed(2)), `the panel's score is the frame's ${props.validation_pct.toFixed(2)}`);
+  for (const raw of ['poor_exposure', 'dead_reckoning', 'good_quality', 'direct_sunlight', 'too_few_lidar_road_pixels']) {
+    assert(!panel.text.includes(raw), `no raw identifier ${raw} in the panel`);
+  }
+  // The panel leaves the clicked point in view.
+  const clear = await page.evaluate((c) => {
+    const p = window.__roadtruth.map.project(c);
+    const map = document.getElementById('map').getBoundingClientRect();
+    const panel = document.getElementById('frame-panel').getBoundingClientRect();
+    return { x: map.left + p.x, panelLeft: panel.left, mapLeft: map.left };
+  }, red.coordinates);
+  assert(clear.x < clear.panelLeft && clear.x > clear.mapLeft, `the clicked point (x ${clear.x}) is left of the panel (x ${clear.panelLeft})`);
   await page.click('#frame-panel .close');
   return `frame ${panel.frame} (band ${panel.band}), overlay ${panel.width} px wide`;
+});
+
+await step('the overlay enlarges on click to its own size and closes again', async () => {
+  const rendered = await page.evaluate(() => window.__roadtruth.renderedFrames());
+  const frame = rendered.find((f) => f.band === 4) ?? rendered[0];
+  const box = await mapRect();
+  const xy = await page.evaluate((c) => window.__roadtruth.map.project(c), frame.coordinates);
+  await page.mouse.click(box.x + xy.x, box.y + xy.y);
+  await page.waitForFunction(() => document.getElementById('frame-panel')?.dataset.overlay === 'loaded');
+  const small = await page.evaluate(() => document.querySelector('#frame-panel img').getBoundingClientRect().width);
+  await page.click('#frame-panel img');
+  await page.locator('#overlay-full img').waitFor({ state: 'visible' });
+  await page.waitForFunction(() => document.querySelector('#overlay-full img')?.complete);
+  const big = await page.evaluate(() => {
+    const img = document.querySelector('#overlay-full img');
+    return { width: img.getBoundingClientRect().width, natural: img.naturalWidth, viewport: window.innerWidth };
+  });
+  await page.screenshot({ path: join(outDir, 'overlay-enlarged.png') });
+  assert(big.width >= Math.min(big.natural, big.viewport) - 2, `shown at its own size or the window's width (${big.width} of ${big.natural} px)`);
+  assert(big.width > 1.5 * small, `enlarged: ${big.width} px against ${small} px in the panel`);
+  await page.keyboard.press('Escape');
+  await page.locator('#overlay-full').waitFor({ state: 'detached' });
+  await page.click('#frame-panel .close');
+  return `${small.toFixed(0)} px in the panel, ${big.width.toFixed(0)} px enlarged (natural ${big.natural})`;
 });
 
 await step('the band filter hides the other bands', async () => {
@@ -366,7 +438,20 @@ await step('the histogram shows one series per charted evaluation', async () => 
   const ticks = await page.evaluate(() => [...document.querySelectorAll('#histogram text.tick[text-anchor=end]')].map((t) => Number(t.textContent)));
   assert(Math.max(...ticks) === top, `the y axis tops at ${Math.max(...ticks)}, the tallest bin holds ${top}`);
   const tallest = details.map((d) => d.summary.histogram.indexOf(Math.max(...d.summary.histogram)));
-  return `series: ${evaluations.length}; modal bins ${tallest.join(', ')}; tallest ${top}`;
+  // Per series: each as the share of its own frames.
+  await page.check('#hist-share');
+  await page.waitForFunction(() => document.querySelector('#histogram svg')?.dataset.share === 'true');
+  const shareTop = Math.max(...details.map((d) => { const t = d.summary.histogram.reduce((a, b) => a + b, 0); return (100 * Math.max(...d.summary.histogram)) / t; }));
+  const shareTicks = await page.evaluate(() => [...document.querySelectorAll('#histogram text.tick[text-anchor=end]')].map((t) => Number(t.textContent)));
+  assert(Math.abs(Math.max(...shareTicks) - shareTop) < 0.06, `shares: the axis tops at ${Math.max(...shareTicks)} %, the tallest share is ${shareTop.toFixed(1)} %`);
+  await page.uncheck('#hist-share');
+  // Condition bars start at 0: a bar's length is its mean.
+  const bars = await page.evaluate(() => {
+    const ticks = [...document.querySelectorAll('#conditions-chart text.tick[text-anchor=middle]')].map((t) => t.textContent);
+    return ticks[0];
+  });
+  assert(bars === '0', `the condition axis starts at 0 (first tick ${bars})`);
+  return `series: ${evaluations.length}; modal bins ${tallest.join(', ')}; tallest ${top}; tallest share ${shareTop.toFixed(1)} %`;
 });
 
 await step('two evaluations side by side on synced maps', async () => {
@@ -386,7 +471,14 @@ await step('two evaluations side by side on synced maps', async () => {
   await page.waitForTimeout(800);
   await page.screenshot({ path: join(outDir, 'compare.png') });
   assert(synced, 'moving one map moves the other');
-  return 'synced';
+  // Fitted to the data (before the zoom step above moved it): refit by comparing again.
+  await page.click('#compare-go');
+  await page.waitForTimeout(1000);
+  for (const [sel, e] of [['#map-a', a], ['#map-b', b ?? a]]) {
+    const seen = await framesInView(sel, [], e.id);
+    assert(seen.badCount === 0, `${sel}: ${seen.badCount} of ${seen.frames} frames off the map: ${JSON.stringify(seen.bad)}`);
+  }
+  return 'synced, both fitted to their frames';
 });
 
 await step('the difference map has cells', async () => {
@@ -394,9 +486,50 @@ await step('the difference map has cells', async () => {
   await page.waitForFunction(() => /cells with both|No difference/.test(document.getElementById('compare-message').textContent));
   const message = await page.evaluate(() => document.getElementById('compare-message').textContent);
   await page.waitForTimeout(800);
-  await page.screenshot({ path: join(outDir, 'difference.png') });
   assert(message.includes('cells with both'), message);
-  return message;
+  await page.locator('#difference-legend').waitFor({ state: 'visible' });
+  const legendText = await page.evaluate(() => document.getElementById('difference-legend').innerText);
+  assert(legendText.includes('B − A') && legendText.includes('+20') && legendText.includes('-20'), `the legend names the scale: ${legendText}`);
+  const seen = await framesInView('#map-a', ['#difference-legend'], evaluations[0].id);
+  assert(seen.badCount === 0, `${seen.badCount} frames off the difference map or under its legend: ${JSON.stringify(seen.bad)}`);
+  // Hover a cell with both: its values.
+  const target = await page.evaluate(() => {
+    const m = window.__roadtruth.compareMaps()[0];
+    const f = m.querySourceFeatures('cells').find((c) => typeof c.properties.difference === 'number');
+    if (!f) return null;
+    const ring = f.geometry.coordinates[0];
+    const lon = ring.reduce((a, p) => a + p[0], 0) / ring.length;
+    const lat = ring.reduce((a, p) => a + p[1], 0) / ring.length;
+    const p = m.project([lon, lat]);
+    const r = document.getElementById('map-a').getBoundingClientRect();
+    return { x: r.left + p.x, y: r.top + p.y, difference: f.properties.difference };
+  });
+  assert(target, 'a cell with both to hover');
+  await page.mouse.move(target.x, target.y);
+  await page.locator('.cell-values').waitFor({ state: 'visible', timeout: 5000 });
+  const hover = await page.evaluate(() => document.querySelector('.cell-values').textContent);
+  await page.screenshot({ path: join(outDir, 'difference.png') });
+  assert(hover.includes('B − A') && hover.includes('frames'), `the hover shows the cell's values: ${hover}`);
+  return `${message}; hover: ${hover.replace(/\n/g, ' | ')}`;
+}, { needs: ['/api/v1/compare'] });
+
+await step('bad compare input clears the old cells and says why', async () => {
+  const before = await page.evaluate(() => window.__roadtruth.compareCells());
+  assert(before > 0, `cells are shown before (${before})`);
+  const a = await page.evaluate(() => document.getElementById('compare-a').value);
+  await page.selectOption('#compare-b', a);
+  await page.click('#compare-go');
+  await page.waitForFunction(() => document.getElementById('compare-message').dataset.state === 'refused');
+  const after = await page.evaluate(() => ({ cells: window.__roadtruth.compareCells(), message: document.getElementById('compare-message').textContent, legend: !!document.getElementById('difference-legend') }));
+  assert(after.cells === 0 && !after.legend, `the old cells are gone (${after.cells})`);
+  assert(after.message.includes('same evaluation'), after.message);
+  await page.fill('#compare-cell', '3');
+  await page.selectOption('#compare-b', evaluations.find((e) => e.id !== a).id);
+  await page.click('#compare-go');
+  await page.waitForFunction(() => /10 to 5000/.test(document.getElementById('compare-message').textContent));
+  await page.fill('#compare-cell', '50');
+  await page.selectOption('#compare-mode', 'side');
+  return after.message;
 }, { needs: ['/api/v1/compare'] });
 
 await step('the models × drives table marks the best model per drive', async () => {
@@ -462,11 +595,84 @@ await step('an evaluation starts from the page and its progress reaches the end'
   // Read through waitForFunction: the evaluations list is rebuilt on every progress event, so
   // an element can be missing for a moment between two renders.
   const id = await (await page.waitForFunction(() => document.getElementById('eval-message')?.dataset.evaluation)).jsonValue();
-  await page.waitForFunction((id) => document.querySelector(`li[data-evaluation="${id}"]`)?.dataset.status === 'succeeded', id, { timeout: 180_000 });
+  // Count its cards on every progress event until it is done: always one, updated in place.
+  const counts = await page.evaluate((id) => new Promise((resolve) => {
+    const seen = [];
+    const look = () => {
+      const cards = document.querySelectorAll(`li[data-evaluation="${id}"]`);
+      seen.push(cards.length);
+      if (cards.length >= 1 && [...cards].every((c) => c.dataset.status === 'succeeded')) return resolve({ seen, message: !!document.getElementById('eval-message') });
+      setTimeout(look, 100);
+    };
+    look();
+    setTimeout(() => resolve({ seen, message: !!document.getElementById('eval-message'), timeout: true }), 180_000);
+  }), id);
+  const cards = await page.evaluate((id) => document.querySelectorAll(`li[data-evaluation="${id}"]`).length, id);
+  assert(!counts.timeout, 'the evaluation succeeded on the page');
+  assert(cards === 1 && Math.max(...counts.seen) <= 1, `one entry for the evaluation (${cards} at the end, at most ${Math.max(...counts.seen)} meanwhile)`);
+  assert(counts.message, 'the start message is still there (not replaced by a card)');
   const bar = await (await page.waitForFunction((id) => document.querySelector(`li[data-evaluation="${id}"] progress`)?.value, id, { timeout: 10_000 })).jsonValue();
   assert(bar === 1, `the bar is full (${bar})`);
   return `${uploaded ? 'fresh' : 'existing (no upload route)'} evaluation ${id} succeeded`;
 }, { needs: ['POST /api/v1/evaluations', '/api/v1/evaluations/{id}/events'] });
+
+await step('after a reload, Compare defaults to two evaluations of one drive', async () => {
+  const all = (await (await api('/api/v1/evaluations')).json()).items.filter((e) => e.status === 'succeeded');
+  const drives = new Set(all.map((e) => e.recording_id));
+  assert(drives.size >= 2, `evaluations of two drives exist (${drives.size})`);
+  await page.reload();
+  await page.waitForFunction(() => document.getElementById('map-status')?.dataset.evaluation);
+  await page.click('#tab-compare');
+  const [a, b] = await page.evaluate(() => [document.getElementById('compare-a').value, document.getElementById('compare-b').value]);
+  const ea = all.find((e) => e.id === a);
+  const eb = all.find((e) => e.id === b);
+  assert(ea && eb && a !== b, `two evaluations are chosen (${a}, ${b})`);
+  assert(ea.recording_id === eb.recording_id && ea.model_id !== eb.model_id, `of one drive with two models (drives ${ea.recording_id.slice(0, 8)}, ${eb.recording_id.slice(0, 8)})`);
+  // Whole names: on hover (title) and on the card (wrapped, never cut with an ellipsis).
+  const names = await page.evaluate(() => [...document.querySelectorAll('#evaluations li strong')].map((s) => ({ text: s.textContent, title: s.title, nowrap: getComputedStyle(s).whiteSpace === 'nowrap' })));
+  assert(names.length > 0 && names.every((n) => n.title === n.text && !n.nowrap), `evaluation names are whole: ${JSON.stringify(names)}`);
+  await page.click('#tab-map');
+  return `${ea.model_name} vs ${eb.model_name} on ${ea.recording_name}`;
+}, { needs: ['POST /api/v1/evaluations'] });
+
+const viewerToken = process.env.ROADTRUTH_VIEWER_TOKEN;
+if (!viewerToken) {
+  steps.push({ name: 'a viewer sees no upload box or Start button; a refused upload names the role', status: 'skipped', detail: 'ROADTRUTH_VIEWER_TOKEN is not set' });
+  log('SKIP viewer step — ROADTRUTH_VIEWER_TOKEN is not set');
+} else {
+  await step('a viewer sees no upload box or Start button; a refused upload names the role', async () => {
+    const viewer = await browser.newContext({ viewport: { width: 1366, height: 800 } });
+    const vp = await viewer.newPage();
+    try {
+      await vp.goto(url);
+      await vp.fill('#signin-token', viewerToken);
+      await vp.press('#signin-token', 'Enter');
+      await vp.locator('#signin').waitFor({ state: 'hidden' });
+      await vp.waitForFunction(() => document.body.dataset.role === 'viewer');
+      await vp.waitForFunction(() => document.querySelectorAll('#evaluations li[data-evaluation]').length > 0);
+      const seen = await vp.evaluate(() => ({
+        dropzone: document.getElementById('dropzone').checkVisibility(),
+        start: document.getElementById('eval-start').checkVisibility(),
+        model: document.getElementById('eval-model').checkVisibility(),
+        save: [...document.querySelectorAll('#recordings button')].filter((b) => b.textContent === 'Save').length,
+        list: document.querySelectorAll('#evaluations li[data-evaluation]').length,
+      }));
+      assert(!seen.dropzone && !seen.start && !seen.model && seen.save === 0, `the viewer's page hides what it cannot do: ${JSON.stringify(seen)}`);
+      assert(seen.list > 0, 'the viewer still sees the evaluations');
+      // An upload tried anyway (the input is still in the page): refused, naming the role.
+      if (recordingFile) {
+        await vp.setInputFiles('#file', recordingFile);
+        await vp.waitForFunction(() => /refused/.test(document.getElementById('upload-status').textContent), null, { timeout: 30_000 });
+        const text = await vp.evaluate(() => document.getElementById('upload-status').textContent);
+        assert(text.includes('uploader') && !text.includes('choose the file again'), text);
+      }
+      await vp.screenshot({ path: join(outDir, 'viewer.png') });
+      return seen;
+    } finally {
+      await viewer.close();
+    }
+  }, { needs: ['/api/v1/session'] });
+}
 
 // ------------------------------------------------------------------ performance (a figure, not a test)
 

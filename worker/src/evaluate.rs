@@ -95,6 +95,7 @@ pub(crate) async fn run(worker: &Worker, job: &ClaimedJob, stop: &Stop) -> Resul
     let (tx, mut rx) = mpsc::channel::<Frame>(CHANNEL_FRAMES);
     let recording_path = path.clone();
     let recording_name = recording.name.clone();
+    let recording_id = recording.id;
     // The stream runs on a blocking thread of its own, not on a rayon thread: it waits for
     // chunk decompression and frame batches that run on the (global) rayon pool, which the
     // jobs of this process share.
@@ -113,7 +114,7 @@ pub(crate) async fn run(worker: &Worker, job: &ClaimedJob, stop: &Stop) -> Resul
                 });
             }
         })
-        .map_err(|e| eval_error(&e, &recording_path, &recording_name))
+        .map_err(|e| eval_error(&e, &recording_path, &recording_name, recording_id))
     });
 
     let written = write_frames(worker, id, &mut rx, stop).await;
@@ -268,16 +269,26 @@ fn camera_count(summary: &serde_json::Value) -> Option<i64> {
         .and_then(|t| t["count"].as_i64())
 }
 
-/// An evaluation's error as the job's error.
-fn eval_error(e: &EvalError, path: &std::path::Path, name: &str) -> JobError {
-    let message = e.to_string().replace(&path.display().to_string(), name);
+/// An evaluation's error as the job's error, in the service's terms (the API's fields, not the
+/// CLI's flags).
+fn eval_error(e: &EvalError, path: &std::path::Path, name: &str, recording: Uuid) -> JobError {
+    let mut message = e.to_string().replace(&path.display().to_string(), name);
+    if let EvalError::NoRole { .. } = e {
+        // The service takes every role from the recording's indexed summary; there is no field
+        // to name a topic instead.
+        message += &format!(
+            " in the recording's indexed summary (`summary.roles` of GET /api/v1/recordings/{recording})"
+        );
+    }
     match e {
         EvalError::Cancelled => JobError::Stopped,
         EvalError::Recording(r) => crate::index::recording_error(r, path, name),
         // A missing runtime library is the machine's fault; another worker may have it.
         EvalError::Model(m) if m.is_environment() => JobError::Transient(message),
         EvalError::Output { .. } => JobError::Transient(message),
-        EvalError::Model(_) | EvalError::Missing { .. } => JobError::Permanent(message),
+        EvalError::Model(_) | EvalError::Missing { .. } | EvalError::NoRole { .. } => {
+            JobError::Permanent(message)
+        }
     }
 }
 

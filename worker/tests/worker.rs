@@ -428,3 +428,102 @@ async fn a_folder_recording_with_a_broken_image_succeeds_with_that_frame_unscore
     assert_eq!(frames[3]["unscored_reason"], "no_image");
     assert!(e.warnings >= 1, "warnings {}", e.warnings);
 }
+
+/// Stores `drive` with a label-topic model of `topic`, runs its index job and then its
+/// evaluate job; returns the evaluation and the evaluate job's outcome.
+async fn evaluate_topic(
+    store: &Store,
+    objects: &Objects,
+    drive: &Path,
+    topic: &str,
+    scratch: &Path,
+) -> (uuid::Uuid, Outcome) {
+    let (recording, _) = submit::recording(store, objects, drive, None, &[])
+        .await
+        .expect("recording stored");
+    let (model, _) = submit::model(store, objects, &ModelSpec::LabelTopic(topic.into()), None)
+        .await
+        .expect("model stored");
+    let (evaluation, _) = submit::evaluation(store, &recording, &model, &Params::default())
+        .await
+        .expect("evaluation queued");
+    let worker = worker(store, objects, scratch);
+    assert_eq!(
+        worker.run_next().await.expect("claim"),
+        Some(Outcome::Succeeded),
+        "index"
+    );
+    let outcome = worker.run_next().await.expect("claim").expect("a job");
+    (evaluation.id, outcome)
+}
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn a_label_topic_the_recording_lacks_fails_its_evaluation_at_once_naming_the_topics(
+    pool: PgPool,
+) {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let drive = tokio::task::spawn_blocking({
+        let dir = tmp.path().to_owned();
+        move || simulate(&dir, 2.0, 3)
+    })
+    .await
+    .expect("simulated");
+    let store = Store::from_pool(pool);
+    let objects =
+        Objects::from_url(&tmp.path().join("objects").display().to_string()).expect("objects");
+    let (id, outcome) = evaluate_topic(
+        &store,
+        &objects,
+        &drive,
+        "/segmentation/shadowblind",
+        &tmp.path().join("scratch"),
+    )
+    .await;
+    let Outcome::Failed { error, retrying } = outcome else {
+        panic!("a typo must fail the evaluation, got {outcome:?}");
+    };
+    assert!(!retrying, "bad input is not retried");
+    assert!(
+        error.contains("label topic /segmentation/shadowblind is not in the recording")
+            && error.contains("/segmentation/truth")
+            && error.contains("did you mean /segmentation/shadow_blind?"),
+        "{error}"
+    );
+    let e = store.evaluation(id).await.expect("get").expect("exists");
+    assert_eq!(e.status, "failed");
+    assert_eq!(e.error.as_deref(), Some(error.as_str()));
+    assert_eq!(store.frames(id, None, 10).await.expect("frames").len(), 0);
+}
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn a_recording_without_a_lidar_topic_fails_naming_the_api_field_not_a_cli_flag(pool: PgPool) {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let drive = tokio::task::spawn_blocking({
+        let dir = tmp.path().to_owned();
+        move || simulate(&dir, 2.0, 4)
+    })
+    .await
+    .expect("simulated");
+    // Cut short before its first cloud: it indexes (a truncated MCAP is read linearly) but
+    // has no lidar.
+    let bytes = std::fs::read(&drive).expect("read");
+    let cut = tmp.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..4096.min(bytes.len())]).expect("write");
+    let store = Store::from_pool(pool);
+    let objects =
+        Objects::from_url(&tmp.path().join("objects").display().to_string()).expect("objects");
+    let (_, outcome) =
+        evaluate_topic(&store, &objects, &cut, TRUTH, &tmp.path().join("scratch")).await;
+    let Outcome::Failed { error, retrying } = outcome else {
+        panic!("expected a failure, got {outcome:?}");
+    };
+    assert!(!retrying);
+    assert!(
+        error.contains("no lidar topic found") && error.contains("summary.roles"),
+        "{error}"
+    );
+    assert!(
+        !error.contains("--"),
+        "no CLI flag in a service error: {error}"
+    );
+}

@@ -24,8 +24,10 @@ use roadtruth_pipeline::{Unscored, score};
 use roadtruth_recording::{Payload, RecordingError, Summary};
 use roadtruth_types::RoadMask;
 
-pub use model::{Model, ModelError, OpenModel};
+pub use model::{Model, ModelError, OpenModel, check_label_topic};
 pub use record::FrameRecord;
+/// A recording's summary (`roadtruth inspect`), as the service stores it.
+pub use roadtruth_recording::Summary as RecordingSummary;
 pub use roadtruth_segmentation::RuntimeOptions;
 pub use summary::EvalSummary;
 
@@ -97,6 +99,10 @@ pub enum EvalError {
     Model(#[from] ModelError),
     #[error("{path}: {message}")]
     Missing { path: String, message: String },
+    /// No topic plays a role the evaluation needs (`role`: `lidar`, `camera`); the caller
+    /// says how its user names one.
+    #[error("{path}: no {role} topic found")]
+    NoRole { path: String, role: &'static str },
     #[error("writing results into {path}: {source}")]
     Output {
         path: String,
@@ -136,6 +142,12 @@ pub fn evaluate(
         &options.params,
         options.summary.as_ref(),
     )?;
+    if let Model::LabelTopic(topic) = &options.model {
+        model::check_label_topic(topic, &source.summary).map_err(|message| EvalError::Missing {
+            path: path.display().to_string(),
+            message,
+        })?;
+    }
     on_event(Event::Started {
         summary: &source.summary,
     });
@@ -277,9 +289,9 @@ impl Roles {
         topics: &Topics,
         path: &Path,
     ) -> Result<Self, EvalError> {
-        let missing = |what: &str| EvalError::Missing {
+        let missing = |role: &'static str| EvalError::NoRole {
             path: path.display().to_string(),
-            message: format!("no {what} topic found (name one with --{what}-topic)"),
+            role,
         };
         let roles = &summary.roles;
         let lidar = topics
@@ -575,5 +587,8 @@ mod tests {
         assert_eq!(done.record.unscored, Some(Unscored::NoImage));
         assert!(done.record.scores.is_none() && done.overlay.is_none());
         assert_eq!(done.record.position_source, "none");
+        // The header written for an evaluation without frames is a finished frame's.
+        let names: Vec<&str> = done.record.fields().into_iter().map(|(n, _)| n).collect();
+        assert_eq!(names, FrameRecord::field_names());
     }
 }

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::sync::Mutex;
 
 use image::RgbImage;
-use roadtruth_recording::Payload;
+use roadtruth_recording::{Payload, Summary};
 use roadtruth_segmentation::{
     LabelDir, LabelRule, Manifest, ModelSpec, OnnxSegmenter, RuntimeOptions, SegError,
     label_image_to_mask,
@@ -137,6 +137,85 @@ impl OpenModel {
             }
         }
     }
+}
+
+/// Image encodings that carry class ids (what [`label_image_to_mask`] reads).
+const CLASS_ID_ENCODINGS: [&str; 2] = ["mono8", "mono16"];
+
+/// Checks a label topic against the recording before anything is read: it must be one of the
+/// recording's topics and carry class-id images (mono8/mono16 `sensor_msgs/Image`), else every
+/// frame would come out `no_prediction` and the run would look like a model that found nothing.
+/// The message names the topic, the recording's label-image topics and the nearest name.
+pub fn check_label_topic(topic: &str, summary: &Summary) -> Result<(), String> {
+    let is_label = |t: &roadtruth_recording::summary::TopicSummary| {
+        t.image
+            .as_ref()
+            .is_some_and(|i| CLASS_ID_ENCODINGS.contains(&i.encoding.as_str()))
+    };
+    let labels: Vec<&str> = summary
+        .topics
+        .iter()
+        .filter(|t| is_label(t))
+        .map(|t| t.name.as_str())
+        .collect();
+    let listed = if labels.is_empty() {
+        "the recording has no label-image (mono8/mono16) topic".to_owned()
+    } else {
+        format!("its label-image topics: {}", labels.join(", "))
+    };
+    let Some(found) = summary.topics.iter().find(|t| t.name == topic) else {
+        let nearest = nearest_name(topic, &labels)
+            .map(|n| format!("; did you mean {n}?"))
+            .unwrap_or_default();
+        return Err(format!(
+            "label topic {topic} is not in the recording ({listed}){nearest}"
+        ));
+    };
+    match &found.image {
+        Some(image) if !is_label(found) => Err(format!(
+            "not a class-id image topic: {} ({topic}: label images are mono8 or mono16; {listed})",
+            image.encoding
+        )),
+        // An image topic whose first image was not seen (none decoded yet) is given the benefit
+        // of the doubt: each frame then says what was wrong with its label.
+        Some(_) => Ok(()),
+        None if found.message_type.ends_with("/Image") => Ok(()),
+        None => Err(format!(
+            "not a class-id image topic: {} ({topic}; {listed})",
+            found.message_type
+        )),
+    }
+}
+
+/// The name of `names` nearest to `given` (edit distance, a leading `/` not counted), if it is
+/// near enough to be a likely typo.
+fn nearest_name<'a>(given: &str, names: &[&'a str]) -> Option<&'a str> {
+    let bare = |s: &str| s.trim_start_matches('/').to_lowercase();
+    let given = bare(given);
+    names
+        .iter()
+        .map(|n| (edit_distance(&given, &bare(n)), *n))
+        .filter(|(d, n)| *d <= (bare(n).chars().count() / 3).max(2))
+        .min_by_key(|(d, _)| *d)
+        .map(|(_, n)| n)
+}
+
+/// Levenshtein distance in characters.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let above = row[j + 1];
+            row[j + 1] = (above + 1)
+                .min(row[j] + 1)
+                .min(diagonal + usize::from(ca != *cb));
+            diagonal = above;
+        }
+    }
+    row[b.len()]
 }
 
 /// The labels, also after a panic elsewhere poisoned the lock (a map is never half-updated).

@@ -70,6 +70,25 @@ impl FrameRecord {
         self.scores.as_ref().map(|s| s.validation_pct)
     }
 
+    /// The names of [`FrameRecord::fields`] of a finished frame, in order: the CSV header,
+    /// also of an evaluation without frames.
+    #[must_use]
+    pub fn field_names() -> Vec<&'static str> {
+        let blank = Self {
+            index: 0,
+            stamp_ns: 0,
+            scores: None,
+            unscored: None,
+            quality: Quality::default(),
+            position: None,
+            position_source: "none",
+            conditions: Vec::new(),
+        };
+        let mut names: Vec<&'static str> = blank.fields().into_iter().map(|(n, _)| n).collect();
+        names.extend(CONDITION_FIELDS);
+        names
+    }
+
     /// Every field, named as in the CSV header and the GeoJSON properties.
     #[must_use]
     pub fn fields(&self) -> Vec<(&'static str, Value)> {
@@ -118,6 +137,21 @@ impl FrameRecord {
         f
     }
 }
+
+/// The condition fields every finished frame carries (step 10), in their order.
+pub const CONDITION_FIELDS: [&str; 11] = [
+    "mean_luma",
+    "over_exposed_fraction",
+    "under_exposed_fraction",
+    "shadow_spread",
+    "shadow_bimodality",
+    "shadow_class",
+    "sun_elevation_deg",
+    "sun_azimuth_deg",
+    "sun_azimuth_relative_deg",
+    "sun_in_view",
+    "suggested_condition",
+];
 
 /// A field value as CSV text (RFC 4180 quoting where needed; null is empty).
 #[must_use]

@@ -152,7 +152,8 @@ impl EvalSummary {
         pcts.sort_by(f64::total_cmp);
         let n = pcts.len();
         let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-        let quantile = |q: f64| (n > 0).then(|| pcts[((n - 1) as f64 * q).round() as usize]);
+        // The one percentile of roadtruth (also region statistics' and comparisons').
+        let quantile = |q: f64| roadtruth_types::quantile(&pcts, q);
         let mut band_counts: BTreeMap<String, usize> =
             (1..=4).map(|b| (b.to_string(), 0)).collect();
         let mut histogram = vec![0usize; 100];
@@ -205,5 +206,66 @@ impl EvalSummary {
             .get(reason.as_str())
             .copied()
             .unwrap_or(0)
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use roadtruth_pipeline::frame::Quality;
+    use roadtruth_pipeline::score::Scores;
+
+    /// A scored record of `pct` (the other fields as a blank frame has them).
+    pub(crate) fn scored(index: u64, pct: f64) -> FrameRecord {
+        FrameRecord {
+            index,
+            stamp_ns: i64::try_from(index).expect("small"),
+            scores: Some(Scores {
+                validation_pct: pct,
+                road_precision: None,
+                road_iou: pct / 100.0,
+                fp_rate: None,
+                band: 1,
+                true_positive: 0,
+                false_negative: 0,
+                false_positive: 0,
+                true_negative: 0,
+                ignored: 0,
+            }),
+            unscored: None,
+            quality: Quality::default(),
+            position: None,
+            position_source: "none",
+            conditions: Vec::new(),
+        }
+    }
+
+    pub(crate) fn provenance() -> Provenance {
+        Provenance {
+            roadtruth_version: "test",
+            recording: String::new(),
+            model: String::new(),
+            params_hash: String::new(),
+            model_hash: String::new(),
+            calibration_hash: String::new(),
+            topics: BTreeMap::new(),
+        }
+    }
+
+    #[test]
+    #[allow(
+        clippy::float_cmp,
+        reason = "the quantiles of these scores are exact in binary"
+    )]
+    fn summary_percentiles_are_the_interpolated_ones_of_region_statistics() {
+        let records: Vec<FrameRecord> = [40.0, 10.0, 30.0, 20.0]
+            .into_iter()
+            .enumerate()
+            .map(|(i, p)| scored(i as u64, p))
+            .collect();
+        let s = EvalSummary::of(&records, &Params::default(), provenance());
+        // percentile_cont of {10, 20, 30, 40}: the median 25, not the "higher" 30.
+        assert_eq!(s.median_validation_pct, Some(25.0));
+        assert!((s.p10_validation_pct.expect("p10") - 13.0).abs() < 1e-12);
     }
 }

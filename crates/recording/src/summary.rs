@@ -3,7 +3,6 @@
 
 use std::collections::BTreeMap;
 
-use roadtruth_types::Stamp;
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
@@ -348,7 +347,7 @@ impl Summary {
         let start_ns = topics.iter().filter_map(|t| t.first_stamp_ns).min();
         let end_ns = topics.iter().filter_map(|t| t.last_stamp_ns).max();
         let duration_s = match (start_ns, end_ns) {
-            (Some(s), Some(e)) => Stamp(e).seconds_since(Stamp(s)),
+            (Some(s), Some(e)) => seconds_between(s, e),
             _ => 0.0,
         };
         let roles = discover_roles(&topics);
@@ -587,9 +586,21 @@ fn health_warnings(
     out
 }
 
+/// Seconds from `start_ns` to `end_ns`, divided rather than multiplied by 1e-9 so that a
+/// whole number of milliseconds comes out as the decimal it is (29.99, not 29.990000000000002).
+fn seconds_between(start_ns: i64, end_ns: i64) -> f64 {
+    (end_ns - start_ns) as f64 / 1e9
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_duration_of_whole_milliseconds_prints_as_its_decimal() {
+        assert_eq!(seconds_between(0, 29_990_000_000).to_string(), "29.99");
+        assert_eq!(seconds_between(5, 1_000_000_005).to_string(), "1");
+    }
 
     #[test]
     fn camera_info_pairs_with_its_image_topic() {

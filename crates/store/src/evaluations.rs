@@ -151,6 +151,20 @@ impl Store {
         .await?)
     }
 
+    /// The recording's and the model's names of each evaluation of `ids` that exists, as
+    /// `(evaluation, recording name, model name)`.
+    pub async fn evaluation_names(&self, ids: &[Uuid]) -> Result<Vec<(Uuid, String, String)>> {
+        Ok(sqlx::query_as(
+            "SELECT e.id, r.name, m.name FROM evaluations e
+             JOIN recordings r ON r.id = e.recording_id
+             JOIN models m ON m.id = e.model_id
+             WHERE e.id = ANY($1::uuid[])",
+        )
+        .bind(ids)
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
     /// Its params, summary and provenance.
     pub async fn evaluation_details(&self, id: Uuid) -> Result<Option<EvaluationDetails>> {
         let row: Option<(

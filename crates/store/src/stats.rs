@@ -70,13 +70,10 @@ impl Scores {
         (n > 0).then(|| self.sorted.iter().sum::<f64>() / n as f64)
     }
 
-    /// PostgreSQL's `percentile_cont(q)`: linear between the neighbours of rank q·(n − 1).
+    /// roadtruth's one percentile ([`roadtruth_types::quantile`], PostgreSQL's
+    /// `percentile_cont(q)`), as `summary.json` has it.
     fn quantile(&self, q: f64) -> Option<f64> {
-        let last = self.sorted.len().checked_sub(1)?;
-        let at = q * last as f64;
-        let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
-        let (a, b) = (self.sorted[lo.min(last)], self.sorted[hi.min(last)]);
-        Some(a + (at - lo as f64) * (b - a))
+        roadtruth_types::quantile(&self.sorted, q)
     }
 
     /// Frames per 1 % bin, as summary.json: i ≤ pct < i + 1, 100 % in the last bin.

@@ -93,10 +93,16 @@ impl Store {
     /// when that is more than [`LAST_USED_RESOLUTION_S`] old, so a busy client does not make
     /// every request a write (and a commit) on one row.
     pub async fn authenticate(&self, token: &str) -> Result<Option<Role>> {
+        Ok(self.authenticate_token(token).await?.map(|(_, role)| role))
+    }
+
+    /// The id and role of a valid, unrevoked token (its last use noted as `authenticate`
+    /// does); the id is what `owner` columns hold.
+    pub async fn authenticate_token(&self, token: &str) -> Result<Option<(Uuid, Role)>> {
         if !token.starts_with(TOKEN_PREFIX) || token.len() > 128 {
             return Ok(None);
         }
-        let role: Option<String> = sqlx::query_scalar(
+        let row: Option<(Uuid, String)> = sqlx::query_as(
             "WITH t AS (
                  SELECT id, role, last_used_at FROM api_tokens
                  WHERE token_sha256 = $1 AND revoked_at IS NULL
@@ -106,13 +112,14 @@ impl Store {
                    AND (t.last_used_at IS NULL
                         OR t.last_used_at < now() - make_interval(secs => $2))
              )
-             SELECT role FROM t",
+             SELECT id, role FROM t",
         )
         .bind(crate::sha256_hex(token.as_bytes()))
         .bind(LAST_USED_RESOLUTION_S)
         .fetch_optional(&self.pool)
         .await?;
-        role.as_deref().map(Role::parse).transpose()
+        row.map(|(id, role)| Ok((id, Role::parse(&role)?)))
+            .transpose()
     }
 
     /// Every token (never the token itself: it is not stored), oldest first.

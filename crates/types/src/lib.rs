@@ -9,6 +9,7 @@ mod cloud;
 mod image;
 mod mask;
 mod pose;
+mod quantile;
 mod stamp;
 
 pub use camera::{CameraInfo, DistortionModel};
@@ -16,6 +17,7 @@ pub use cloud::{PointCloud, PointXyzi};
 pub use image::{BayerPattern, CompressedFormat, CompressedImage, Image, PixelEncoding};
 pub use mask::RoadMask;
 pub use pose::{FixStatus, GnssFix, Header, Imu, Odometry, StampedTransform};
+pub use quantile::quantile;
 pub use stamp::Stamp;
 
 /// Re-exported so downstream crates name the same nalgebra types.

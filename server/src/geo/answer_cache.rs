@@ -75,6 +75,12 @@ impl AnswerCache {
         inner.answers.insert(key, answer);
     }
 
+    /// Forgets every answer (after a deletion: nothing kept may outlive what it was made of).
+    pub fn clear(&self) {
+        let mut inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        *inner = Inner::default();
+    }
+
     /// Entries held now.
     #[must_use]
     pub fn len(&self) -> usize {

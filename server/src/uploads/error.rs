@@ -15,16 +15,21 @@ use crate::problem::{ApiError, PROBLEM_BASE, Problem};
 pub const CHECKSUM_MISMATCH: u16 = 460;
 
 /// Why an upload request failed.
+/// A header's value as a message shows it: quoted, or "none" (never Rust's `Some(..)`).
+fn shown(value: Option<&str>) -> String {
+    value.map_or_else(|| "none".to_owned(), |v| format!("`{v}`"))
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum UploadError {
     /// A failure every route can have (not found, bad request, internal …).
     #[error(transparent)]
     Api(#[from] ApiError),
     /// No `Tus-Resumable: 1.0.0`.
-    #[error("this route speaks tus 1.0.0: send `Tus-Resumable: 1.0.0` (got {got:?})")]
+    #[error("this route speaks tus 1.0.0: send `Tus-Resumable: 1.0.0` (got {})", shown(got.as_deref()))]
     TusVersion { got: Option<String> },
     /// The body is not of the media type the route reads.
-    #[error("the body must be sent as {expected} (got {got:?})")]
+    #[error("the body must be sent as {expected} (got {})", shown(got.as_deref()))]
     MediaType {
         expected: &'static str,
         got: Option<String>,
@@ -156,5 +161,24 @@ impl IntoResponse for UploadError {
             _ => {}
         }
         response
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_header_value_is_shown_as_text_not_as_a_rust_option() {
+        let e = UploadError::MediaType {
+            expected: "application/octet-stream",
+            got: Some("text/plain".into()),
+        };
+        assert_eq!(
+            e.to_string(),
+            "the body must be sent as application/octet-stream (got `text/plain`)"
+        );
+        let none = UploadError::TusVersion { got: None };
+        assert!(none.to_string().ends_with("(got none)"), "{none}");
     }
 }

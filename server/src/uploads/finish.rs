@@ -37,9 +37,10 @@ pub(crate) async fn finish(
     upload: &Upload,
     parts: Parts<'_>,
     sha256: &str,
+    owner: &str,
 ) -> Result<Recording, UploadError> {
     let pending_keys: Vec<String> = parts.pending.iter().map(|p| p.object_key.clone()).collect();
-    match compose_and_register(state, upload, parts, sha256).await {
+    match compose_and_register(state, upload, parts, sha256, owner).await {
         Ok(recording) => {
             let finished = state
                 .store
@@ -82,6 +83,7 @@ async fn compose_and_register(
     upload: &Upload,
     parts: Parts<'_>,
     sha256: &str,
+    owner: &str,
 ) -> Result<Recording, UploadError> {
     let key = roadtruth_ingest::recording_key(&upload.filename)?;
     let mut writer = state.objects.writer(&key);
@@ -111,7 +113,7 @@ async fn compose_and_register(
             name: upload.filename.clone(),
             is_folder: false,
             tags: Vec::new(),
-            owner: None,
+            owner: Some(owner.to_owned()),
         },
     )
     .await?;

@@ -48,6 +48,7 @@ pub struct UploadQuery {
     ))]
 pub async fn create(
     State(state): State<AppState>,
+    caller: crate::auth::Caller,
     ApiQuery(query): ApiQuery<UploadQuery>,
     headers: HeaderMap,
     body: Body,
@@ -90,7 +91,7 @@ pub async fn create(
             name,
             is_folder: false,
             tags: Vec::new(),
-            owner: None,
+            owner: Some(caller.token.to_string()),
         },
     )
     .await?;

@@ -68,6 +68,8 @@ pub(crate) struct Patch<'a> {
     /// The `Upload-Checksum` (SHA-256 of the body), if sent.
     pub checksum: Option<[u8; 32]>,
     pub held: &'a mut Held,
+    /// The token of the request (the recording's owner, when this request completes it).
+    pub owner: String,
 }
 
 /// What a PATCH achieved.
@@ -96,6 +98,7 @@ pub(crate) async fn receive(patch: Patch<'_>, body: Body) -> Result<Received, Up
         parts,
         checksum,
         held,
+        owner,
     } = patch;
     let length = upload.length_bytes as u64;
     let start = upload.offset_bytes as u64;
@@ -111,6 +114,7 @@ pub(crate) async fn receive(patch: Patch<'_>, body: Body) -> Result<Received, Up
         recorded: parts,
         pending: Vec::new(),
         hold_back: checksum.is_some(),
+        owner,
     };
     // The magic is checked by the request that carries the file's first bytes.
     let mut head_checked = start > 0;
@@ -257,6 +261,8 @@ struct PartWriter<'a> {
     pending: Vec<UploadPart>,
     /// Record nothing before the body ends (a checksummed body).
     hold_back: bool,
+    /// The token of the request.
+    owner: String,
 }
 
 impl PartWriter<'_> {
@@ -370,6 +376,7 @@ impl PartWriter<'_> {
                 from_offset: self.committed,
             },
             &sha256,
+            &self.owner,
         )
         .await
     }

@@ -300,6 +300,7 @@ pub async fn head(
     ))]
 pub async fn patch(
     State(state): State<AppState>,
+    caller: crate::auth::Caller,
     ApiPath(id): ApiPath<Uuid>,
     headers: HeaderMap,
     body: Body,
@@ -345,6 +346,7 @@ pub async fn patch(
             parts,
             checksum,
             held: &mut held,
+            owner: caller.token.to_string(),
         },
         body,
     )
