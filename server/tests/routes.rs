@@ -33,9 +33,18 @@ struct Fixture {
     finished: Uuid,
     /// A model no evaluation uses.
     spare_model: Uuid,
+    /// A recording no evaluation uses (no token stored it: only an admin may delete it).
+    spare_recording: Uuid,
     region: Uuid,
     upload: Uuid,
 }
+
+/// Routes whose rows belong to the token that stored them: below admin, a token that meets
+/// the gate is refused (403) for a row it did not store, as every fixture row is.
+const OWNED: &[&str] = &[
+    "DELETE /api/v1/evaluations/{id}",
+    "DELETE /api/v1/recordings/{id}",
+];
 
 /// A label-topic model named after `name`.
 async fn topic_model(store: &Store, name: &str) -> Uuid {
@@ -118,12 +127,26 @@ async fn fixture(store: &Store, objects: &Objects) -> Fixture {
         })
         .await
         .expect("upload stored");
+    let spare_name = format!("{name}-spare");
+    let (spare_recording, _) = store
+        .add_recording(&NewRecording {
+            name: spare_name.clone(),
+            size_bytes: 1,
+            sha256: roadtruth_store::sha256_hex(spare_name.as_bytes()),
+            object_key: format!("recordings/{spare_name}"),
+            is_folder: false,
+            tags: Vec::new(),
+            owner: None,
+        })
+        .await
+        .expect("recording stored");
     Fixture {
         recording: recording.id,
         model,
         evaluation: evaluation.id,
         finished: finished.id,
         spare_model: topic_model(store, &format!("{name}-spare")).await,
+        spare_recording: spare_recording.id,
         region: region.id,
         upload: upload.id,
     }
@@ -190,6 +213,17 @@ fn request_for(operation: &str, f: Fixture) -> Option<Request<Body>> {
             Some(
                 json!({"kind": "label_topic", "topic": format!("/segmentation/{}", Uuid::new_v4())}),
             ),
+        ),
+        "GET /api/v1/session" => (Method::GET, "/api/v1/session".into(), None),
+        "DELETE /api/v1/evaluations/{id}" => (
+            Method::DELETE,
+            format!("/api/v1/evaluations/{}", f.finished),
+            None,
+        ),
+        "DELETE /api/v1/recordings/{id}" => (
+            Method::DELETE,
+            format!("/api/v1/recordings/{}", f.spare_recording),
+            None,
         ),
         "DELETE /api/v1/models/{id}" => (
             Method::DELETE,
@@ -407,7 +441,7 @@ async fn every_documented_route_is_401_403_or_2xx_by_the_role_its_document_names
         assert_eq!(got, StatusCode::UNAUTHORIZED, "{operation} without a token");
         for (role, token) in &tokens {
             let got = status(&app, call().await, Some(token)).await;
-            if *role < needed {
+            if *role < needed || (OWNED.contains(&operation.as_str()) && *role < Role::Admin) {
                 assert_eq!(got, StatusCode::FORBIDDEN, "{operation} as {role:?}");
             } else {
                 assert!(got.is_success(), "{operation} as {role:?}: {got}");
@@ -424,6 +458,7 @@ fn fixture_ids() -> Fixture {
         evaluation: Uuid::nil(),
         finished: Uuid::nil(),
         spare_model: Uuid::nil(),
+        spare_recording: Uuid::nil(),
         region: Uuid::nil(),
         upload: Uuid::nil(),
     }

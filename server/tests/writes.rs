@@ -927,6 +927,8 @@ async fn an_uploader_deletes_what_it_stored_an_admin_anything_and_everything_of_
     let mut row = FrameRow::new();
     row.insert("frame_index".into(), json!(0));
     row.insert("stamp_ns".into(), json!(0));
+    row.insert("validation_pct".into(), json!(97.5));
+    row.insert("band".into(), json!(1));
     row.insert("position_source".into(), json!("none"));
     api.store
         .write_frames(evaluation, &[row])
@@ -1036,12 +1038,12 @@ async fn an_evaluation_of_a_label_topic_the_indexed_recording_lacks_is_422_namin
     let recording = api.recording("indexed").await;
     // The indexed summary of a drive with two label topics and a camera.
     let topic = |name: &str, encoding: &str| {
-        json!({"name": name, "message_type": "sensor_msgs/msg/Image", "encoding": "cdr", "count": 10,
+        json!({"name": name, "type": "sensor_msgs/msg/Image", "encoding": "cdr", "count": 10,
                "first_stamp_ns": 0, "last_stamp_ns": 1, "rate_hz": 5.0, "median_period_s": 0.2,
-               "max_gap_s": 0.2, "max_header_skew_ms": 0.0, "decodable": true, "cloud": null,
+               "max_gap_s": 0.2, "max_header_skew_ms": 0.0, "decodable": true,
                "image": {"width": 4, "height": 2, "encoding": encoding}})
     };
-    let summary = json!({"path": "indexed", "format": "mcap", "format_detail": "mcap", "size_bytes": 10,
+    let summary = json!({"path": "indexed", "format": "mcap", "format_detail": {"kind": "mcap"}, "size_bytes": 10,
         "message_count": 30, "start_ns": 0, "end_ns": 1, "duration_s": 1e-9,
         "topics": [topic("/camera/image_raw", "rgb8"), topic("/segmentation/shadow_blind", "mono8"), topic("/segmentation/truth", "mono8")],
         "roles": {"lidar": null, "camera": null, "gnss": null, "odometry": null, "imu": null, "tf": []},

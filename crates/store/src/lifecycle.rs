@@ -96,9 +96,10 @@ impl Store {
         if !may(deleter, owner.as_deref()) {
             return Ok(Deletion::NotOwner);
         }
-        if status == "pending" || status == "indexing" {
+        // Pending: its index job is not claimed and goes with the row.
+        if status == "indexing" {
             return Ok(Deletion::Busy(format!(
-                "recording {id} is {status}; delete it once it is indexed"
+                "recording {id} is being indexed; delete it once that is done"
             )));
         }
         let evaluations: Vec<(Uuid, String)> = sqlx::query_as(
