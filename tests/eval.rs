@@ -342,7 +342,7 @@ fn ctrl_c_during_eval_exits_130_removes_partials_and_keeps_earlier_results() {
     let started = std::time::Instant::now();
     while !out.join("frames.csv.partial").exists() {
         assert!(
-            started.elapsed() < std::time::Duration::from_secs(60),
+            started.elapsed() < std::time::Duration::from_mins(1),
             "no partial file appeared"
         );
         std::thread::sleep(std::time::Duration::from_millis(5));

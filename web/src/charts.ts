@@ -25,7 +25,7 @@ const M = { top: 16, right: 16, bottom: 44, left: 48 };
  * flatten a short one.
  */
 export function histogramChart(input: Series[], title = 'Validation % per frame', share = false): SVGElement {
-  const svg = s('svg', { viewBox: `0 0 ${W} ${H}`, role: 'img', 'aria-label': title, class: 'chart', 'data-share': share });
+  const svg = s('svg', { viewBox: `0 0 ${W} ${H}`, role: 'img', 'aria-label': title, class: 'chart', 'data-share': String(share) });
   svg.append(s('title', {}, title));
   const series = share
     ? input.map((x) => {

@@ -658,7 +658,12 @@ async function showFrame(props: Record<string, unknown>): Promise<void> {
   const img = h('img', { alt: `overlay of frame ${index}: camera, lidar road truth, model`, class: 'triptych' });
   const imgBox = h('div', { class: 'overlay-box' }, h('span', { class: 'muted small' }, 'loading the overlay…'));
   const close = h('button', { type: 'button', class: 'close', 'aria-label': 'close' }, '×');
-  close.addEventListener('click', () => (panel.hidden = true));
+  close.addEventListener('click', () => {
+    panel.hidden = true;
+    // Back to the view the user had before the panel moved it aside.
+    if (panelShift !== 0) mainMap.map.panBy([-panelShift, 0], { duration: 0 });
+    panelShift = 0;
+  });
   const row = (k: string, v: string) => h('tr', {}, h('th', { scope: 'row' }, k), h('td', {}, v));
   // Precision, IoU and coverage are fractions (crates/pipeline score.rs, frame.rs).
   const pct = (v: unknown) => fmt(typeof v === 'number' ? v * 100 : v, 1, ' %');
@@ -702,6 +707,9 @@ async function showFrame(props: Record<string, unknown>): Promise<void> {
   }
 }
 
+/** How far (px) the map was moved aside for the open frame panel; undone when it closes. */
+let panelShift = 0;
+
 /** Moves the map so the clicked point is not under the frame panel (nor at the map's edge). */
 function keepClear(lon: unknown, lat: unknown, panel: HTMLElement): void {
   if (typeof lon !== 'number' || typeof lat !== 'number') return;
@@ -711,7 +719,9 @@ function keepClear(lon: unknown, lat: unknown, panel: HTMLElement): void {
   const at = map.project([lon, lat]);
   if (at.x > free - 40 || at.x < 40) {
     // Into the middle of the part of the map left uncovered.
-    map.panBy([at.x - free / 2, 0], { duration: 0 });
+    const by = at.x - free / 2;
+    map.panBy([by, 0], { duration: 0 });
+    panelShift += by;
   }
 }
 

@@ -5,6 +5,7 @@
 //! The pipeline runs on its own thread pool (blocking work); this task only moves its frames
 //! on, so the stream never waits for the database longer than a batch.
 
+use std::fmt::Write as _;
 use std::time::{Duration, Instant};
 
 use bytes::Bytes;
@@ -276,7 +277,8 @@ fn eval_error(e: &EvalError, path: &std::path::Path, name: &str, recording: Uuid
     if let EvalError::NoRole { .. } = e {
         // The service takes every role from the recording's indexed summary; there is no field
         // to name a topic instead.
-        message += &format!(
+        let _ = write!(
+            message,
             " in the recording's indexed summary (`summary.roles` of GET /api/v1/recordings/{recording})"
         );
     }
