@@ -196,7 +196,8 @@ fn measure(name: &str, sim_params: &SimParams, use_odometry: bool) -> Measured {
         }
         let Some(points) = &f.points else { continue };
         let stamp = points.reference_stamp.ns();
-        let (Some((classes, _)), Some(bright)) = (truth_clouds.get(&stamp), intensities.get(&stamp))
+        let (Some((classes, _)), Some(bright)) =
+            (truth_clouds.get(&stamp), intensities.get(&stamp))
         else {
             continue;
         };
@@ -208,7 +209,10 @@ fn measure(name: &str, sim_params: &SimParams, use_odometry: bool) -> Measured {
                 measured.road_points_true += usize::from(truly_road);
                 if !truly_road {
                     let [x, y, _] = points.reference.xyz[k];
-                    *measured.wrong.entry((classes[k], x.hypot(y) as u32)).or_default() += 1;
+                    *measured
+                        .wrong
+                        .entry((classes[k], x.hypot(y) as u32))
+                        .or_default() += 1;
                 }
             }
             // Paint: truly road and far brighter than asphalt can be.
@@ -238,7 +242,11 @@ fn assert_holds(name: &str, m: &Measured) {
         m.visible_scored,
         m.visible
     );
-    assert!(m.precision() >= 0.99, "{name}: road precision {}", m.precision());
+    assert!(
+        m.precision() >= 0.99,
+        "{name}: road precision {}",
+        m.precision()
+    );
     assert!(
         m.mean_coverage() >= 0.95,
         "{name}: ego-lane coverage {}",
@@ -247,7 +255,11 @@ fn assert_holds(name: &str, m: &Measured) {
 }
 
 fn stationary_holds(name: &str, m: &Measured) {
-    assert!(m.stationary_visible >= 40, "{name}: {} stationary frames", m.stationary_visible);
+    assert!(
+        m.stationary_visible >= 40,
+        "{name}: {} stationary frames",
+        m.stationary_visible
+    );
     assert!(
         m.stationary_scored as f64 >= 0.98 * m.stationary_visible as f64,
         "{name}: {} of {} stationary frames with visible road scored",
@@ -269,7 +281,11 @@ fn a_stop_behind_a_queue_mid_drive_keeps_every_frame_scored() {
     let m = measure("stop-mid", &params, true);
     assert_holds("stop mid-drive", &m);
     stationary_holds("stop mid-drive", &m);
-    assert!(m.path_sources.get("heading").copied().unwrap_or(0) >= 40, "{:?}", m.path_sources);
+    assert!(
+        m.path_sources.get("heading").copied().unwrap_or(0) >= 40,
+        "{:?}",
+        m.path_sources
+    );
 }
 
 #[test]
@@ -303,7 +319,12 @@ fn a_lidar_yawed_90_degrees_without_base_link_or_odometry_looks_forward_through_
     };
     let m = measure("yawed", &params, true);
     assert_holds("lidar yawed, no base_link, no odometry", &m);
-    assert_eq!(m.forward_sources.get("camera"), Some(&m.frames), "{:?}", m.forward_sources);
+    assert_eq!(
+        m.forward_sources.get("camera"),
+        Some(&m.frames),
+        "{:?}",
+        m.forward_sources
+    );
     assert_eq!(m.path_sources.get("heading"), Some(&m.frames));
 }
 
@@ -371,7 +392,8 @@ fn a_zebra_crossing_is_labelled_road() {
         // Without odometry, from a single sweep: the same.
         let single = measure(&format!("{name}-single"), &params, false);
         assert!(
-            single.paint_non_road as f64 <= 0.01 * (single.paint_road + single.paint_non_road) as f64,
+            single.paint_non_road as f64
+                <= 0.01 * (single.paint_road + single.paint_non_road) as f64,
             "{name} single"
         );
     }
