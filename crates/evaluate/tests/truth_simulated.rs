@@ -281,8 +281,10 @@ fn a_stop_behind_a_queue_mid_drive_keeps_every_frame_scored() {
     let m = measure("stop-mid", &params, true);
     assert_holds("stop mid-drive", &m);
     stationary_holds("stop mid-drive", &m);
+    // The stop's frames whose 4 s look-ahead holds no motion (its first ~6 s, 30 frames at
+    // 5 Hz) are seeded from the heading; later ones see the drive-off coming (extended).
     assert!(
-        m.path_sources.get("heading").copied().unwrap_or(0) >= 40,
+        m.path_sources.get("heading").copied().unwrap_or(0) >= 25,
         "{:?}",
         m.path_sources
     );
