@@ -710,7 +710,9 @@ fn full_frame(i: u64) -> FrameRow {
         }
         let value = match *field {
             "band" => continue,
-            "pose_source" | "overlay_key" => json!(format!("{field}-{i}")),
+            "pose_source" | "overlay_key" | "path_source" | "forward_source" => {
+                json!(format!("{field}-{i}"))
+            }
             "deskewed" => json!(true),
             "rings_used" | "scans_accumulated" => json!(i + n as u64),
             f if f.ends_with("_positive") || f.ends_with("_negative") || f.ends_with("pixels") => {
