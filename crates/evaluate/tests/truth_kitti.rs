@@ -11,6 +11,9 @@
 
 #[path = "../../pipeline/tests/support/patchwork.rs"]
 mod patchwork;
+#[path = "../../../tests/support/skip.rs"]
+mod skip;
+use skip::skip_or_fail;
 
 use std::path::{Path, PathBuf};
 
@@ -37,10 +40,10 @@ fn shared(rel: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!(
-            "SKIP: {} is absent (set ROADTRUTH_SHARED_DATA)",
+        skip_or_fail(format_args!(
+            "{} is absent (set ROADTRUTH_SHARED_DATA)",
             p.display()
-        );
+        ));
         None
     }
 }
@@ -312,11 +315,14 @@ fn road_points_are_patchwork_ground_and_cover_its_ground_in_the_lane_ahead() {
     use roadtruth_recording::Recording;
 
     let Some(py) = patchwork::python() else {
-        eprintln!("SKIP: no Python venv (.venv or ROADTRUTH_PYTHON)");
+        skip_or_fail("no Python venv (.venv or ROADTRUTH_PYTHON)");
         return;
     };
     if !patchwork::has_patchwork(&py) {
-        eprintln!("SKIP: pypatchworkpp is not installed in {}", py.display());
+        skip_or_fail(format_args!(
+            "pypatchworkpp is not installed in {}",
+            py.display()
+        ));
         return;
     }
     let params = Params::default();
