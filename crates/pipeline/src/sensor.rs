@@ -96,7 +96,6 @@ impl SensorProfile {
         let highest = rings.elevation_deg.last().copied().unwrap_or(0.0);
         let below = |deg: f64| rings.elevation_deg.iter().filter(|&&e| e < deg).count();
         match n {
-            16 | 32 | 128 => Self::for_cloud(n, params),
             64 if highest > 10.0 => Self::for_cloud(
                 n,
                 &SensorParams {
@@ -104,7 +103,7 @@ impl SensorProfile {
                     ..params.clone()
                 },
             ),
-            64 => Self::for_cloud(n, params),
+            16 | 32 | 64 | 128 => Self::for_cloud(n, params),
             _ => SensorProfile {
                 name: "generic",
                 rings: n,

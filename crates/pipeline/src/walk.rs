@@ -338,8 +338,7 @@ fn side_seeds(
     let centre = lane_points
         .iter()
         .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|&(j, _)| sweep.rings.azimuth[ring[j] as usize])
-        .unwrap_or(0.0);
+        .map_or(0.0, |&(j, _)| sweep.rings.azimuth[ring[j] as usize]);
     for &(j, offset) in &lane_points {
         if !flat(j) {
             continue;
