@@ -206,8 +206,8 @@ fn transforms_of(drive: &Path) -> (StaticTransforms, String, String) {
     for m in recording.messages(&recording.select(&[])) {
         match m.expect("message").payload {
             Payload::Transforms(t) => t.iter().for_each(|t| tf.insert(t)),
-            Payload::PointCloud(c) if lidar.is_empty() => lidar = c.frame_id.clone(),
-            Payload::CameraInfo(i) if camera.is_empty() => camera = i.frame_id.clone(),
+            Payload::PointCloud(c) if lidar.is_empty() => lidar.clone_from(&c.frame_id),
+            Payload::CameraInfo(i) if camera.is_empty() => camera.clone_from(&i.frame_id),
             _ => {}
         }
     }
@@ -237,10 +237,7 @@ fn rotated_rig_frames(drive: &Path, yaw_deg: f64) -> Vec<FrameTruth> {
                 return None;
             }
             sent_tf = true;
-            let stamp = t
-                .first()
-                .map(|t| t.stamp)
-                .unwrap_or(roadtruth_types::Stamp(0));
+            let stamp = t.first().map_or(roadtruth_types::Stamp(0), |t| t.stamp);
             Some(Payload::Transforms(vec![StampedTransform {
                 stamp,
                 parent_frame: lidar.clone(),
