@@ -214,10 +214,9 @@ pub fn walk_sweep(
             note_seed(&mut summary, points[ring[j0] as usize]);
             walked_here = true;
         }
-        // The ground of the lane ahead that the walk from the path's crossing did not reach
-        // (a car standing on the crossing, a pole in the lane): seeded again, at most on each
-        // side of what stopped it.
-        if let Some(lane) = &lane {
+        // A ring whose crossing is blocked (a car standing on it, a pole in the lane) is
+        // seeded again on the ground of the lane ahead, at most once on each side of it.
+        if let Some(lane) = lane.as_ref().filter(|_| primary.is_none()) {
             for j in side_seeds(sweep, ring, lane, params, labels) {
                 if labels[ring[j] as usize] == label::ROAD {
                     continue;
