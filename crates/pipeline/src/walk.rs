@@ -771,19 +771,13 @@ mod tests {
         assert_eq!((s.rings_walked, s.rings_blocked), (2, 1));
     }
 
-    #[test]
-    fn a_ring_whose_path_crossing_is_blocked_is_seeded_on_the_ground_beside_it() {
-        // A car (0.5 m up) standing on the path across |y| < 0.9 m, as when stopped in a queue.
-        let (mut points, rings) = street(3600);
-        for p in &mut points {
-            if p[0] > 0.0 && p[1].abs() < 0.9 {
-                p[2] = -1.3;
-            }
-        }
+    /// Walks one ring of `street` along the straight path, heights taken from the road
+    /// plane 1.8 m below the sensor.
+    fn walk_on_plane(points: &[[f32; 3]], rings: &Rings) -> (WalkSummary, Vec<u8>) {
         let heights: Vec<f32> = points.iter().map(|p| p[2] + 1.8).collect();
         let sweep = Sweep {
-            points: &points,
-            rings: &rings,
+            points,
+            rings,
             ground_rings: 1,
             heights: Some(&heights),
         };
@@ -795,6 +789,19 @@ mod tests {
             &mut labels,
             &mut Vec::new(),
         );
+        (s, labels)
+    }
+
+    #[test]
+    fn a_ring_whose_path_crossing_is_blocked_is_seeded_on_the_ground_beside_it() {
+        // A car (0.5 m up) standing on the path across |y| < 0.9 m, as when stopped in a queue.
+        let (mut points, rings) = street(3600);
+        for p in &mut points {
+            if p[0] > 0.0 && p[1].abs() < 0.9 {
+                p[2] = -1.3;
+            }
+        }
+        let (s, labels) = walk_on_plane(&points, &rings);
         assert_eq!((s.rings_walked, s.rings_blocked, s.side_seeds), (1, 1, 2));
         let mut beside = [0usize; 2];
         for (p, l) in points.iter().zip(&labels) {
@@ -829,21 +836,7 @@ mod tests {
         for p in &mut points {
             p[2] = if p[1] < 4.5 { -1.3 } else { -1.8 };
         }
-        let heights: Vec<f32> = points.iter().map(|p| p[2] + 1.8).collect();
-        let sweep = Sweep {
-            points: &points,
-            rings: &rings,
-            ground_rings: 1,
-            heights: Some(&heights),
-        };
-        let mut labels = vec![label::UNKNOWN; points.len()];
-        let s = walk_sweep(
-            &sweep,
-            &straight_path(),
-            &WalkParams::default(),
-            &mut labels,
-            &mut Vec::new(),
-        );
+        let (s, labels) = walk_on_plane(&points, &rings);
         assert_eq!((s.rings_walked, s.side_seeds), (0, 0));
         assert!(labels.iter().all(|&l| l == label::UNKNOWN));
     }
