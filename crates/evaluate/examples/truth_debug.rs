@@ -1,7 +1,7 @@
 //! Diagnostics of one KITTI scan's walk: per ground ring, its range ahead, its height above the
 //! fitted ground, and what the walk labelled within ±40° of straight ahead.
 //!
-//! `cargo run -p roadtruth-evaluate --example truth_debug -- KITTI_DRIVE [scan]`
+//! `cargo run -p roadtruth-evaluate --example truth_debug -- DRIVE [scan] [base frame]`
 
 #![allow(clippy::print_stdout, reason = "reports its measurements")]
 
@@ -13,8 +13,11 @@ use roadtruth_recording::{Payload, Recording};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let path = args.get(1).ok_or("usage: truth_debug DRIVE [scan]")?;
+    let path = args
+        .get(1)
+        .ok_or("usage: truth_debug DRIVE [scan] [base frame (imu_link)]")?;
     let which: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(0);
+    let base = args.get(3).map_or("imu_link", String::as_str);
     let recording = Recording::open(path)?;
     let mut poses = PoseTrack::new();
     let mut tf = StaticTransforms::new();
@@ -31,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let params = Params::default();
     let cloud = clouds.get(which).ok_or("no such scan")?;
-    let base_from_lidar = tf.lookup("imu_link", &cloud.frame_id).ok_or("no tf")?;
+    let base_from_lidar = tf.lookup(base, &cloud.frame_id).ok_or("no tf")?;
     let s = scan::process(cloud, &base_from_lidar, Some(&poses), &params)?;
     let rings = sensor::organise(cloud, &params.sensor)?;
     let g = s.ground.ok_or("no ground")?;

@@ -71,7 +71,14 @@ impl Objects {
         if !options.is_empty() && !matches!(location, Location::S3 { .. }) {
             return Err(ObjectsError::InvalidUrl {
                 url: redact_input(url),
-                reason: "options apply to s3:// stores only".to_string(),
+                reason: format!(
+                    "options ({}) apply to s3:// stores only",
+                    options
+                        .iter()
+                        .map(|(k, _)| *k)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
             });
         }
         match location {
@@ -94,9 +101,12 @@ impl Objects {
                 builder = builder.with_bucket_name(&bucket);
                 for (key, value) in options {
                     let config_key: AmazonS3ConfigKey =
-                        key.parse().map_err(|source| ObjectsError::Open {
+                        key.parse().map_err(|_| ObjectsError::InvalidUrl {
                             url: redacted.clone(),
-                            source,
+                            reason: format!(
+                                "unknown S3 option `{key}` (known: endpoint, region, \
+                                 access_key_id, secret_access_key, allow_http, …)"
+                            ),
                         })?;
                     builder = builder.with_config(config_key, *value);
                 }

@@ -190,34 +190,40 @@ pub fn walk_sweep(
     } else {
         tolerance
     };
-    let lane = sweep.heights.map(|_| LaneIndex::new(path));
-    for (ring, start) in members.iter().zip(&starts) {
-        let primary = match *start {
-            Some((j0, offset)) if (offset - reference).abs() <= tolerance => Some(j0),
+    let mut walked = vec![false; members.len()];
+    let mut blocked = Vec::new();
+    for (k, (ring, start)) in members.iter().zip(&starts).enumerate() {
+        match *start {
+            Some((j0, offset)) if (offset - reference).abs() <= tolerance => {
+                walk_ring(
+                    sweep,
+                    ring,
+                    j0,
+                    params,
+                    labels,
+                    &mut summary.stops,
+                    beyond_curb,
+                );
+                note_seed(&mut summary, points[ring[j0] as usize]);
+                walked[k] = true;
+            }
             Some(_) => {
                 summary.rings_blocked += 1;
-                None
+                blocked.push(k);
             }
-            None => None,
-        };
-        let mut walked_here = false;
-        if let Some(j0) = primary {
-            walk_ring(
-                sweep,
-                ring,
-                j0,
-                params,
-                labels,
-                &mut summary.stops,
-                beyond_curb,
-            );
-            note_seed(&mut summary, points[ring[j0] as usize]);
-            walked_here = true;
+            None => {}
         }
-        // A ring whose crossing is blocked (a car standing on it, a pole in the lane) is
-        // seeded again on the ground of the lane ahead, at most once on each side of it.
-        if let Some(lane) = lane.as_ref().filter(|_| primary.is_none()) {
-            for j in side_seeds(sweep, ring, lane, params, labels) {
+    }
+    // A ring whose crossing is blocked (a car standing on it, a pole in the lane) is seeded
+    // again on the ground of the lane ahead, at most once on each side of it, where the
+    // ground is the road the other rings walked: within a curb's height of its level, not a
+    // raised floor or sidewalk that the plane's tolerance alone would take.
+    if sweep.heights.is_some() && !blocked.is_empty() {
+        let lane = LaneIndex::new(path);
+        let level = road_level(sweep, &members, &lane, params, labels);
+        for k in blocked {
+            let ring = &members[k];
+            for j in side_seeds(sweep, ring, &lane, level, params, labels) {
                 if labels[ring[j] as usize] == label::ROAD {
                     continue;
                 }
@@ -232,13 +238,11 @@ pub fn walk_sweep(
                 );
                 note_seed(&mut summary, points[ring[j] as usize]);
                 summary.side_seeds += 1;
-                walked_here = true;
+                walked[k] = true;
             }
         }
-        if walked_here {
-            summary.rings_walked += 1;
-        }
     }
+    summary.rings_walked = walked.iter().filter(|&&w| w).count();
     // A point marked beyond a curb may be road again after the other side's walk.
     beyond_curb.retain(|&i| labels[i as usize] == label::NOT_ROAD);
     beyond_curb.sort_unstable();
@@ -291,6 +295,32 @@ impl LaneIndex {
     }
 }
 
+/// The height of the road walked in the lane ahead (the median over the rings' road points
+/// within the lane's half width of the path), `None` when no ring walked any there.
+fn road_level(
+    sweep: &Sweep<'_>,
+    members: &[Vec<u32>],
+    lane: &LaneIndex,
+    params: &WalkParams,
+    labels: &[u8],
+) -> Option<f64> {
+    let mut heights: Vec<f64> = members
+        .iter()
+        .flatten()
+        .filter(|&&i| labels[i as usize] == label::ROAD)
+        .filter(|&&i| {
+            lane.offset_m(sweep.points[i as usize])
+                .is_some_and(|o| o <= params.lane_half_width_m)
+        })
+        .map(|&i| sweep.z(i as usize))
+        .collect();
+    if heights.is_empty() {
+        return None;
+    }
+    let mid = heights.len() / 2;
+    Some(*heights.select_nth_unstable_by(mid, f64::total_cmp).1)
+}
+
 /// Seeds on one ring's ground within the lane ahead that is not road yet: the point on the
 /// plane (its neighbours too: flat) nearest to where the lane's centre crosses the ring, on
 /// each side of it.
@@ -298,6 +328,7 @@ fn side_seeds(
     sweep: &Sweep<'_>,
     ring: &[u32],
     lane: &LaneIndex,
+    level: Option<f64>,
     params: &WalkParams,
     labels: &[u8],
 ) -> Vec<usize> {
@@ -309,10 +340,8 @@ fn side_seeds(
     let flat = |j: usize| {
         let z = sweep.z(ring[j] as usize);
         z.abs() <= tolerance
-            && [n - 2, n - 1, 1, 2].iter().all(|&d| {
-                let k = ring[(j + d) % n] as usize;
-                labels[k] != label::REMOVED && (sweep.z(k) - z).abs() < params.curb_height_m
-            })
+            && level.is_none_or(|l| (z - l).abs() < params.curb_height_m)
+            && seed_ground(sweep, ring, j, params, labels)
     };
     // The lane's points of this ring, with how far each is from the lane's centre.
     let mut best: [Option<(f64, usize)>; 2] = [None, None];
@@ -350,6 +379,56 @@ fn side_seeds(
         }
     }
     best.iter().flatten().map(|&(_, j)| j).collect()
+}
+
+/// Whether a seed's neighbourhood is road-like: along the ring, a segment (as long as the
+/// walk's) on each side of it holds points, none removed and none a gap apart, within half a
+/// curb of its height, and the ring does not bend there. A point on a curb's edge or face
+/// fails: one side rises or drops, or the trace turns. (A walk's angle test needs a segment
+/// behind it, so a walk started on an edge would not see the corner it starts on.)
+fn seed_ground(
+    sweep: &Sweep<'_>,
+    ring: &[u32],
+    j: usize,
+    params: &WalkParams,
+    labels: &[u8],
+) -> bool {
+    let n = ring.len() as isize;
+    let at = |k: isize| ring[k.rem_euclid(n) as usize] as usize;
+    let p = |k: isize| {
+        let q = sweep.points[at(k)];
+        [f64::from(q[0]), f64::from(q[1]), f64::from(q[2])]
+    };
+    let j = j as isize;
+    let (here, z) = (p(j), sweep.z(at(j)));
+    let segment_m = params
+        .segment_m
+        .max(planar(here[0], here[1]) * params.segment_per_range);
+    let mut ends = [here; 2];
+    for (end, dir) in ends.iter_mut().zip([-1isize, 1]) {
+        let mut k = j;
+        loop {
+            let next = k + dir;
+            if (next - j).abs() >= n {
+                return false;
+            }
+            let q = p(next);
+            if labels[at(next)] == label::REMOVED
+                || horizontal(q, p(k)) > params.max_gap_m
+                || (sweep.z(at(next)) - z).abs() >= params.curb_height_m / 2.0
+            {
+                return false;
+            }
+            if horizontal(q, here) >= segment_m {
+                *end = q;
+                break;
+            }
+            k = next;
+        }
+    }
+    let (v1, v2) = (sub(here, ends[0]), sub(ends[1], here));
+    let cos = dot(v1, v2) / (dot(v1, v1).sqrt() * dot(v2, v2).sqrt()).max(1e-12);
+    cos >= params.max_angle_change_deg.to_radians().cos()
 }
 
 /// Where the path crosses the ring: the first path point whose horizontal distance from the
@@ -839,5 +918,40 @@ mod tests {
         let (s, labels) = walk_on_plane(&points, &rings);
         assert_eq!((s.rings_walked, s.side_seeds), (0, 0));
         assert!(labels.iter().all(|&l| l == label::UNKNOWN));
+    }
+
+    #[test]
+    fn a_seed_is_never_on_a_curbs_edge_where_a_walk_would_climb_the_face() {
+        // A car across 0.9 m right to 1.21 m left of the path (turning in), the left curb at
+        // 1.25 m, and this ring grazing the curb's face at 4 cm for half a metre before its
+        // top (9 cm): between the car and the face lie four road points. The simulated car
+        // park showed it: a seed on the last of them walked the face and the sidewalk beyond
+        // (a 4 cm step passes the 5 cm curb test, and a walk's angle test needs a segment
+        // behind it).
+        let (mut points, rings) = street(3600);
+        for p in &mut points {
+            if p[0] > 0.0 {
+                p[2] = match p[1] {
+                    y if (-0.9..1.215).contains(&y) => -1.3,
+                    y if (1.255..1.75).contains(&y) => -1.76,
+                    y if y >= 1.75 => -1.71,
+                    _ => p[2],
+                };
+            }
+        }
+        let (s, labels) = walk_on_plane(&points, &rings);
+        for (p, l) in points.iter().zip(&labels) {
+            if *l == label::ROAD {
+                assert!(p[1] < 1.255, "road label on the curb at {p:?}");
+            }
+        }
+        // The right side is seeded and walked as before.
+        assert_eq!((s.rings_blocked, s.side_seeds), (1, 1));
+        assert!(
+            points
+                .iter()
+                .zip(&labels)
+                .any(|(p, &l)| p[0] > 0.0 && p[1] < -1.1 && l == label::ROAD)
+        );
     }
 }
