@@ -653,6 +653,9 @@ async function showFrame(props: Record<string, unknown>): Promise<void> {
   const evaluation = state.current;
   const index = Number(props.frame_index);
   const panel = byId('frame-panel');
+  // The last frame's state is not this one's (a test or a script waits on it).
+  panel.dataset.overlay = 'loading';
+  panel.dataset.frame = String(index);
   const known = state.frames.get(evaluation)?.find((f) => f.properties.frame_index === index)?.properties;
   const p: Partial<FrameProps> = known ?? (await frameFromServer(evaluation, index, props)) ?? (props as Partial<FrameProps>);
   const img = h('img', { alt: `overlay of frame ${index}: camera, lidar road truth, model`, class: 'triptych' });

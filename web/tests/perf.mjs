@@ -110,10 +110,18 @@ const first = {
   source: await page.evaluate(() => window.__roadtruth.source()),
 };
 
-// 2. City zoom (13) at the centre, then a pan of half a screen: tiles it has not loaded.
+// 2. City zoom (13) at the centre, then a pan to a part it has not loaded.
 const city = await timed({ center: camera.center, zoom: 13 });
-const [lon, lat] = camera.center;
-const panned = await timed({ center: [lon + 0.02, lat + 0.01], zoom: 13 });
+// One tile to the right (vector tiles are 512 px): the view's right edge crosses a tile
+// boundary, so it needs tiles it has not loaded, and part of the 4 km drive (about a tile
+// wide at zoom 13) stays in view. A fixed step in degrees smaller than a tile may stay inside
+// the loaded tiles, depending on where the drive lies in its tile.
+const away = await page.evaluate(() => {
+  const m = window.__roadtruth.map;
+  const { width, height } = m.getContainer().getBoundingClientRect();
+  return m.unproject([width / 2 + 512, height / 2]).toArray();
+});
+const panned = await timed({ center: away, zoom: 13 });
 await timed({ center: camera.center, zoom: 13 });
 await page.screenshot({ path: join(outDir, 'perf-city.png') });
 await browser.close();
