@@ -323,9 +323,9 @@ impl DepthBuffer {
                 continue;
             };
             // A return stands for a patch about `size` across: its footprint in cells.
-            let range = f64::from(p[0])
-                .hypot(f64::from(p[1]))
-                .hypot(f64::from(p[2]));
+            let range =
+                (f64::from(p[0]).powi(2) + f64::from(p[1]).powi(2) + f64::from(p[2]).powi(2))
+                    .sqrt();
             let size = size.min(steps * scan.angular_step_rad * range);
             let radius_px = cam.fx() * size / f64::from(pc.z);
             let r = (radius_px / f64::from(cell)).ceil().clamp(0.0, 16.0) as i64;

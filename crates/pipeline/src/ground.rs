@@ -160,8 +160,9 @@ pub fn fit(
     // Refine by least squares over every ground-ring point near the plane, to a fixed point:
     // nearby RANSAC planes (another draw, the same scan turned) end on the same inliers and
     // so on the same plane.
+    let near = near_points(points, rings, ground_rings, valid);
     for threshold in [REFINE_M; 6] {
-        let Some(next) = refine(points, rings, ground_rings, valid, &plane, threshold) else {
+        let Some(next) = refine(&near, &plane, threshold) else {
             break;
         };
         let moved = (next.d - plane.d).abs() + (next.normal - plane.normal).norm();
@@ -193,8 +194,7 @@ fn candidates(
                 continue;
             }
             let p = points[i as usize];
-            let rho = f64::from(p[0]).hypot(f64::from(p[1]));
-            if !(RANGE_M.0..=RANGE_M.1).contains(&rho) {
+            if !in_range(p) {
                 continue;
             }
             let a = rings.azimuth[i as usize];
@@ -213,34 +213,47 @@ fn candidates(
     out
 }
 
-/// Least squares (total: the smallest eigenvector of the scatter) over the ground-ring points
-/// within `threshold` of `plane`.
-fn refine(
+/// Whether a point lies within the candidates' horizontal range (squared: no square root).
+fn in_range(p: [f32; 3]) -> bool {
+    let rho2 = f64::from(p[0]).powi(2) + f64::from(p[1]).powi(2);
+    (RANGE_M.0 * RANGE_M.0..=RANGE_M.1 * RANGE_M.1).contains(&rho2)
+}
+
+/// The valid ground-ring points within the candidates' range: what [`refine`] fits, gathered
+/// once for all its rounds.
+fn near_points(
     points: &[[f32; 3]],
     rings: &Rings,
     ground_rings: usize,
     valid: &[bool],
-    plane: &GroundPlane,
-    threshold: f64,
-) -> Option<GroundPlane> {
+) -> Vec<Vector3<f64>> {
+    rings
+        .rings
+        .iter()
+        .take(ground_rings)
+        .flatten()
+        .map(|&i| i as usize)
+        .filter(|&i| valid[i] && in_range(points[i]))
+        .map(|i| {
+            let p = points[i];
+            Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+        })
+        .collect()
+}
+
+/// Least squares (total: the smallest eigenvector of the scatter) over the ground-ring points
+/// (`near`, from [`near_points`]) within `threshold` of `plane`.
+fn refine(near: &[Vector3<f64>], plane: &GroundPlane, threshold: f64) -> Option<GroundPlane> {
     let mut sum = Vector3::zeros();
     let mut scatter = Matrix3::<f64>::zeros();
     let mut n = 0usize;
-    for ring in rings.rings.iter().take(ground_rings) {
-        for &i in ring {
-            if !valid[i as usize] {
-                continue;
-            }
-            let p = points[i as usize];
-            let rho = f64::from(p[0]).hypot(f64::from(p[1]));
-            if !(RANGE_M.0..=RANGE_M.1).contains(&rho) || plane.height(p).abs() > threshold {
-                continue;
-            }
-            let v = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
-            sum += v;
-            scatter += v * v.transpose();
-            n += 1;
+    for v in near {
+        if (plane.normal.dot(v) + plane.d).abs() > threshold {
+            continue;
         }
+        sum += v;
+        scatter += v * v.transpose();
+        n += 1;
     }
     if n < 30 {
         return None;

@@ -373,7 +373,7 @@ pub fn ego_lane(
         lane.offset_m(p)
             .is_some_and(|o| o <= params.lane_half_width_m)
     };
-    let rho = |p: [f32; 3]| f64::from(p[0]).hypot(f64::from(p[1]));
+    let rho = |p: [f32; 3]| (f64::from(p[0]).powi(2) + f64::from(p[1]).powi(2)).sqrt();
     // The first obstacle: any return in the lane standing clear of the road.
     let mut to_m = params.lane_check_to_m;
     for (i, &p) in points.iter().enumerate() {
