@@ -307,6 +307,15 @@ pub struct InspectArgs {
 }
 
 /// Container of `roadtruth simulate`'s output.
+/// The number `eval --fail-under` gates on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum FailUnderCi {
+    /// The mean validation percentage.
+    Mean,
+    /// The lower bound of the mean's 95 % interval (summary.json's `mean_validation_pct_ci`).
+    Lower,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum SimFormat {
     /// MCAP, ROS2 CDR, zstd chunks.
@@ -443,6 +452,11 @@ pub struct EvalArgs {
     /// Exit 1 when the mean validation percentage is below this.
     #[arg(long)]
     pub fail_under: Option<f64>,
+
+    /// What `--fail-under` compares: the mean, or the lower bound of its 95 % interval
+    /// (`lower`: fail unless the mean is above the threshold beyond its uncertainty).
+    #[arg(long, value_enum, default_value_t = FailUnderCi::Mean, requires = "fail_under")]
+    pub fail_under_ci: FailUnderCi,
 
     /// Threads for decoding, inference and overlays (0: one per core).
     #[arg(long, env = "ROADTRUTH_JOBS", default_value_t = 0)]

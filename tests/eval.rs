@@ -1,5 +1,6 @@
 //! End-to-end tests of `roadtruth eval`: a simulated drive scored by the binary, its files
-//! read back as a script or QGIS would, and the `--fail-under` gate.
+//! read back as a script or QGIS would, and the `--fail-under` gate (on the mean or on its
+//! interval's lower bound).
 
 use std::path::Path;
 use std::process::Command;
@@ -90,6 +91,17 @@ fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
         .sum();
     assert_eq!(bands, summary["frames_scored"].as_u64().expect("count"));
     assert_eq!(summary["histogram"].as_array().expect("bins").len(), 100);
+    // The mean's interval holds the mean, and the frames are worth at most their number.
+    let mean = summary["mean_validation_pct"].as_f64().expect("mean");
+    let ci = &summary["mean_validation_pct_ci"];
+    let (lower, upper) = (
+        ci["lower"].as_f64().expect("lower"),
+        ci["upper"].as_f64().expect("upper"),
+    );
+    assert!(lower <= mean && mean <= upper && lower < upper, "{ci}");
+    let effective = summary["effective_frames"].as_f64().expect("effective n");
+    let scored = summary["frames_scored"].as_f64().expect("count");
+    assert!((1.0..=scored).contains(&effective), "{effective}");
 
     let csv = std::fs::read_to_string(results.join("frames.csv")).expect("csv");
     let mut lines = csv.lines();
@@ -176,6 +188,43 @@ fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
     let err = String::from_utf8_lossy(&gate.stderr);
     assert!(
         err.contains("below --fail-under 99.00") && err.contains("lowest frames"),
+        "{err}"
+    );
+
+    // A threshold between the interval's lower bound and the mean: the mean passes it, the
+    // lower bound does not.
+    let threshold = format!("{:.4}", (lower + mean) / 2.0);
+    let gate = |ci: &str| {
+        roadtruth()
+            .arg("eval")
+            .arg(&drive)
+            .args([
+                "--model",
+                "label-topic:/segmentation/truth",
+                "--overlay-every",
+                "0",
+                "--fail-under",
+                &threshold,
+                "--fail-under-ci",
+                ci,
+                "--out",
+            ])
+            .arg(dir.path().join(format!("gate-{ci}")))
+            .output()
+            .expect("runs")
+    };
+    let on_mean = gate("mean");
+    assert_eq!(
+        on_mean.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&on_mean.stderr)
+    );
+    let on_lower = gate("lower");
+    assert_eq!(on_lower.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&on_lower.stderr);
+    assert!(
+        err.contains("lower bound") && err.contains("effective frames"),
         "{err}"
     );
 }

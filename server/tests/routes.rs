@@ -458,3 +458,48 @@ async fn tokens_are_stored_as_hashes_never_in_clear(pool: PgPool) {
         rows[0].0
     );
 }
+
+/// The fields of a schema in the document (`components.schemas.NAME.properties`).
+fn schema_fields(document: &serde_json::Value, name: &str) -> Vec<String> {
+    document["components"]["schemas"][name]["properties"]
+        .as_object()
+        .unwrap_or_else(|| panic!("the document has no schema {name}"))
+        .keys()
+        .cloned()
+        .collect()
+}
+
+#[test]
+fn the_document_names_the_intervals_of_statistics_comparisons_and_table_ii() {
+    let document = serde_json::to_value(openapi_document()).expect("document as JSON");
+    for (schema, fields) in [
+        (
+            "AreaStats",
+            &[
+                "mean_validation_pct_ci",
+                "effective_frames",
+                "band_shares",
+                "by_condition",
+            ][..],
+        ),
+        ("Interval", &["lower", "upper"][..]),
+        ("Comparison", &["paired"][..]),
+        ("Paired", &["overall", "by_condition"][..]),
+        (
+            "PairedDifference",
+            &["mean_difference", "ci", "effective_frames", "verdict"][..],
+        ),
+        (
+            "TableCell",
+            &["mean_validation_pct_ci", "effective_frames", "below_best"][..],
+        ),
+    ] {
+        let have = schema_fields(&document, schema);
+        for field in fields {
+            assert!(
+                have.iter().any(|h| h == field),
+                "{schema} lacks {field}: {have:?}"
+            );
+        }
+    }
+}

@@ -89,6 +89,8 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
     let exposure = model(&store, OVEREXPOSURE_BLIND).await;
     let mut measures = Vec::new();
     let mut csv_checked = None;
+    // Per drive: (shadow_blind's evaluation, overexposure_blind's).
+    let mut pairs: Vec<[Uuid; 2]> = Vec::new();
     for (n, (tag, start)) in DRIVES.iter().enumerate() {
         let drive = dir.path().join(format!("drive-{n}.mcap"));
         let params = sim_params(start);
@@ -112,6 +114,7 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
             .execute(&pool)
             .await
             .expect("start time");
+        let mut pair = Vec::new();
         for (m, topic) in [(shadow, SHADOW_BLIND), (exposure, OVEREXPOSURE_BLIND)] {
             let out = dir.path().join(format!(
                 "eval-{n}-{}",
@@ -143,7 +146,9 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
             if csv_checked.is_none() {
                 csv_checked = Some((evaluation.id, out.join("frames.csv")));
             }
+            pair.push(evaluation.id);
         }
+        pairs.push([pair[0], pair[1]]);
     }
     let api = Api::new(store).await;
 
@@ -192,6 +197,29 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
             exposure
         };
         assert_eq!(best, [expected], "the best of the row is its highest mean");
+        // Every cell carries its interval and effective n; a cell is below the best only when
+        // its interval lies wholly below the best's.
+        let interval = |k: usize| {
+            let ci = &row["cells"][k]["mean_validation_pct_ci"];
+            (
+                ci["lower"].as_f64().expect("lower"),
+                ci["upper"].as_f64().expect("upper"),
+            )
+        };
+        for k in 0..2 {
+            let (lower, upper) = interval(k);
+            let cell = &row["cells"][k];
+            let effective = cell["effective_frames"].as_f64().expect("effective n");
+            let scored = cell["frames_scored"].as_f64().expect("scored");
+            assert!(lower <= mean(k) && mean(k) <= upper, "{cell}");
+            assert!((1.0..=scored).contains(&effective), "{cell}");
+        }
+        let (b, other) = if expected == shadow { (0, 1) } else { (1, 0) };
+        assert_eq!(
+            row["cells"][other]["below_best"],
+            json!(interval(other).1 < interval(b).0),
+            "{row}"
+        );
         assert_eq!(row["cells"][0]["best"], json!(expected == shadow));
         // The model that misses more of the road loses the row.
         let implied = if shadowed > overexposed {
@@ -219,5 +247,37 @@ async fn table_ii_of_four_simulated_drives_follows_the_light(pool: PgPool) {
     assert!(
         winners.contains(&shadow) && winners.contains(&exposure),
         "{winners:?}"
+    );
+
+    // Frame by frame on the drive with the most road in strong shadow: overexposure_blind
+    // (b) against shadow_blind (a) is better overall and in the strong shadow class.
+    let shadiest = most(|m| m.0);
+    let [a, b] = pairs[shadiest];
+    let compared = api
+        .get(&format!(
+            "/api/v1/compare?evaluations={a},{b}&bbox=151.0,-34.0,151.4,-33.7&cell_m=1000"
+        ))
+        .await
+        .ok();
+    let paired = &compared["paired"];
+    println!("paired, {}: {}", DRIVES[shadiest].0, paired["overall"]);
+    for (class, d) in paired["by_condition"].as_object().expect("classes") {
+        println!("  {class}: {d}");
+    }
+    assert_eq!(paired["overall"]["verdict"], json!("better"), "{paired}");
+    assert_eq!(
+        paired["by_condition"]["shadow_class=strong"]["verdict"],
+        json!("better"),
+        "{paired}"
+    );
+    let ci = &paired["overall"]["ci"];
+    assert!(ci["lower"].as_f64().expect("lower") > 0.0, "{paired}");
+    assert!(
+        compared["cells"]["features"]
+            .as_array()
+            .expect("cells")
+            .iter()
+            .any(|c| c["properties"]["verdict"].is_string()),
+        "cells carry their verdicts"
     );
 }

@@ -11,7 +11,7 @@ use roadtruth_evaluate::{
 };
 use roadtruth_pipeline::Params;
 
-use crate::cli::EvalArgs;
+use crate::cli::{EvalArgs, FailUnderCi};
 use crate::exit::Failure;
 
 /// Runs the command.
@@ -88,11 +88,11 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
     bar.finish_and_clear();
     report(&summary, args)?;
     if let Some(threshold) = args.fail_under {
-        let mean = summary.mean_validation_pct.unwrap_or(f64::NAN);
+        let mean = gated(&summary, args.fail_under_ci).unwrap_or(f64::NAN);
         if mean.is_nan() || mean < threshold {
             return Err(Failure::CheckFailed(anyhow::anyhow!(
                 "{}",
-                below(&summary, threshold, out)
+                below(&summary, threshold, args.fail_under_ci, out)
             )));
         }
     }
@@ -117,8 +117,18 @@ fn report(summary: &EvalSummary, args: &EvalArgs) -> Result<(), Failure> {
         serde_json::to_string_pretty(summary).map_err(|e| Failure::Environment(e.into()))?
     } else {
         let pct = |v: Option<f64>| v.map_or_else(|| "–".to_owned(), |v| format!("{v:.2} %"));
+        let ci = summary
+            .mean_validation_pct_ci
+            .map_or_else(String::new, |i| {
+                format!(
+                    " (95 % interval {:.2}–{:.2} %, ~{:.0} effective frames)",
+                    i.lower,
+                    i.upper,
+                    summary.effective_frames.unwrap_or(0.0)
+                )
+            });
         let mut t = format!(
-            "{} frames, {} scored: mean {}, median {}, p10 {}\nbands (1 ≥95, 2 90–95, 3 85–90, 4 <85): {}\n",
+            "{} frames, {} scored: mean {}{ci}, median {}, p10 {}\nbands (1 ≥95, 2 90–95, 3 85–90, 4 <85): {}\n",
             summary.frames_total,
             summary.frames_scored,
             pct(summary.mean_validation_pct),
@@ -155,13 +165,49 @@ fn report(summary: &EvalSummary, args: &EvalArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The number `--fail-under` compares: the mean, or its interval's lower bound (none with
+/// fewer than 2 scored frames: then the gate fails).
+fn gated(summary: &EvalSummary, ci: FailUnderCi) -> Option<f64> {
+    match ci {
+        FailUnderCi::Mean => summary.mean_validation_pct,
+        FailUnderCi::Lower => summary.mean_validation_pct_ci.map(|i| i.lower),
+    }
+}
+
 /// Why the gate failed, naming the frames that dragged the mean down and where they were.
-fn below(summary: &EvalSummary, threshold: f64, out: &std::path::Path) -> String {
+fn below(summary: &EvalSummary, threshold: f64, ci: FailUnderCi, out: &std::path::Path) -> String {
+    let interval = summary
+        .mean_validation_pct_ci
+        .map_or_else(String::new, |i| {
+            format!(
+                " (95 % interval {:.2}–{:.2} %, ~{:.0} effective frames)",
+                i.lower,
+                i.upper,
+                summary.effective_frames.unwrap_or(0.0)
+            )
+        });
+    let what = match ci {
+        FailUnderCi::Mean => "mean validation",
+        FailUnderCi::Lower => "the lower bound of the mean validation's interval",
+    };
+    let value = match (ci, gated(summary, ci)) {
+        (_, Some(v)) => format!("{v:.2} %"),
+        (FailUnderCi::Lower, None) if summary.mean_validation_pct.is_some() => {
+            "(no interval: fewer than 2 scored frames)".to_owned()
+        }
+        _ => "(no scored frame)".to_owned(),
+    };
     let mut msg = format!(
-        "mean validation {} is below --fail-under {threshold:.2} %",
-        summary
-            .mean_validation_pct
-            .map_or_else(|| "(no scored frame)".to_owned(), |m| format!("{m:.2} %"))
+        "{what} {value}{interval} is below --fail-under {threshold:.2} %{}",
+        match ci {
+            FailUnderCi::Lower => format!(
+                " (mean {})",
+                summary
+                    .mean_validation_pct
+                    .map_or_else(|| "–".to_owned(), |m| format!("{m:.2} %"))
+            ),
+            FailUnderCi::Mean => String::new(),
+        }
     );
     if !summary.worst_frames.is_empty() {
         msg += "; lowest frames (index, time s, %): ";

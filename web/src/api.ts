@@ -177,10 +177,28 @@ export interface EvaluationDetails extends Evaluation {
   summary: Summary | null;
 }
 
+/** A 95 % interval (moving-block bootstrap over the frames in time order). */
+export interface Interval {
+  lower: number;
+  upper: number;
+}
+
+/** A condition class's mean with its interval (summary.json, region statistics). */
+export interface ClassStats {
+  frames: number;
+  mean_validation_pct: number;
+  mean_validation_pct_ci: Interval | null;
+  effective_frames: number;
+}
+
 export interface Summary {
   frames_total: number;
   frames_scored: number;
   mean_validation_pct: number | null;
+  mean_validation_pct_ci?: Interval | null;
+  effective_frames?: number | null;
+  /** Keyed `suggested_condition=…` / `shadow_class=…` (absent in summaries of older versions). */
+  by_condition?: Record<string, ClassStats>;
   median_validation_pct: number | null;
   p10_validation_pct: number | null;
   band_counts: Record<string, number>;
@@ -195,10 +213,36 @@ export interface AreaStats {
   frames_scored: number;
   band_counts: Record<string, number>;
   mean_validation_pct: number | null;
+  mean_validation_pct_ci: Interval | null;
+  effective_frames: number | null;
+  band_shares: Record<string, { share: number; ci: Interval | null }>;
+  by_condition: Record<string, ClassStats>;
   median_validation_pct: number | null;
   p10_validation_pct: number | null;
   histogram: number[];
   unscored_by_reason: Record<string, number>;
+}
+
+/** Table II's cell. */
+export interface TableCell {
+  model: string;
+  evaluation: string;
+  mean_validation_pct: number | null;
+  mean_validation_pct_ci: Interval | null;
+  effective_frames: number | null;
+  frames_scored: number;
+  best: boolean;
+  /** The interval lies wholly below the row's best interval. */
+  below_best: boolean;
+}
+
+/** b − a on the frames both scored, with its interval and verdict. */
+export interface PairedDifference {
+  frames: number;
+  mean_difference: number;
+  ci: Interval | null;
+  effective_frames: number;
+  verdict: 'better' | 'worse' | 'no_detectable_difference';
 }
 
 export interface ComparisonTable {
@@ -210,7 +254,7 @@ export interface ComparisonTable {
     start_time: string | null;
     tags: string[];
     conditions: Conditions;
-    cells: ({ model: string; evaluation: string; mean_validation_pct: number | null; best: boolean } | null)[];
+    cells: (TableCell | null)[];
   }[];
 }
 
@@ -218,6 +262,8 @@ export interface Comparison {
   evaluations: AreaStats[];
   cell_m: number;
   cells: GeoJSON.FeatureCollection;
+  /** Null unless both evaluate the same recording. */
+  paired: { overall: PairedDifference | null; by_condition: Record<string, PairedDifference> } | null;
 }
 
 /** The page's configuration from the server (public). */

@@ -2,7 +2,7 @@
 // distribution), mean score by condition class (the camera-condition figure), and the model ×
 // recording table (Table II) with the best model of each row marked.
 
-import type { ComparisonTable } from './api';
+import type { ComparisonTable, Interval } from './api';
 import { palette } from './bands';
 import { fmt, h, s } from './dom';
 
@@ -79,10 +79,13 @@ export function legend(labels: string[]): HTMLElement {
   );
 }
 
-/** Mean validation % per condition class, one bar per series in each group. */
+/**
+ * Mean validation % per condition class, one bar per series in each group, with the 95 %
+ * interval as an error bar where the API gave one (`cis`).
+ */
 export function conditionChart(
   groups: string[],
-  series: { label: string; means: (number | null)[]; counts: number[] }[],
+  series: { label: string; means: (number | null)[]; counts: number[]; cis?: (Interval | null)[]; effective?: (number | null)[] }[],
 ): SVGElement {
   const rowH = 14 * Math.max(1, series.length) + 10;
   const height = M.top + groups.length * rowH + 30;
@@ -90,7 +93,10 @@ export function conditionChart(
   const svg = s('svg', { viewBox: `0 0 ${W} ${height}`, role: 'img', 'aria-label': 'Mean validation % by condition class', class: 'chart' });
   svg.append(s('title', {}, 'Mean validation % by condition class'));
   // From 50 % unless a mean is lower: a bar must never be cut to nothing.
-  const lowest = Math.min(...series.flatMap((x) => x.means.filter((m): m is number => m !== null)));
+  const lowest = Math.min(
+    ...series.flatMap((x) => x.means.filter((m): m is number => m !== null)),
+    ...series.flatMap((x) => (x.cis ?? []).filter((c): c is Interval => !!c).map((c) => c.lower)),
+  );
   const x0 = Number.isFinite(lowest) ? Math.min(50, Math.floor(lowest / 10) * 10) : 50;
   const x = (pct: number) => left + ((Math.max(x0, pct) - x0) / (100 - x0)) * (W - left - 120);
   groups.forEach((g, gi) => {
@@ -104,7 +110,20 @@ export function conditionChart(
         return;
       }
       svg.append(s('rect', { x: left, y: yy, width: x(mean) - left, height: 11, fill: SERIES[k % SERIES.length] }));
-      svg.append(s('text', { x: x(mean) + 4, y: yy + 10, class: 'tick' }, `${mean.toFixed(1)} % (${ser.counts[gi]})`));
+      const ci = ser.cis?.[gi] ?? null;
+      let labelX = x(mean) + 4;
+      if (ci) {
+        // The error bar: the interval as a line with caps, over the bar's end.
+        const [x1, x2, ym] = [x(ci.lower), x(ci.upper), yy + 5.5];
+        svg.append(s('g', { class: 'error-bar', 'data-lower': ci.lower, 'data-upper': ci.upper },
+          s('title', {}, `95 % interval ${ci.lower.toFixed(1)}–${ci.upper.toFixed(1)} %, ~${Math.round(ser.effective?.[gi] ?? 0)} effective frames`),
+          s('line', { x1, x2, y1: ym, y2: ym, stroke: '#111827', 'stroke-width': 1.2 }),
+          s('line', { x1, x2: x1, y1: yy + 1, y2: yy + 10, stroke: '#111827', 'stroke-width': 1.2 }),
+          s('line', { x1: x2, x2, y1: yy + 1, y2: yy + 10, stroke: '#111827', 'stroke-width': 1.2 })));
+        labelX = Math.max(labelX, x2 + 4);
+      }
+      const eff = ci && typeof ser.effective?.[gi] === 'number' ? `, ~${Math.round(ser.effective[gi] as number)} eff.` : '';
+      svg.append(s('text', { x: labelX, y: yy + 10, class: 'tick' }, ci ? `${mean.toFixed(1)} % (${ci.lower.toFixed(1)}–${ci.upper.toFixed(1)}; ${ser.counts[gi]}${eff})` : `${mean.toFixed(1)} % (${ser.counts[gi]})`));
     });
   });
   const axisY = M.top + groups.length * rowH + 4;
@@ -135,10 +154,35 @@ export function comparisonTable(t: ComparisonTable, utcOffset: string): HTMLTabl
       h('td', {}, conditions || '–'),
       ...r.cells.map((c) =>
         c && c.mean_validation_pct !== null
-          ? h('td', { class: c.best ? 'num best' : 'num', title: c.best ? 'best of this row' : '' },
-              `${fmt(c.mean_validation_pct, 2)} %`, c.best ? h('span', { 'aria-label': 'best' }, ' ★') : null)
+          ? h('td', {
+              class: c.best ? 'num best' : c.below_best ? 'num worse' : 'num',
+              title: c.best ? 'best of this row' : c.below_best ? 'below the best of this row beyond both 95 % intervals' : 'within the uncertainty of the best of this row',
+              'data-lower': c.mean_validation_pct_ci?.lower ?? '', 'data-upper': c.mean_validation_pct_ci?.upper ?? '',
+            },
+              `${fmt(c.mean_validation_pct, 2)} %`, c.best ? h('span', { 'aria-label': 'best' }, ' ★') : null,
+              c.mean_validation_pct_ci ? h('div', { class: 'ci small' }, `${fmt(c.mean_validation_pct_ci.lower, 2)}–${fmt(c.mean_validation_pct_ci.upper, 2)}, ~${Math.round(c.effective_frames ?? 0)} eff.`) : null,
+              c.mean_validation_pct_ci ? errorBar(c.mean_validation_pct, c.mean_validation_pct_ci, rowRange(r.cells)) : null)
           : h('td', { class: 'num muted' }, '–'),
       ));
   });
   return h('table', { class: 'table2' }, h('thead', {}, head), h('tbody', {}, ...rows));
+}
+
+/** The span of a row's intervals (and means), so its cells' error bars share one scale. */
+function rowRange(cells: ComparisonTable['rows'][number]['cells']): [number, number] {
+  const v = cells.flatMap((c) => (c ? [c.mean_validation_pct, c.mean_validation_pct_ci?.lower, c.mean_validation_pct_ci?.upper] : []))
+    .filter((x): x is number => typeof x === 'number');
+  const [lo, hi] = [Math.min(...v), Math.max(...v)];
+  return hi > lo ? [lo, hi] : [lo - 0.5, hi + 0.5];
+}
+
+/** A small error bar: the interval as a line with caps and the mean as a dot, on `range`. */
+function errorBar(mean: number, ci: Interval, range: [number, number]): SVGElement {
+  const [w, pad] = [80, 4];
+  const x = (v: number) => pad + ((v - range[0]) / (range[1] - range[0])) * (w - 2 * pad);
+  return s('svg', { viewBox: `0 0 ${w} 10`, width: w, height: 10, class: 'error-bar', role: 'img', 'aria-label': `95 % interval ${ci.lower.toFixed(2)}–${ci.upper.toFixed(2)} %` },
+    s('line', { x1: x(ci.lower), x2: x(ci.upper), y1: 5, y2: 5, stroke: 'currentColor', 'stroke-width': 1.2 }),
+    s('line', { x1: x(ci.lower), x2: x(ci.lower), y1: 1, y2: 9, stroke: 'currentColor', 'stroke-width': 1.2 }),
+    s('line', { x1: x(ci.upper), x2: x(ci.upper), y1: 1, y2: 9, stroke: 'currentColor', 'stroke-width': 1.2 }),
+    s('circle', { cx: x(mean), cy: 5, r: 2.2, fill: 'currentColor' }));
 }

@@ -130,8 +130,11 @@ export function regionGeometry(region: Region): GeoJSON.Polygon {
   return { type: 'Polygon', coordinates: [ring] };
 }
 
-/** Statistics of frames, the shape of the API's `AreaStats` (computed in the browser). */
-export type LocalStats = Omit<AreaStats, 'evaluation'>;
+/** The API's intervals (roadtruth-stats), which the browser does not compute. */
+type IntervalFields = 'mean_validation_pct_ci' | 'effective_frames' | 'band_shares' | 'by_condition';
+
+/** Statistics of frames, the shape of the API's `AreaStats` (computed in the browser, no intervals). */
+export type LocalStats = Omit<AreaStats, 'evaluation' | IntervalFields> & Partial<Pick<AreaStats, IntervalFields>>;
 
 /** The same definitions as the server: 1 % bins with 100 % in the last, interpolated quantiles. */
 export function statsOf(frames: FrameProps[]): LocalStats {

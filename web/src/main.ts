@@ -25,6 +25,7 @@ import {
 } from './api';
 import { BANDS, BAND_LABELS, UNSCORED, onPaletteChange, palette, paletteName, setPalette, type PaletteName } from './bands';
 import { comparisonTable, conditionChart, histogramChart, legend } from './charts';
+import { meanWithInterval, pairedVerdict } from './intervals';
 import { bytes, byId, download, fmt, h } from './dom';
 import { RegionDrawer } from './draw';
 import {
@@ -789,6 +790,9 @@ async function regionStats(): Promise<void> {
       h('td', { class: 'num' }, fmt(st.median_validation_pct, 1)),
       h('td', { class: 'num' }, fmt(st.p10_validation_pct, 1)),
       h('td', { class: 'bands-cell' }, ...BANDS.map((b) => h('span', { class: 'band-count', style: `border-color:${p[b]}`, title: `band ${b}: ${BAND_LABELS[b]}` }, String(st.band_counts[String(b)] ?? 0))))),
+    // The mean's 95 % interval and how many independent frames the region's frames are worth.
+    h('tr', { class: 'ci', 'data-ci-evaluation': st.evaluation },
+      h('td', { colspan: 5 }, `mean ${meanWithInterval(st.mean_validation_pct, st.mean_validation_pct_ci, st.effective_frames)}`)),
   ]);
   out.replaceChildren(h('div', {},
     h('table', { class: 'stats', 'data-source': state.regionStats.source },
@@ -849,6 +853,20 @@ async function renderCharts(): Promise<void> {
   }));
   histBox.replaceChildren(histogramChart(series), legend(series.map((x) => x.label)));
   const perEval = await Promise.all(ids.map(async (id) => {
+    // The classes' means with intervals from the API (the region's statistics, else the
+    // evaluation's summary); the frames in the page only where neither has them.
+    const inRegionStats = region ? state.regionStats?.evaluations.find((x) => x.evaluation === id) : undefined;
+    const classes = region ? inRegionStats?.by_condition : (await evaluationDetails(id)).summary?.by_condition;
+    if (classes) {
+      const at = CONDITION_CLASSES.map((c) => classes[`${String(c.field)}=${c.value}`] ?? null);
+      return {
+        label: label(id),
+        means: at.map((c) => c?.mean_validation_pct ?? null),
+        counts: at.map((c) => c?.frames ?? 0),
+        cis: at.map((c) => c?.mean_validation_pct_ci ?? null),
+        effective: at.map((c) => c?.effective_frames ?? null),
+      };
+    }
     const frames = (await framesOf(id)).filter((f) => !region || inRegion(f.geometry.coordinates as [number, number], region)).map((f) => f.properties);
     const rows = byCondition(frames);
     return { label: label(id), means: rows.map((r) => r.mean), counts: rows.map((r) => r.frames) };
@@ -859,6 +877,8 @@ async function renderCharts(): Promise<void> {
 // ---------------------------------------------------------------- compare
 
 let compareMaps: [FrameMap, FrameMap] | null = null;
+/** The bbox and cell of the last difference map asked for (the browser tests read it). */
+let lastCompare: { bbox: number[]; cell: number } | null = null;
 
 function renderCompareSelects(): void {
   const done = state.evaluations.filter((e) => e.status === 'succeeded');
@@ -900,6 +920,7 @@ async function renderCompare(force = false): Promise<void> {
   mb.setTracks(tracks);
   if (mode === 'side') {
     ma.setCells(null);
+    showVerdict(null);
     await Promise.all([ma.showEvaluation(a, await framesOf(a)), mb.showEvaluation(b, await framesOf(b))]);
     ma.fit(tracks);
     return;
@@ -913,14 +934,33 @@ async function renderCompare(force = false): Promise<void> {
     : [bounds.getWest(), bounds.getSouth(), bounds.getEast(), bounds.getNorth()];
   const cell = Number(byId<HTMLInputElement>('compare-cell').value) || 50;
   try {
+    lastCompare = { bbox, cell };
     const c = await getJson<Comparison>(urls.compare(a, b, bbox, cell));
     ma.setCells(c.cells);
     const cells = c.cells.features.filter((f) => f.properties?.difference != null);
-    message.textContent = `${cells.length} cells with both; mean A ${fmt(c.evaluations[0]?.mean_validation_pct)} %, B ${fmt(c.evaluations[1]?.mean_validation_pct)} %`;
+    const [sa, sb] = c.evaluations;
+    message.textContent = `${cells.length} cells with both; mean A ${meanWithInterval(sa?.mean_validation_pct, sa?.mean_validation_pct_ci, sa?.effective_frames)}, B ${meanWithInterval(sb?.mean_validation_pct, sb?.mean_validation_pct_ci, sb?.effective_frames)}`;
+    showVerdict(c);
   } catch (err) {
     message.textContent = `No difference map: ${err instanceof Error ? err.message : String(err)}`;
   }
   ma.fit(tracks);
+}
+
+/** The paired comparison's verdict with its interval, overall and per condition class. */
+function showVerdict(c: Comparison | null): void {
+  const verdict = byId('compare-verdict');
+  const list = byId('compare-by-condition');
+  list.replaceChildren();
+  if (!c) return void (verdict.textContent = '');
+  if (!c.paired) return void (verdict.textContent = 'A and B evaluate different recordings: no frame-by-frame comparison.');
+  const overall = c.paired.overall;
+  verdict.textContent = overall ? pairedVerdict(overall) : 'No frame scored by both inside the view.';
+  verdict.dataset.verdict = overall?.verdict ?? '';
+  list.replaceChildren(...CONDITION_CLASSES.flatMap((cls) => {
+    const d = c.paired?.by_condition[`${String(cls.field)}=${cls.value}`];
+    return d ? [h('li', { 'data-condition': `${String(cls.field)}=${cls.value}`, 'data-verdict': d.verdict }, `${cls.label}: ${pairedVerdict(d)}`)] : [];
+  }));
 }
 
 /** Keeps two maps on the same view. */
@@ -976,6 +1016,7 @@ function exposeForTests(): void {
     renderedFrames: () => mainMap.renderedFrames().map((f) => ({ ...f.properties, coordinates: (f.geometry as GeoJSON.Point).coordinates })),
     source: () => mainMap.sourceKind(),
     compareMaps: () => compareMaps?.map((m) => m.map) ?? [],
+    lastCompare: () => lastCompare,
     palette: () => palette(),
   };
 }

@@ -299,7 +299,17 @@ await step('the region statistics equal the API\'s', async () => {
   for (const k of ['frames_total', 'frames_scored', 'mean_validation_pct', 'median_validation_pct', 'p10_validation_pct']) {
     assert(shown[k] === api0[k], `${k}: page ${shown[k]} = API ${api0[k]}`);
   }
-  return { frames_total: api0.frames_total, mean: api0.mean_validation_pct };
+  // The mean's interval: around the mean, worth at most the frames scored, and written in the
+  // sidebar as "88.4 % (85.1–91.2, ~12 effective frames)" from the API's numbers.
+  const ci = api0.mean_validation_pct_ci;
+  assert(ci && ci.lower <= api0.mean_validation_pct && api0.mean_validation_pct <= ci.upper, `the interval ${JSON.stringify(ci)} holds the mean ${api0.mean_validation_pct}`);
+  assert(api0.effective_frames >= 1 && api0.effective_frames <= api0.frames_scored, `effective frames ${api0.effective_frames} of ${api0.frames_scored}`);
+  const want = `${api0.mean_validation_pct.toFixed(1)} % (${ci.lower.toFixed(1)}–${ci.upper.toFixed(1)}, ~${Math.round(api0.effective_frames)} effective frame`;
+  const text = await page.evaluate((id) => document.querySelector(`#region-stats tr[data-ci-evaluation="${id}"]`)?.innerText ?? '', worst.id);
+  assert(text.includes(want), `the sidebar says "${text}", wanted "${want}…"`);
+  const shares = Object.values(api0.band_shares).reduce((a, b) => a + b.share, 0);
+  assert(Math.abs(shares - 1) < 1e-9, `band shares sum to 1 (${shares})`);
+  return { frames_total: api0.frames_total, mean: api0.mean_validation_pct, shown: text.trim() };
 }, { needs: ['/api/v1/regions/stats'] });
 
 await step('exported GeoJSON and CSV are what is selected', async () => {
@@ -360,13 +370,18 @@ await step('the histogram shows one series per charted evaluation', async () => 
   await page.click('#tab-charts');
   await page.waitForFunction((n) => document.querySelectorAll('#histogram path[data-series]').length === n, evaluations.length);
   await page.waitForFunction(() => document.querySelectorAll('#conditions-chart rect').length > 0);
+  // Error bars on the condition classes, from the summaries' intervals.
+  const bars = await page.evaluate(() => [...document.querySelectorAll('#conditions-chart g.error-bar')].map((g) => [Number(g.dataset.lower), Number(g.dataset.upper)]));
+  const withCi = details.flatMap((d) => Object.values(d.summary.by_condition ?? {}).filter((c) => c.mean_validation_pct_ci));
+  assert(bars.length > 0 && bars.every(([lo, hi]) => lo <= hi), `error bars drawn (${bars.length})`);
+  assert(bars.every(([lo, hi]) => withCi.some((c) => c.mean_validation_pct_ci.lower === lo && c.mean_validation_pct_ci.upper === hi)), 'each error bar is a summary\'s interval');
   await page.screenshot({ path: join(outDir, 'histogram.png') });
   // The y axis runs to the tallest bin of the summaries' histograms.
   const top = Math.max(...details.map((d) => Math.max(...d.summary.histogram)));
   const ticks = await page.evaluate(() => [...document.querySelectorAll('#histogram text.tick[text-anchor=end]')].map((t) => Number(t.textContent)));
   assert(Math.max(...ticks) === top, `the y axis tops at ${Math.max(...ticks)}, the tallest bin holds ${top}`);
   const tallest = details.map((d) => d.summary.histogram.indexOf(Math.max(...d.summary.histogram)));
-  return `series: ${evaluations.length}; modal bins ${tallest.join(', ')}; tallest ${top}`;
+  return `series: ${evaluations.length}; modal bins ${tallest.join(', ')}; tallest ${top}; ${bars.length} error bars`;
 });
 
 await step('two evaluations side by side on synced maps', async () => {
@@ -396,6 +411,21 @@ await step('the difference map has cells', async () => {
   await page.waitForTimeout(800);
   await page.screenshot({ path: join(outDir, 'difference.png') });
   assert(message.includes('cells with both'), message);
+  // The verdict of the frame-by-frame comparison, with the API's interval.
+  const [a, b] = evaluations;
+  const verdict = await page.evaluate(() => ({ text: document.getElementById('compare-verdict').textContent, verdict: document.getElementById('compare-verdict').dataset.verdict, classes: [...document.querySelectorAll('#compare-by-condition li')].map((li) => ({ condition: li.dataset.condition, verdict: li.dataset.verdict })) }));
+  if (a.recording_id === b?.recording_id) {
+    const asked = await page.evaluate(() => window.__roadtruth.lastCompare());
+    const c = asked ? await (await api(`/api/v1/compare?evaluations=${a.id},${b.id}&bbox=${asked.bbox.map((v) => v.toFixed(7)).join(",")}&cell_m=${asked.cell}`)).json() : null;
+    const o = c?.paired?.overall;
+    assert(o && o.ci && o.ci.lower <= o.mean_difference && o.mean_difference <= o.ci.upper, `the API's paired difference ${JSON.stringify(o)}`);
+    const signed = (v) => `${v > 0 ? '+' : v < 0 ? '−' : ''}${Math.abs(v).toFixed(2)}`;
+    assert(verdict.verdict === o.verdict && verdict.text.includes(`${signed(o.ci.lower)} to ${signed(o.ci.upper)}`) && verdict.text.includes('at 95 %'), `the page says "${verdict.text}" (${verdict.verdict}); the API ${o.verdict} ${JSON.stringify(o.ci)}`);
+    const expected = o.ci.lower > 0 ? 'better' : o.ci.upper < 0 ? 'worse' : 'no_detectable_difference';
+    assert(o.verdict === expected, `the verdict ${o.verdict} follows the interval (${expected})`);
+    return `${message}; ${verdict.text}; per class: ${verdict.classes.map((x) => `${x.condition} ${x.verdict}`).join(', ')}`;
+  }
+  assert(/different recordings/.test(verdict.text), `different recordings are not paired (${verdict.text})`);
   return message;
 }, { needs: ['/api/v1/compare'] });
 
@@ -407,8 +437,19 @@ await step('the models × drives table marks the best model per drive', async ()
   await page.screenshot({ path: join(outDir, 'table.png') });
   const top = Math.max(...details.map((d) => d.summary.mean_validation_pct));
   assert(best.some((t) => t && t.includes(top.toFixed(2))), `the best cell shows ${top.toFixed(2)} (${best})`);
+  // Intervals on every cell, and "worse" only where the interval lies below the best's.
+  const cells = await page.evaluate(() => [...document.querySelectorAll('#table tbody tr')].map((tr) => [...tr.querySelectorAll('td[data-lower]')].map((td) => ({
+    best: td.classList.contains('best'), worse: td.classList.contains('worse'), lower: Number(td.dataset.lower), upper: Number(td.dataset.upper), bar: !!td.querySelector('svg.error-bar'), text: td.innerText,
+  }))));
+  assert(cells.flat().length > 0 && cells.flat().every((c) => c.bar && c.lower <= c.upper), `every cell has an error bar (${JSON.stringify(cells)})`);
+  for (const row of cells) {
+    const bestLower = Math.min(...row.filter((c) => c.best).map((c) => c.lower));
+    for (const c of row.filter((x) => !x.best)) {
+      assert(c.worse === (c.upper < bestLower), `a cell ${c.lower}–${c.upper} is marked worse=${c.worse} against the best's lower bound ${bestLower}`);
+    }
+  }
   await page.click('#tab-map');
-  return `best per row: ${best.join(' | ')}`;
+  return `best per row: ${best.join(' | ')}; worse: ${cells.flat().filter((c) => c.worse).length} of ${cells.flat().length} cells`;
 });
 
 await step('the colour-blind palette recolours the map and the legend', async () => {

@@ -6,6 +6,7 @@
 //! comes out when the scans around it are done, is scored against the model's answer and
 //! written out at once ([`output`]), so memory stays flat on long drives.
 
+pub mod compare;
 pub mod drive;
 pub mod model;
 pub mod output;
@@ -24,6 +25,7 @@ use roadtruth_pipeline::{Unscored, score};
 use roadtruth_recording::{Payload, RecordingError, Summary};
 use roadtruth_types::RoadMask;
 
+pub use compare::{ModelComparison, compare_records};
 pub use model::{Model, ModelError, OpenModel};
 pub use record::FrameRecord;
 pub use roadtruth_segmentation::RuntimeOptions;

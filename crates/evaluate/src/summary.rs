@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use roadtruth_pipeline::{Params, Unscored};
+use roadtruth_stats::{Estimate, Interval};
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 
@@ -85,12 +86,25 @@ pub struct EvalSummary {
     pub frames_total: usize,
     pub frames_scored: usize,
     pub mean_validation_pct: Option<f64>,
+    /// The 95 % interval of the mean: moving-block bootstrap over the frames in time order
+    /// (`roadtruth-stats`); none for fewer than 2 scored frames.
+    pub mean_validation_pct_ci: Option<Interval>,
+    /// How many independent frames the scored frames are worth (their autocorrelation
+    /// taken out); none when nothing is scored.
+    pub effective_frames: Option<f64>,
+    /// Frames per block of that bootstrap.
+    pub ci_block_frames: Option<usize>,
     pub median_validation_pct: Option<f64>,
     pub p10_validation_pct: Option<f64>,
     pub mean_road_precision: Option<f64>,
     pub mean_road_iou: Option<f64>,
     /// Scored frames per band, keys "1"–"4".
     pub band_counts: BTreeMap<String, usize>,
+    /// The share (0–1) of scored frames in each band with its 95 % interval, keys "1"–"4".
+    pub band_shares: BTreeMap<String, Share>,
+    /// Per condition class (`suggested_condition=…`, `shadow_class=…`): its scored frames'
+    /// mean with interval and effective n.
+    pub by_condition: BTreeMap<String, ClassMean>,
     /// Scored frames per 1 % bin: `histogram[i]` counts i ≤ pct < i + 1 (100 % in the last).
     pub histogram: Vec<usize>,
     pub unscored_by_reason: BTreeMap<&'static str, usize>,
@@ -101,6 +115,96 @@ pub struct EvalSummary {
     /// Messages of the recording that could not be decoded and were skipped.
     pub messages_skipped: usize,
     pub provenance: Provenance,
+}
+
+/// A share of frames with its interval.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Share {
+    pub share: f64,
+    pub ci: Option<Interval>,
+}
+
+/// The mean of a class of frames with its interval.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ClassMean {
+    pub frames: usize,
+    pub mean_validation_pct: f64,
+    pub mean_validation_pct_ci: Option<Interval>,
+    pub effective_frames: f64,
+}
+
+impl From<Estimate> for ClassMean {
+    fn from(e: Estimate) -> Self {
+        Self {
+            frames: e.n,
+            mean_validation_pct: e.mean,
+            mean_validation_pct_ci: e.interval,
+            effective_frames: e.effective_n,
+        }
+    }
+}
+
+/// The condition classes of a frame, as `field=value` (the dashboard's condition filter):
+/// its suggested condition and its shadow class, when known.
+#[must_use]
+pub fn condition_classes(record: &FrameRecord) -> Vec<String> {
+    record
+        .conditions
+        .iter()
+        .filter(|(name, _)| matches!(*name, "suggested_condition" | "shadow_class"))
+        .filter_map(|(name, value)| Some(format!("{name}={}", value.as_str()?)))
+        .collect()
+}
+
+/// The intervals of the summary: the mean's, the band shares' and each condition class's,
+/// from the scored frames in time order.
+struct Intervals {
+    mean: Option<Estimate>,
+    band_shares: BTreeMap<String, Share>,
+    by_condition: BTreeMap<String, ClassMean>,
+}
+
+fn intervals(records: &[FrameRecord], params: &Params) -> Intervals {
+    let stats = roadtruth_stats::Params::default();
+    let mut scored: Vec<&FrameRecord> = records
+        .iter()
+        .filter(|r| r.validation_pct().is_some())
+        .collect();
+    scored.sort_by_key(|r| r.index);
+    let pcts: Vec<f64> = scored.iter().filter_map(|r| r.validation_pct()).collect();
+    let bands: Vec<usize> = pcts
+        .iter()
+        .map(|&p| usize::from(params.band(p)) - 1)
+        .collect();
+    let band_shares = roadtruth_stats::estimate_shares(&pcts, &bands, 4, &stats)
+        .unwrap_or_default()
+        .into_iter()
+        .enumerate()
+        .map(|(b, e)| {
+            (
+                (b + 1).to_string(),
+                Share {
+                    share: e.mean,
+                    ci: e.interval,
+                },
+            )
+        })
+        .collect();
+    let mut classes: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for (r, &p) in scored.iter().zip(&pcts) {
+        for class in condition_classes(r) {
+            classes.entry(class).or_default().push(p);
+        }
+    }
+    let by_condition = classes
+        .into_iter()
+        .filter_map(|(k, v)| Some((k, roadtruth_stats::estimate_mean(&v, &stats)?.into())))
+        .collect();
+    Intervals {
+        mean: roadtruth_stats::estimate_mean(&pcts, &stats),
+        band_shares,
+        by_condition,
+    }
 }
 
 /// A cell of the map and the frames scored in it.
@@ -180,15 +284,21 @@ impl EvalSummary {
             .collect();
         worst.sort_by(|a, b| a.2.total_cmp(&b.2));
         worst.truncate(10);
+        let intervals = intervals(records, params);
         Self {
             frames_total: records.len(),
             frames_scored: n,
             mean_validation_pct: mean(&pcts),
+            mean_validation_pct_ci: intervals.mean.and_then(|e| e.interval),
+            effective_frames: intervals.mean.map(|e| e.effective_n),
+            ci_block_frames: intervals.mean.map(|e| e.block_len),
             median_validation_pct: quantile(0.5),
             p10_validation_pct: quantile(0.1),
             mean_road_precision: mean(&precisions),
             mean_road_iou: mean(&ious),
             band_counts,
+            band_shares: intervals.band_shares,
+            by_condition: intervals.by_condition,
             histogram,
             unscored_by_reason,
             worst_frames: worst,

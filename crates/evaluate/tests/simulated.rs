@@ -11,6 +11,7 @@ use roadtruth_evaluate::{EvalOptions, EvalSummary, Event, FrameRecord, evaluate}
 use roadtruth_pipeline::{FrameTruth, Params, TruthImage};
 use roadtruth_simulator::drive::{Params as SimParams, write_drive};
 use roadtruth_simulator::output::Format;
+use roadtruth_stats::Verdict;
 use roadtruth_types::RoadMask;
 
 /// The 60 s drive, simulated once for all the tests (nextest runs each test in its own
@@ -255,4 +256,86 @@ fn without_odometry_each_frame_is_scored_from_its_own_scan_and_says_so() {
     assert_eq!(alone, frames);
     assert!(summary.frames_scored as f64 >= 0.9 * frames as f64);
     assert!(summary.mean_validation_pct.unwrap_or(0.0) > 98.0);
+}
+
+/// The exact label image moved `px` pixels to the right (the left `px` columns not road):
+/// a model that misplaces the road by a known amount.
+fn shifted(mask: &RoadMask, px: usize) -> RoadMask {
+    let (w, h) = (mask.width as usize, mask.height as usize);
+    let mut data = vec![RoadMask::NOT_ROAD; w * h];
+    for v in 0..h {
+        data[v * w + px..(v + 1) * w].copy_from_slice(&mask.data[v * w..(v + 1) * w - px]);
+    }
+    RoadMask {
+        width: mask.width,
+        height: mask.height,
+        data,
+    }
+}
+
+#[test]
+fn paired_comparisons_find_a_shifted_model_worse_itself_no_different_and_shadow_blind_worse_in_shade()
+ {
+    // A road 40 px to the right of where it is: the lidar road pixels within 40 px of the
+    // road's left edge become misses, about 1 point of validation %.
+    const SHIFT_PX: usize = 40;
+    let params = Params::default();
+    let (mut exact, mut moved) = (Vec::new(), Vec::new());
+    run(
+        "label-topic:/segmentation/truth",
+        params.clone(),
+        true,
+        &mut |truth, record, prediction| {
+            exact.push(record.clone());
+            let mut m = record.clone();
+            if let (Some(t), Some(p), Some(_)) = (&truth.truth, prediction, &record.scores) {
+                m.scores = roadtruth_pipeline::score::score(t, &shifted(p, SHIFT_PX), &params).ok();
+            }
+            moved.push(m);
+        },
+    );
+    let mut blind = Vec::new();
+    run(
+        "label-topic:/segmentation/shadow_blind",
+        params.clone(),
+        true,
+        &mut |_, record, _| blind.push(record.clone()),
+    );
+    let stats = roadtruth_stats::Params::default();
+    let show = |name: &str, d: &roadtruth_stats::Difference| {
+        let i = d.estimate.interval.expect("frames");
+        println!(
+            "{name}: {:+.2} points ({:+.2} to {:+.2}, ~{:.0} effective of {} frames): {}",
+            d.estimate.mean,
+            i.lower,
+            i.upper,
+            d.estimate.effective_n,
+            d.estimate.n,
+            d.verdict.as_str()
+        );
+    };
+
+    let shift = roadtruth_evaluate::compare_records(&exact, &moved, &stats);
+    let shifted = shift.overall.expect("frames both scored");
+    show(&format!("road shifted {SHIFT_PX} px vs exact"), &shifted);
+    let same = roadtruth_evaluate::compare_records(&exact, &exact, &stats);
+    let itself = same.overall.expect("frames both scored");
+    show("exact vs itself", &itself);
+    let shade = roadtruth_evaluate::compare_records(&exact, &blind, &stats);
+    for (class, d) in &shade.by_condition {
+        show(&format!("shadow_blind vs exact, {class}"), d);
+    }
+
+    assert_eq!(shifted.verdict, Verdict::Worse);
+    assert!(shifted.estimate.mean < -0.2, "{shifted:?}");
+    assert_eq!(itself.verdict, Verdict::NoDetectableDifference);
+    let strong = &shade.by_condition["shadow_class=strong"];
+    assert_eq!(strong.verdict, Verdict::Worse);
+    // Shadow-free frames lose (nearly) nothing: never worse by more than the strong ones.
+    if let Some(none) = shade.by_condition.get("shadow_class=none") {
+        assert!(
+            none.estimate.mean > strong.estimate.mean,
+            "{none:?} vs {strong:?}"
+        );
+    }
 }

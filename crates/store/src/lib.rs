@@ -34,7 +34,7 @@ pub use queue::{ClaimedJob, Heartbeat, JobKind, JobStatus, QueueConfig};
 pub use recordings::{NewRecording, Recording};
 pub use regions::Region;
 pub use search::FrameFilter;
-pub use stats::AreaStats;
+pub use stats::{AreaStats, BandShare, ClassStats, PairedComparison};
 pub use uploads::{NewUpload, Upload, UploadPart};
 
 /// The migrations of `migrations/`, embedded in the binary.

@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 
 use chrono::{DateTime, Utc};
+use roadtruth_stats::{Difference, Interval};
 use serde::Serialize;
 use sqlx::Row as _;
 use uuid::Uuid;
@@ -24,6 +25,18 @@ pub struct AreaStats {
     /// Scored frames per band, keys "1"–"4".
     pub band_counts: BTreeMap<String, i64>,
     pub mean_validation_pct: Option<f64>,
+    /// The 95 % interval of the mean: moving-block bootstrap over the frames in time order
+    /// (`roadtruth-stats`); none for fewer than 2 scored frames.
+    pub mean_validation_pct_ci: Option<Interval>,
+    /// How many independent frames the scored frames are worth (1 up to `frames_scored`);
+    /// none when nothing is scored.
+    pub effective_frames: Option<f64>,
+    /// The share (0–1) of scored frames per band with its 95 % interval, keys "1"–"4"; empty
+    /// when nothing is scored.
+    pub band_shares: BTreeMap<String, BandShare>,
+    /// Per condition class of the scored frames (`suggested_condition=…`,
+    /// `shadow_class=…`): their mean with its interval and effective n.
+    pub by_condition: BTreeMap<String, ClassStats>,
     /// Median and 10th percentile, interpolated between neighbouring scores.
     pub median_validation_pct: Option<f64>,
     pub p10_validation_pct: Option<f64>,
@@ -32,12 +45,127 @@ pub struct AreaStats {
     pub unscored_by_reason: BTreeMap<String, i64>,
 }
 
+/// A band's share of the scored frames with its interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct BandShare {
+    pub share: f64,
+    pub ci: Option<Interval>,
+}
+
+/// The mean of a condition class's frames inside an area, with its interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct ClassStats {
+    pub frames: usize,
+    pub mean_validation_pct: f64,
+    pub mean_validation_pct_ci: Option<Interval>,
+    pub effective_frames: f64,
+}
+
+/// The scored frames inside an area as the statement gives them (aligned arrays in no
+/// particular order), put in time order for the intervals.
+struct TimeOrdered {
+    pcts: Vec<f64>,
+    /// Band − 1 (0–3) per frame; anything else counts in no band.
+    bands: Vec<usize>,
+    /// `suggested_condition=…` and `shadow_class=…` of each frame.
+    classes: Vec<[Option<String>; 2]>,
+}
+
+impl TimeOrdered {
+    fn of(row: &sqlx::postgres::PgRow) -> Result<Self> {
+        let idx: Vec<i64> = row.try_get("idx")?;
+        let pcts: Vec<f64> = row.try_get("pcts")?;
+        let bands: Vec<Option<i16>> = row.try_get("bands")?;
+        let suggested: Vec<Option<String>> = row.try_get("suggested")?;
+        let shadows: Vec<Option<String>> = row.try_get("shadows")?;
+        let n = idx.len();
+        if [pcts.len(), bands.len(), suggested.len(), shadows.len()] != [n; 4] {
+            return Err(StoreError::Invalid(
+                "roadtruth_area_stats returned arrays of different lengths".into(),
+            ));
+        }
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_unstable_by_key(|&i| idx[i]);
+        Ok(Self {
+            pcts: order.iter().map(|&i| pcts[i]).collect(),
+            bands: order
+                .iter()
+                .map(|&i| {
+                    bands[i]
+                        .and_then(|b| usize::try_from(b - 1).ok())
+                        .unwrap_or(usize::MAX)
+                })
+                .collect(),
+            classes: order
+                .iter()
+                .map(|&i| {
+                    [
+                        suggested[i]
+                            .as_ref()
+                            .map(|v| format!("suggested_condition={v}")),
+                        shadows[i].as_ref().map(|v| format!("shadow_class={v}")),
+                    ]
+                })
+                .collect(),
+        })
+    }
+
+    /// The mean's interval and effective n, the band shares and the condition classes.
+    fn intervals(
+        &self,
+    ) -> (
+        Option<roadtruth_stats::Estimate>,
+        BTreeMap<String, BandShare>,
+        BTreeMap<String, ClassStats>,
+    ) {
+        let params = roadtruth_stats::Params::default();
+        let mean = roadtruth_stats::estimate_mean(&self.pcts, &params);
+        let shares = roadtruth_stats::estimate_shares(&self.pcts, &self.bands, 4, &params)
+            .unwrap_or_default()
+            .into_iter()
+            .enumerate()
+            .map(|(b, e)| {
+                (
+                    (b + 1).to_string(),
+                    BandShare {
+                        share: e.mean,
+                        ci: e.interval,
+                    },
+                )
+            })
+            .collect();
+        let mut by_class: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+        for (classes, &p) in self.classes.iter().zip(&self.pcts) {
+            for class in classes.iter().flatten() {
+                by_class.entry(class).or_default().push(p);
+            }
+        }
+        let by_condition = by_class
+            .into_iter()
+            .filter_map(|(k, v)| {
+                let e = roadtruth_stats::estimate_mean(&v, &params)?;
+                Some((
+                    k.to_owned(),
+                    ClassStats {
+                        frames: e.n,
+                        mean_validation_pct: e.mean,
+                        mean_validation_pct_ci: e.interval,
+                        effective_frames: e.effective_n,
+                    },
+                ))
+            })
+            .collect();
+        (mean, shares, by_condition)
+    }
+}
+
 /// Region statistics over `$1` (uuid[]) and an area (`$2`, bound as its kind needs): the
 /// function of migration 0006, planned once per connection.
 macro_rules! area_stats {
     ($area:expr) => {
         concat!(
-            "SELECT id, found, total, b1, b2, b3, b4, pcts, reasons ",
+            "SELECT id, found, total, b1, b2, b3, b4, idx, pcts, bands, suggested, shadows, ",
+            "reasons ",
             "FROM roadtruth_area_stats($1::uuid[], ",
             $area,
             ")"
@@ -49,6 +177,7 @@ const AREA_STATS_SHAPE: &str = area_stats!(shape_sql!(2));
 const AREA_STATS_REGION: &str = area_stats!(region_sql!(2));
 const COMPARE_GRID: &str = include_str!("sql/compare_grid.sql");
 const COMPARISON_TABLE: &str = include_str!("sql/comparison_table.sql");
+const PAIRED_FRAMES: &str = include_str!("sql/paired_frames.sql");
 
 /// The scores of the frames inside an area, sorted, for what the statement leaves to Rust.
 struct Scores {
@@ -104,6 +233,17 @@ pub struct GridCell {
     pub cell: serde_json::Value,
 }
 
+/// Two evaluations of one recording compared frame by frame (b − a).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairedComparison {
+    /// Over every frame both scored inside the area; none when there is none.
+    pub overall: Option<Difference>,
+    /// Per condition class (`suggested_condition=…`, `shadow_class=…`).
+    pub by_condition: BTreeMap<String, Difference>,
+    /// Per grid cell (i, j).
+    pub by_cell: BTreeMap<(i64, i64), Difference>,
+}
+
 /// One (recording, model) of Table II.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TableEntry {
@@ -115,6 +255,9 @@ pub struct TableEntry {
     pub model_id: Uuid,
     pub evaluation_id: Uuid,
     pub mean_validation_pct: Option<f64>,
+    /// The mean's 95 % interval and effective n (`roadtruth-stats`, frames in time order).
+    pub mean_validation_pct_ci: Option<Interval>,
+    pub effective_frames: Option<f64>,
     pub frames_scored: i64,
     pub frames_total: i64,
     pub mean_shadow_spread: Option<f64>,
@@ -159,13 +302,19 @@ impl Store {
             for reason in row.try_get::<Vec<String>, _>("reasons")? {
                 *unscored_by_reason.entry(reason).or_insert(0) += 1;
             }
-            let scores = Scores::of(row.try_get("pcts")?);
+            let ordered = TimeOrdered::of(&row)?;
+            let (estimate, band_shares, by_condition) = ordered.intervals();
+            let scores = Scores::of(ordered.pcts);
             out.push(AreaStats {
                 evaluation,
                 frames_total: row.try_get("total")?,
                 frames_scored: scores.count(),
                 band_counts,
                 mean_validation_pct: scores.mean(),
+                mean_validation_pct_ci: estimate.and_then(|e| e.interval),
+                effective_frames: estimate.map(|e| e.effective_n),
+                band_shares,
+                by_condition,
                 median_validation_pct: scores.quantile(0.5),
                 p10_validation_pct: scores.quantile(0.1),
                 histogram: scores.histogram(),
@@ -209,6 +358,51 @@ impl Store {
             .collect()
     }
 
+    /// The paired comparison of `b` against `a` (b − a) on the frames both scored whose
+    /// position in `a` lies inside `bbox`: overall, per condition class of a's frame
+    /// (`suggested_condition=…`, `shadow_class=…`) and per cell of `cell` EPSG:3857 units
+    /// (the grid of [`Store::compare_grid`]). Frames are matched by index, so only two
+    /// evaluations of the same recording are paired; the caller checks that.
+    pub async fn paired_comparison(
+        &self,
+        a: Uuid,
+        b: Uuid,
+        bbox: &Bbox,
+        cell: f64,
+    ) -> Result<PairedComparison> {
+        let rows = sqlx::query(PAIRED_FRAMES)
+            .persistent(false)
+            .bind(a)
+            .bind(b)
+            .bind(bbox.corners().to_vec())
+            .bind(cell)
+            .fetch_all(&self.pool)
+            .await?;
+        let mut overall = Vec::with_capacity(rows.len());
+        let mut by_condition = Vec::new();
+        let mut by_cell = Vec::with_capacity(rows.len());
+        for row in &rows {
+            let (x, y): (f64, f64) = (row.try_get("a")?, row.try_get("b")?);
+            overall.push((x, y));
+            for field in ["suggested_condition", "shadow_class"] {
+                if let Some(value) = row.try_get::<Option<String>, _>(field)? {
+                    by_condition.push((format!("{field}={value}"), x, y));
+                }
+            }
+            by_cell.push((
+                (row.try_get::<i64, _>("i")?, row.try_get::<i64, _>("j")?),
+                x,
+                y,
+            ));
+        }
+        let params = roadtruth_stats::Params::default();
+        Ok(PairedComparison {
+            overall: roadtruth_stats::compare_paired(&overall, &params),
+            by_condition: roadtruth_stats::compare_groups(&by_condition, &params),
+            by_cell: roadtruth_stats::compare_groups(&by_cell, &params),
+        })
+    }
+
     /// Table II's entries: per recording (tagged `tag`, or all) and model, the latest
     /// succeeded evaluation's mean score and condition measures.
     pub async fn comparison_table(
@@ -223,6 +417,9 @@ impl Store {
             .await?;
         rows.iter()
             .map(|row| {
+                let pcts: Vec<f64> = row.try_get("pcts")?;
+                let estimate =
+                    roadtruth_stats::estimate_mean(&pcts, &roadtruth_stats::Params::default());
                 Ok(TableEntry {
                     recording_id: row.try_get("recording_id")?,
                     name: row.try_get("name")?,
@@ -232,6 +429,8 @@ impl Store {
                     model_id: row.try_get("model_id")?,
                     evaluation_id: row.try_get("evaluation_id")?,
                     mean_validation_pct: row.try_get("mean")?,
+                    mean_validation_pct_ci: estimate.and_then(|e| e.interval),
+                    effective_frames: estimate.map(|e| e.effective_n),
                     frames_scored: row.try_get("scored")?,
                     frames_total: row.try_get("total")?,
                     mean_shadow_spread: row.try_get("mean_shadow_spread")?,

@@ -4,8 +4,9 @@
 use axum::Json;
 use axum::extract::State;
 use chrono::FixedOffset;
-use roadtruth_store::AreaStats;
+use roadtruth_stats::{Difference, Interval};
 use roadtruth_store::area::Area;
+use roadtruth_store::{AreaStats, PairedComparison};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use uuid::Uuid;
@@ -45,9 +46,52 @@ pub struct Comparison {
     /// An RFC 7946 FeatureCollection: one Polygon per cell holding scored frames of a or b,
     /// with properties `i`, `j` (the cell's column and row in the EPSG:3857 grid),
     /// `frames_a`, `mean_a`, `frames_b`, `mean_b` and `difference` (mean_b − mean_a; null
-    /// unless both have frames there).
+    /// unless both have frames there); for two evaluations of one recording also
+    /// `paired_frames`, `paired_difference`, `paired_difference_ci` (`[lower, upper]`) and
+    /// `verdict` of the frames both scored in the cell (null where none is).
     #[schema(value_type = Object)]
     pub cells: Value,
+    /// b against a frame by frame, when both evaluate the same recording (null otherwise).
+    pub paired: Option<Paired>,
+}
+
+/// Two evaluations of one recording compared on the frames both scored inside the bbox:
+/// per frame b − a, the mean with its 95 % moving-block interval and a verdict (`better`:
+/// the whole interval above 0, `worse`: below, else `no_detectable_difference`).
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Paired {
+    /// Over every frame both scored; null when there is none.
+    pub overall: Option<PairedDifference>,
+    /// Per condition class of a's frame, keyed `suggested_condition=…` and `shadow_class=…`.
+    pub by_condition: std::collections::BTreeMap<String, PairedDifference>,
+}
+
+/// The mean per-frame difference b − a of some frames with its interval and verdict.
+#[derive(Debug, Clone, Copy, Serialize, utoipa::ToSchema)]
+pub struct PairedDifference {
+    /// Frames both scored.
+    pub frames: usize,
+    /// Mean of b − a (percentage points).
+    pub mean_difference: f64,
+    /// Its 95 % interval; null for a single frame.
+    pub ci: Option<Interval>,
+    /// How many independent frames the differences are worth.
+    pub effective_frames: f64,
+    /// `better`, `worse` or `no_detectable_difference` (b against a).
+    #[schema(value_type = String)]
+    pub verdict: &'static str,
+}
+
+impl From<Difference> for PairedDifference {
+    fn from(d: Difference) -> Self {
+        Self {
+            frames: d.estimate.n,
+            mean_difference: d.estimate.mean,
+            ci: d.estimate.interval,
+            effective_frames: d.estimate.effective_n,
+            verdict: d.verdict.as_str(),
+        }
+    }
 }
 
 /// Two evaluations over a bbox: their statistics, and per grid cell each one's mean score and
@@ -87,6 +131,16 @@ pub async fn compare(
     }
     let evaluations = state.store.area_stats(&[a, b], &Area::Bbox(bbox)).await?;
     let grid = state.store.compare_grid(a, b, &bbox, cell_m).await?;
+    let (ea, eb) = (
+        state.store.evaluation(a).await?,
+        state.store.evaluation(b).await?,
+    );
+    let paired: Option<PairedComparison> = match (ea, eb) {
+        (Some(ea), Some(eb)) if ea.recording_id == eb.recording_id => {
+            Some(state.store.paired_comparison(a, b, &bbox, cell_m).await?)
+        }
+        _ => None,
+    };
     let features: Vec<Value> = grid
         .into_iter()
         .map(|c| {
@@ -94,6 +148,11 @@ pub async fn compare(
                 (Some(ma), Some(mb)) => Some(mb - ma),
                 _ => None,
             };
+            let cell = paired
+                .as_ref()
+                .and_then(|p| p.by_cell.get(&(c.i, c.j)))
+                .copied()
+                .map(PairedDifference::from);
             json!({
                 "type": "Feature",
                 "geometry": c.cell,
@@ -102,6 +161,10 @@ pub async fn compare(
                     "frames_a": c.frames_a, "mean_a": c.mean_a,
                     "frames_b": c.frames_b, "mean_b": c.mean_b,
                     "difference": difference,
+                    "paired_frames": cell.map(|d| d.frames),
+                    "paired_difference": cell.map(|d| d.mean_difference),
+                    "paired_difference_ci": cell.and_then(|d| d.ci).map(|i| [i.lower, i.upper]),
+                    "verdict": cell.map(|d| d.verdict),
                 },
             })
         })
@@ -110,6 +173,14 @@ pub async fn compare(
         evaluations,
         cell_m,
         cells: json!({"type": "FeatureCollection", "features": features}),
+        paired: paired.map(|p| Paired {
+            overall: p.overall.map(PairedDifference::from),
+            by_condition: p
+                .by_condition
+                .into_iter()
+                .map(|(k, d)| (k, d.into()))
+                .collect(),
+        }),
     }))
 }
 
@@ -153,9 +224,17 @@ pub struct TableCell {
     pub evaluation: Uuid,
     /// Mean validation_pct of its scored frames.
     pub mean_validation_pct: Option<f64>,
+    /// Its 95 % interval (moving-block bootstrap over the frames in time order); null for
+    /// fewer than 2 scored frames.
+    pub mean_validation_pct_ci: Option<Interval>,
+    /// How many independent frames the scored frames are worth.
+    pub effective_frames: Option<f64>,
     pub frames_scored: i64,
     /// The highest mean of the row (ties are all best).
     pub best: bool,
+    /// The interval lies wholly below the best cell's interval: worse than the row's best
+    /// beyond the uncertainty of both. A cell whose interval overlaps the best's is not.
+    pub below_best: bool,
 }
 
 /// The conditions of a recording measured from its frames (step 10 of the pipeline).
@@ -265,8 +344,11 @@ pub async fn table(
                 model: e.model_id,
                 evaluation: e.evaluation_id,
                 mean_validation_pct: e.mean_validation_pct,
+                mean_validation_pct_ci: e.mean_validation_pct_ci,
+                effective_frames: e.effective_frames,
                 frames_scored: e.frames_scored,
                 best: false,
+                below_best: false,
             });
         }
     }
@@ -276,7 +358,8 @@ pub async fn table(
     Ok(Json(ComparisonTable { models, rows }))
 }
 
-/// Marks the cells with the row's highest mean.
+/// Marks the cells with the row's highest mean, and those whose interval lies wholly below
+/// every best cell's interval.
 fn mark_best(row: &mut TableRow) {
     let best = row
         .cells
@@ -289,6 +372,20 @@ fn mark_best(row: &mut TableRow) {
         if cell.mean_validation_pct == Some(best) {
             cell.best = true;
             row.best.push(cell.model);
+        }
+    }
+    // The lowest lower bound among the best cells: below it is below all of them.
+    let best_lower = row
+        .cells
+        .iter()
+        .flatten()
+        .filter(|c| c.best)
+        .filter_map(|c| c.mean_validation_pct_ci.map(|i| i.lower))
+        .min_by(f64::total_cmp);
+    let Some(best_lower) = best_lower else { return };
+    for cell in row.cells.iter_mut().flatten() {
+        if let (false, Some(i)) = (cell.best, cell.mean_validation_pct_ci) {
+            cell.below_best = i.upper < best_lower;
         }
     }
 }
