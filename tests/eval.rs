@@ -193,7 +193,7 @@ fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
 
     // A threshold between the interval's lower bound and the mean: the mean passes it, the
     // lower bound does not.
-    let threshold = format!("{:.4}", (lower + mean) / 2.0);
+    let threshold = format!("{:.4}", f64::midpoint(lower, mean));
     let gate = |ci: &str| {
         roadtruth()
             .arg("eval")

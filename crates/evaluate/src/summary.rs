@@ -176,8 +176,9 @@ fn intervals(records: &[FrameRecord], params: &Params) -> Intervals {
         .iter()
         .map(|&p| usize::from(params.band(p)) - 1)
         .collect();
-    let band_shares = roadtruth_stats::estimate_shares(&pcts, &bands, 4, &stats)
-        .unwrap_or_default()
+    let (mean, shares) = roadtruth_stats::estimate_mean_and_shares(&pcts, &bands, 4, &stats)
+        .map_or((None, Vec::new()), |(m, s)| (Some(m), s));
+    let band_shares = shares
         .into_iter()
         .enumerate()
         .map(|(b, e)| {
@@ -201,7 +202,7 @@ fn intervals(records: &[FrameRecord], params: &Params) -> Intervals {
         .filter_map(|(k, v)| Some((k, roadtruth_stats::estimate_mean(&v, &stats)?.into())))
         .collect();
     Intervals {
-        mean: roadtruth_stats::estimate_mean(&pcts, &stats),
+        mean,
         band_shares,
         by_condition,
     }

@@ -68,10 +68,70 @@ pub fn estimate_mean(x: &[f64], params: &Params) -> Option<Estimate> {
     })
 }
 
+/// The mean of `scores` and the share of frames in each of `classes` classes (see
+/// [`estimate_shares`]) from one resampling: the same blocks for all, so they cost one pass.
+#[must_use]
+pub fn estimate_mean_and_shares(
+    scores: &[f64],
+    class_of: &[usize],
+    classes: usize,
+    params: &Params,
+) -> Option<(Estimate, Vec<Estimate>)> {
+    if scores.is_empty() || scores.len() != class_of.len() {
+        return None;
+    }
+    let dependence = Dependence::of(scores);
+    let indicators = indicators(class_of, classes);
+    let mut series: Vec<&[f64]> = vec![scores];
+    series.extend(indicators.iter().map(Vec::as_slice));
+    let mut intervals = bootstrap(&series, dependence.block_len, params).into_iter();
+    let mean = Estimate {
+        n: scores.len(),
+        mean: mean(scores)?,
+        interval: intervals.next()?,
+        effective_n: dependence.effective_n,
+        block_len: dependence.block_len,
+    };
+    Some((mean, shares_of(&indicators, intervals, &dependence)))
+}
+
+/// One 0/1 series per class.
+fn indicators(class_of: &[usize], classes: usize) -> Vec<Vec<f64>> {
+    (0..classes)
+        .map(|c| {
+            class_of
+                .iter()
+                .map(|&k| if k == c { 1.0 } else { 0.0 })
+                .collect()
+        })
+        .collect()
+}
+
+/// The shares' estimates from their indicators and intervals. Their effective n and block
+/// length are the scores' (`dependence`): one memory for all, and no autocorrelation of each
+/// indicator to pay for (the region statistics compute this on every request).
+fn shares_of(
+    indicators: &[Vec<f64>],
+    intervals: impl Iterator<Item = Option<Interval>>,
+    dependence: &Dependence,
+) -> Vec<Estimate> {
+    indicators
+        .iter()
+        .zip(intervals)
+        .map(|(x, interval)| Estimate {
+            n: x.len(),
+            mean: mean(x).unwrap_or(0.0),
+            interval,
+            effective_n: dependence.effective_n,
+            block_len: dependence.block_len,
+        })
+        .collect()
+}
+
 /// The share of frames (0–1) in each of `classes` classes, where `class_of[i]` is frame i's
-/// class in time order (values ≥ `classes` count in none). One block length, the scores'
-/// (`scores`, the same frames; the indicator of a rare band says little about the memory),
-/// and the same resampled blocks for every class. None when there are no frames.
+/// class in time order (values ≥ `classes` count in none). One block length and effective n,
+/// the scores' (`scores`, the same frames; the indicator of a rare band says little about the
+/// memory), and the same resampled blocks for every class. None when there are no frames.
 #[must_use]
 pub fn estimate_shares(
     scores: &[f64],
@@ -83,32 +143,10 @@ pub fn estimate_shares(
         return None;
     }
     let dependence = Dependence::of(scores);
-    let indicators: Vec<Vec<f64>> = (0..classes)
-        .map(|c| {
-            class_of
-                .iter()
-                .map(|&k| if k == c { 1.0 } else { 0.0 })
-                .collect()
-        })
-        .collect();
+    let indicators = indicators(class_of, classes);
     let series: Vec<&[f64]> = indicators.iter().map(Vec::as_slice).collect();
     let intervals = bootstrap(&series, dependence.block_len, params);
-    Some(
-        indicators
-            .iter()
-            .zip(intervals)
-            .map(|(x, interval)| {
-                let d = Dependence::of(x);
-                Estimate {
-                    n: x.len(),
-                    mean: mean(x).unwrap_or(0.0),
-                    interval,
-                    effective_n: d.effective_n,
-                    block_len: dependence.block_len,
-                }
-            })
-            .collect(),
-    )
+    Some(shares_of(&indicators, intervals.into_iter(), &dependence))
 }
 
 fn mean(x: &[f64]) -> Option<f64> {
@@ -164,7 +202,7 @@ fn bootstrap(series: &[&[f64]], block_len: usize, params: &Params) -> Vec<Option
         .iter()
         .zip(deviations)
         .map(|(s, mut d)| {
-            d.sort_unstable_by(f64::total_cmp);
+            let (q_lo, q_hi) = quantiles(&mut d, alpha / 2.0, 1.0 - alpha / 2.0);
             let m = mean(s)?;
             let (lo, hi) = s
                 .iter()
@@ -173,8 +211,8 @@ fn bootstrap(series: &[&[f64]], block_len: usize, params: &Params) -> Vec<Option
                 });
             // A mean lies within its frames' range: so does its interval.
             Some(Interval {
-                lower: (m + scale * quantile(&d, alpha / 2.0)).clamp(lo, hi),
-                upper: (m + scale * quantile(&d, 1.0 - alpha / 2.0)).clamp(lo, hi),
+                lower: (m + scale * q_lo).clamp(lo, hi),
+                upper: (m + scale * q_hi).clamp(lo, hi),
             })
         })
         .collect()
@@ -194,12 +232,21 @@ fn scale(n: usize, l: usize, confidence: f64) -> f64 {
     if z > 0.0 { obm * t / z } else { obm }
 }
 
-/// Linear interpolation between order statistics (R's type 7) of sorted `v`.
-fn quantile(v: &[f64], q: f64) -> f64 {
-    let last = v.len().saturating_sub(1);
-    let at = q.clamp(0.0, 1.0) * last as f64;
-    let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
-    v[lo] + (at - lo as f64) * (v[hi.min(last)] - v[lo])
+/// The `a` and `b` quantiles (a ≤ b) of `v` by linear interpolation between order statistics
+/// (R's type 7), found by selection rather than a sort (`v` is reordered). `v` is not empty.
+fn quantiles(v: &mut [f64], a: f64, b: f64) -> (f64, f64) {
+    let last = v.len() - 1;
+    // The order statistics at and after position `at`; everything after `k` is ≥ v[k] once
+    // k is selected, so the next one is the least of the rest.
+    let mut at = |q: f64, v: &mut [f64]| {
+        let at = q.clamp(0.0, 1.0) * last as f64;
+        let k = at.floor() as usize;
+        let (_, &mut lo, rest) = v.select_nth_unstable_by(k, f64::total_cmp);
+        let hi = rest.iter().copied().min_by(f64::total_cmp).unwrap_or(lo);
+        lo + (at - k as f64) * (hi - lo)
+    };
+    let upper = at(b, v);
+    (at(a, v), upper)
 }
 
 #[cfg(test)]

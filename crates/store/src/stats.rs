@@ -119,9 +119,10 @@ impl TimeOrdered {
         BTreeMap<String, ClassStats>,
     ) {
         let params = roadtruth_stats::Params::default();
-        let mean = roadtruth_stats::estimate_mean(&self.pcts, &params);
-        let shares = roadtruth_stats::estimate_shares(&self.pcts, &self.bands, 4, &params)
-            .unwrap_or_default()
+        let (mean, shares) =
+            roadtruth_stats::estimate_mean_and_shares(&self.pcts, &self.bands, 4, &params)
+                .map_or((None, Vec::new()), |(m, s)| (Some(m), s));
+        let shares = shares
             .into_iter()
             .enumerate()
             .map(|(b, e)| {
