@@ -176,14 +176,34 @@ fn intervals(records: &[FrameRecord], params: &Params) -> Intervals {
         .iter()
         .map(|&p| usize::from(params.band(p)) - 1)
         .collect();
-    let (mean, shares) = roadtruth_stats::estimate_mean_and_shares(&pcts, &bands, 4, &stats)
-        .map_or((None, Vec::new()), |(m, s)| (Some(m), s));
-    let band_shares = shares
+    let classes: Vec<Vec<String>> = scored.iter().map(|r| condition_classes(r)).collect();
+    let mut names: Vec<&str> = classes.iter().flatten().map(String::as_str).collect();
+    names.sort_unstable();
+    names.dedup();
+    let groups: Vec<Vec<bool>> = names
+        .iter()
+        .map(|name| {
+            classes
+                .iter()
+                .map(|c| c.iter().any(|x| x.as_str() == *name))
+                .collect()
+        })
+        .collect();
+    let Some(b) = roadtruth_stats::estimate_breakdown(&pcts, &bands, 4, &groups, &stats) else {
+        return Intervals {
+            mean: None,
+            band_shares: BTreeMap::new(),
+            by_condition: BTreeMap::new(),
+        };
+    };
+    let mean = Some(b.mean);
+    let band_shares = b
+        .shares
         .into_iter()
         .enumerate()
-        .map(|(b, e)| {
+        .map(|(i, e)| {
             (
-                (b + 1).to_string(),
+                (i + 1).to_string(),
                 Share {
                     share: e.mean,
                     ci: e.interval,
@@ -191,15 +211,10 @@ fn intervals(records: &[FrameRecord], params: &Params) -> Intervals {
             )
         })
         .collect();
-    let mut classes: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    for (r, &p) in scored.iter().zip(&pcts) {
-        for class in condition_classes(r) {
-            classes.entry(class).or_default().push(p);
-        }
-    }
-    let by_condition = classes
-        .into_iter()
-        .filter_map(|(k, v)| Some((k, roadtruth_stats::estimate_mean(&v, &stats)?.into())))
+    let by_condition = names
+        .iter()
+        .zip(b.groups)
+        .filter_map(|(name, e)| Some(((*name).to_owned(), e?.into())))
         .collect();
     Intervals {
         mean,

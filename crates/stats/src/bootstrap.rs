@@ -153,69 +153,218 @@ fn mean(x: &[f64]) -> Option<f64> {
     (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64)
 }
 
+/// The replicates of one resampling: per series, each replicate's mean and the replicates'
+/// exact expectation (the mean of every block's mean).
+struct Resampled {
+    replicates: Vec<Vec<f64>>,
+    centres: Vec<f64>,
+    /// The finite-sample corrections ([`scale`]) and the tail probability of each side.
+    scale: f64,
+    tail: f64,
+}
+
+impl Resampled {
+    /// `series` (all of one length n, in time order) resampled in the same blocks of
+    /// `block_len` frames; none for fewer than 2 frames or replicates.
+    fn of(series: &[&[f64]], block_len: usize, params: &Params) -> Option<Self> {
+        let n = series.first().map_or(0, |s| s.len());
+        if n < 2 || params.replicates < 2 || series.iter().any(|s| s.len() != n) {
+            return None;
+        }
+        let l = block_len.clamp(1, n);
+        let starts = n - l + 1;
+        let blocks = n.div_ceil(l);
+        let block_means: Vec<Vec<f64>> = series
+            .iter()
+            .map(|s| {
+                let mut sum: f64 = s[..l].iter().sum();
+                let mut means = Vec::with_capacity(starts);
+                means.push(sum / l as f64);
+                for i in 1..starts {
+                    sum += s[i + l - 1] - s[i - 1];
+                    means.push(sum / l as f64);
+                }
+                means
+            })
+            .collect();
+        let centres = block_means
+            .iter()
+            .map(|m| m.iter().sum::<f64>() / m.len() as f64)
+            .collect();
+        let mut rng = Pcg64::seed_from_u64(params.seed);
+        let mut replicates = vec![Vec::with_capacity(params.replicates); series.len()];
+        let mut sums = vec![0.0; series.len()];
+        for _ in 0..params.replicates {
+            sums.fill(0.0);
+            for _ in 0..blocks {
+                let start = rng.random_range(0..starts);
+                for (sum, means) in sums.iter_mut().zip(&block_means) {
+                    *sum += means[start];
+                }
+            }
+            for (r, sum) in replicates.iter_mut().zip(&sums) {
+                r.push(sum / blocks as f64);
+            }
+        }
+        Some(Self {
+            replicates,
+            centres,
+            scale: scale(n, l, params.confidence),
+            tail: (1.0 - params.confidence).clamp(0.0, 1.0) / 2.0,
+        })
+    }
+
+    /// The interval of `estimate` from replicate deviations, within `range` (a mean lies
+    /// within its frames' range: so does its interval).
+    fn interval(
+        &self,
+        estimate: f64,
+        mut deviations: Vec<f64>,
+        range: (f64, f64),
+    ) -> Option<Interval> {
+        if deviations.is_empty() {
+            return None;
+        }
+        let (q_lo, q_hi) = quantiles(&mut deviations, self.tail, 1.0 - self.tail);
+        Some(Interval {
+            lower: (estimate + self.scale * q_lo).clamp(range.0, range.1),
+            upper: (estimate + self.scale * q_hi).clamp(range.0, range.1),
+        })
+    }
+
+    /// The interval of series `i`'s mean.
+    fn mean_interval(&self, i: usize, s: &[f64]) -> Option<Interval> {
+        let centre = self.centres[i];
+        let deviations = self.replicates[i].iter().map(|r| r - centre).collect();
+        self.interval(mean(s)?, deviations, range(s.iter().copied())?)
+    }
+
+    /// The interval of the ratio of series `num`'s and `den`'s means (a class's mean score:
+    /// its scores summed over its frames' count); replicates without the class count in none.
+    fn ratio_interval(
+        &self,
+        num: usize,
+        den: usize,
+        estimate: f64,
+        range: (f64, f64),
+    ) -> Option<Interval> {
+        let centre = self.centres[num] / self.centres[den];
+        let deviations = self.replicates[num]
+            .iter()
+            .zip(&self.replicates[den])
+            .filter(|(_, d)| **d > 0.0)
+            .map(|(n, d)| n / d - centre)
+            .collect();
+        self.interval(estimate, deviations, range)
+    }
+}
+
+fn range(v: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    v.fold(None, |r, x| {
+        let (a, b) = r.unwrap_or((x, x));
+        Some((a.min(x), b.max(x)))
+    })
+}
+
 /// The intervals of the means of `series` (all of one length n, in time order) from the same
 /// resampled blocks of `block_len` frames.
 fn bootstrap(series: &[&[f64]], block_len: usize, params: &Params) -> Vec<Option<Interval>> {
-    let n = series.first().map_or(0, |s| s.len());
-    if n < 2 || params.replicates < 2 || series.iter().any(|s| s.len() != n) {
+    let Some(resampled) = Resampled::of(series, block_len, params) else {
         return series.iter().map(|_| None).collect();
-    }
-    let l = block_len.clamp(1, n);
-    let starts = n - l + 1;
-    let blocks = n.div_ceil(l);
-    // Each block's mean, and their mean: the replicates' exact expectation.
-    let block_means: Vec<Vec<f64>> = series
-        .iter()
-        .map(|s| {
-            let mut sum: f64 = s[..l].iter().sum();
-            let mut means = Vec::with_capacity(starts);
-            means.push(sum / l as f64);
-            for i in 1..starts {
-                sum += s[i + l - 1] - s[i - 1];
-                means.push(sum / l as f64);
-            }
-            means
-        })
-        .collect();
-    let centres: Vec<f64> = block_means
-        .iter()
-        .map(|m| m.iter().sum::<f64>() / m.len() as f64)
-        .collect();
-    let mut rng = Pcg64::seed_from_u64(params.seed);
-    let mut deviations: Vec<Vec<f64>> = vec![Vec::with_capacity(params.replicates); series.len()];
-    let mut sums = vec![0.0; series.len()];
-    for _ in 0..params.replicates {
-        sums.fill(0.0);
-        for _ in 0..blocks {
-            let start = rng.random_range(0..starts);
-            for (sum, means) in sums.iter_mut().zip(&block_means) {
-                *sum += means[start];
-            }
-        }
-        for ((d, sum), centre) in deviations.iter_mut().zip(&sums).zip(&centres) {
-            d.push(sum / blocks as f64 - centre);
-        }
-    }
-    let scale = scale(n, l, params.confidence);
-    let alpha = (1.0 - params.confidence).clamp(0.0, 1.0);
+    };
     series
         .iter()
-        .zip(deviations)
-        .map(|(s, mut d)| {
-            let (q_lo, q_hi) = quantiles(&mut d, alpha / 2.0, 1.0 - alpha / 2.0);
-            let m = mean(s)?;
-            let (lo, hi) = s
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                    (a.min(*v), b.max(*v))
-                });
-            // A mean lies within its frames' range: so does its interval.
-            Some(Interval {
-                lower: (m + scale * q_lo).clamp(lo, hi),
-                upper: (m + scale * q_hi).clamp(lo, hi),
+        .enumerate()
+        .map(|(i, s)| resampled.mean_interval(i, s))
+        .collect()
+}
+
+/// The mean, the band shares and the means of groups of frames, from one resampling.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Breakdown {
+    pub mean: Estimate,
+    /// One per class of [`estimate_breakdown`]'s `class_of`.
+    pub shares: Vec<Estimate>,
+    /// One per group; none for a group without frames.
+    pub groups: Vec<Option<Estimate>>,
+}
+
+/// [`estimate_mean_and_shares`] and the mean score of each group of frames (`groups[g][i]`:
+/// frame i is in group g, e.g. a condition class), all from the same blocks of the whole
+/// series: a group's mean is resampled as the ratio of its frames' summed scores to their
+/// count, so its interval keeps the drive's time structure and costs no resampling of its own.
+/// A group's effective n is its frames over the scores' integrated autocorrelation time.
+#[must_use]
+pub fn estimate_breakdown(
+    scores: &[f64],
+    class_of: &[usize],
+    classes: usize,
+    groups: &[Vec<bool>],
+    params: &Params,
+) -> Option<Breakdown> {
+    let n = scores.len();
+    if n == 0 || class_of.len() != n || groups.iter().any(|g| g.len() != n) {
+        return None;
+    }
+    let dependence = Dependence::of(scores);
+    let indicators = indicators(class_of, classes);
+    let parts: Vec<[Vec<f64>; 2]> = groups
+        .iter()
+        .map(|g| {
+            [
+                scores
+                    .iter()
+                    .zip(g)
+                    .map(|(s, &i)| if i { *s } else { 0.0 })
+                    .collect(),
+                g.iter().map(|&i| if i { 1.0 } else { 0.0 }).collect(),
+            ]
+        })
+        .collect();
+    let mut series: Vec<&[f64]> = vec![scores];
+    series.extend(indicators.iter().map(Vec::as_slice));
+    series.extend(parts.iter().flat_map(|[a, b]| [a.as_slice(), b.as_slice()]));
+    let resampled = Resampled::of(&series, dependence.block_len, params);
+    let interval = |i: usize| resampled.as_ref()?.mean_interval(i, series[i]);
+    let mean = Estimate {
+        n,
+        mean: self::mean(scores)?,
+        interval: interval(0),
+        effective_n: dependence.effective_n,
+        block_len: dependence.block_len,
+    };
+    let shares = shares_of(&indicators, (1..=classes).map(interval), &dependence);
+    let first = 1 + classes;
+    let groups = groups
+        .iter()
+        .enumerate()
+        .map(|(g, member)| {
+            let inside = || {
+                scores
+                    .iter()
+                    .zip(member)
+                    .filter(|(_, i)| **i)
+                    .map(|(s, _)| *s)
+            };
+            let frames = inside().count();
+            let estimate = inside().sum::<f64>() / frames.max(1) as f64;
+            let range = range(inside())?;
+            Some(Estimate {
+                n: frames,
+                mean: estimate,
+                interval: resampled.as_ref().and_then(|r| {
+                    r.ratio_interval(first + 2 * g, first + 2 * g + 1, estimate, range)
+                }),
+                effective_n: (frames as f64 / dependence.integrated_time).clamp(1.0, frames as f64),
+                block_len: dependence.block_len,
             })
         })
-        .collect()
+        .collect();
+    Some(Breakdown {
+        mean,
+        shares,
+        groups,
+    })
 }
 
 /// The two finite-sample corrections of the module's doc.
@@ -238,7 +387,7 @@ fn quantiles(v: &mut [f64], a: f64, b: f64) -> (f64, f64) {
     let last = v.len() - 1;
     // The order statistics at and after position `at`; everything after `k` is ≥ v[k] once
     // k is selected, so the next one is the least of the rest.
-    let mut at = |q: f64, v: &mut [f64]| {
+    let at = |q: f64, v: &mut [f64]| {
         let at = q.clamp(0.0, 1.0) * last as f64;
         let k = at.floor() as usize;
         let (_, &mut lo, rest) = v.select_nth_unstable_by(k, f64::total_cmp);
@@ -274,6 +423,36 @@ mod tests {
             "{one:?}"
         );
         assert!(estimate_mean(&[], &Params::default()).is_none());
+    }
+
+    #[test]
+    fn a_groups_mean_is_its_frames_mean_and_its_interval_holds_it() {
+        let scores: Vec<f64> = (0..600).map(|i| 85.0 + f64::from(i % 50) * 0.2).collect();
+        let classes: Vec<usize> = scores.iter().map(|&s| usize::from(s < 90.0)).collect();
+        let early: Vec<bool> = (0..600).map(|i| i < 200).collect();
+        let all = vec![true; 600];
+        let none = vec![false; 600];
+        let b = estimate_breakdown(
+            &scores,
+            &classes,
+            2,
+            &[early, all, none],
+            &Params::default(),
+        )
+        .expect("frames");
+        let plain = estimate_mean(&scores, &Params::default()).expect("frames");
+        assert_eq!(b.mean, plain, "the mean is estimate_mean's");
+        let first = b.groups[0].expect("frames");
+        let want = scores[..200].iter().sum::<f64>() / 200.0;
+        assert!(
+            (first.mean - want).abs() < 1e-9 && first.n == 200,
+            "{first:?}"
+        );
+        let i = first.interval.expect("200 frames");
+        assert!(i.contains(first.mean) && i.lower < i.upper, "{first:?}");
+        let every = b.groups[1].expect("frames");
+        assert!((every.mean - plain.mean).abs() < 1e-9, "{every:?}");
+        assert!(b.groups[2].is_none());
     }
 
     #[test]

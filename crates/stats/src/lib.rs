@@ -16,7 +16,10 @@ mod bootstrap;
 mod dependence;
 mod paired;
 
-pub use bootstrap::{Estimate, Interval, estimate_mean, estimate_mean_and_shares, estimate_shares};
+pub use bootstrap::{
+    Breakdown, Estimate, Interval, estimate_breakdown, estimate_mean, estimate_mean_and_shares,
+    estimate_shares,
+};
 pub use dependence::{Dependence, autocorrelation};
 pub use paired::{Difference, Verdict, compare_groups, compare_paired};
 

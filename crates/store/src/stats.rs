@@ -118,16 +118,38 @@ impl TimeOrdered {
         BTreeMap<String, BandShare>,
         BTreeMap<String, ClassStats>,
     ) {
+        // The classes present, and which frames are in each.
+        let mut names: Vec<&str> = self
+            .classes
+            .iter()
+            .flatten()
+            .flatten()
+            .map(String::as_str)
+            .collect();
+        names.sort_unstable();
+        names.dedup();
+        let groups: Vec<Vec<bool>> = names
+            .iter()
+            .map(|name| {
+                self.classes
+                    .iter()
+                    .map(|c| c.iter().flatten().any(|x| x.as_str() == *name))
+                    .collect()
+            })
+            .collect();
         let params = roadtruth_stats::Params::default();
-        let (mean, shares) =
-            roadtruth_stats::estimate_mean_and_shares(&self.pcts, &self.bands, 4, &params)
-                .map_or((None, Vec::new()), |(m, s)| (Some(m), s));
-        let shares = shares
+        let Some(b) =
+            roadtruth_stats::estimate_breakdown(&self.pcts, &self.bands, 4, &groups, &params)
+        else {
+            return (None, BTreeMap::new(), BTreeMap::new());
+        };
+        let shares = b
+            .shares
             .into_iter()
             .enumerate()
-            .map(|(b, e)| {
+            .map(|(i, e)| {
                 (
-                    (b + 1).to_string(),
+                    (i + 1).to_string(),
                     BandShare {
                         share: e.mean,
                         ci: e.interval,
@@ -135,18 +157,13 @@ impl TimeOrdered {
                 )
             })
             .collect();
-        let mut by_class: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
-        for (classes, &p) in self.classes.iter().zip(&self.pcts) {
-            for class in classes.iter().flatten() {
-                by_class.entry(class).or_default().push(p);
-            }
-        }
-        let by_condition = by_class
-            .into_iter()
-            .filter_map(|(k, v)| {
-                let e = roadtruth_stats::estimate_mean(&v, &params)?;
+        let by_condition = names
+            .iter()
+            .zip(b.groups)
+            .filter_map(|(name, e)| {
+                let e = e?;
                 Some((
-                    k.to_owned(),
+                    (*name).to_owned(),
                     ClassStats {
                         frames: e.n,
                         mean_validation_pct: e.mean,
@@ -156,6 +173,7 @@ impl TimeOrdered {
                 ))
             })
             .collect();
+        let mean = Some(b.mean);
         (mean, shares, by_condition)
     }
 }
