@@ -98,7 +98,7 @@ fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
         ci["lower"].as_f64().expect("lower"),
         ci["upper"].as_f64().expect("upper"),
     );
-    assert!(lower <= mean && mean <= upper && lower < upper, "{ci}");
+    assert!(lower <= mean && mean <= upper, "{ci}");
     let effective = summary["effective_frames"].as_f64().expect("effective n");
     let scored = summary["frames_scored"].as_f64().expect("count");
     assert!((1.0..=scored).contains(&effective), "{effective}");
@@ -191,8 +191,18 @@ fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
         "{err}"
     );
 
-    // A threshold between the interval's lower bound and the mean: the mean passes it, the
-    // lower bound does not.
+    // A threshold between the interval's lower bound and the mean of the shadow-blind model
+    // (whose scores vary; the exact model's are all 100 %): the mean passes it, the lower
+    // bound does not.
+    let blind: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("gate/summary.json")).expect("summary"),
+    )
+    .expect("json");
+    let mean = blind["mean_validation_pct"].as_f64().expect("mean");
+    let lower = blind["mean_validation_pct_ci"]["lower"]
+        .as_f64()
+        .expect("lower");
+    assert!(lower < mean, "{}", blind["mean_validation_pct_ci"]);
     let threshold = format!("{:.4}", f64::midpoint(lower, mean));
     let gate = |ci: &str| {
         roadtruth()
@@ -200,7 +210,7 @@ fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
             .arg(&drive)
             .args([
                 "--model",
-                "label-topic:/segmentation/truth",
+                "label-topic:/segmentation/shadow_blind",
                 "--overlay-every",
                 "0",
                 "--fail-under",

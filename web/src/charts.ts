@@ -122,8 +122,11 @@ export function conditionChart(
           s('line', { x1: x2, x2, y1: yy + 1, y2: yy + 10, stroke: '#111827', 'stroke-width': 1.2 })));
         labelX = Math.max(labelX, x2 + 4);
       }
-      const eff = ci && typeof ser.effective?.[gi] === 'number' ? `, ~${Math.round(ser.effective[gi] as number)} eff.` : '';
-      svg.append(s('text', { x: labelX, y: yy + 10, class: 'tick' }, ci ? `${mean.toFixed(1)} % (${ci.lower.toFixed(1)}–${ci.upper.toFixed(1)}; ${ser.counts[gi]}${eff})` : `${mean.toFixed(1)} % (${ser.counts[gi]})`));
+      // The interval in the label; frames and effective frames in its tooltip (the row is narrow).
+      const eff = typeof ser.effective?.[gi] === 'number' ? `, ~${Math.round(ser.effective[gi] as number)} effective` : '';
+      svg.append(s('text', { x: labelX, y: yy + 10, class: 'tick' },
+        s('title', {}, `${ser.counts[gi]} frames${eff}`),
+        ci ? `${mean.toFixed(1)} % (${ci.lower.toFixed(1)}–${ci.upper.toFixed(1)})` : `${mean.toFixed(1)} % (${ser.counts[gi]})`));
     });
   });
   const axisY = M.top + groups.length * rowH + 4;
