@@ -26,8 +26,10 @@ use roadtruth_recording::{Payload, RecordingError, Summary};
 use roadtruth_types::RoadMask;
 
 pub use compare::{ModelComparison, compare_records};
-pub use model::{Model, ModelError, OpenModel};
+pub use model::{Model, ModelError, OpenModel, check_label_topic};
 pub use record::FrameRecord;
+/// A recording's summary (`roadtruth inspect`), as the service stores it.
+pub use roadtruth_recording::Summary as RecordingSummary;
 pub use roadtruth_segmentation::RuntimeOptions;
 pub use summary::EvalSummary;
 
@@ -99,6 +101,10 @@ pub enum EvalError {
     Model(#[from] ModelError),
     #[error("{path}: {message}")]
     Missing { path: String, message: String },
+    /// No topic plays a role the evaluation needs (`role`: `lidar`, `camera`); the caller
+    /// says how its user names one.
+    #[error("{path}: no {role} topic found")]
+    NoRole { path: String, role: &'static str },
     #[error("writing results into {path}: {source}")]
     Output {
         path: String,
@@ -138,6 +144,12 @@ pub fn evaluate(
         &options.params,
         options.summary.as_ref(),
     )?;
+    if let Model::LabelTopic(topic) = &options.model {
+        model::check_label_topic(topic, &source.summary).map_err(|message| EvalError::Missing {
+            path: path.display().to_string(),
+            message,
+        })?;
+    }
     on_event(Event::Started {
         summary: &source.summary,
     });
@@ -154,9 +166,11 @@ pub fn evaluate(
     };
     let mut records: Vec<FrameRecord> = Vec::new();
 
-    // Scoring applies the engine's floor of lidar road pixels (lower for frames scored alone).
+    // The engine holds each frame to its own floor of lidar road pixels (lower for frames
+    // scored from one scan's truth: without odometry, or standing still) and marks those
+    // under it; scoring then only guards against the lowest of the floors.
     let mut score_params = options.params.clone();
-    score_params.score.min_lidar_road_pixels = engine.min_road_pixels();
+    score_params.score.min_lidar_road_pixels = engine.min_road_pixels_floor();
     let context = Context {
         params: &score_params,
         overlay_every: options.overlay_every,
@@ -279,9 +293,9 @@ impl Roles {
         topics: &Topics,
         path: &Path,
     ) -> Result<Self, EvalError> {
-        let missing = |what: &str| EvalError::Missing {
+        let missing = |role: &'static str| EvalError::NoRole {
             path: path.display().to_string(),
-            message: format!("no {what} topic found (name one with --{what}-topic)"),
+            role,
         };
         let roles = &summary.roles;
         let lidar = topics
@@ -577,5 +591,8 @@ mod tests {
         assert_eq!(done.record.unscored, Some(Unscored::NoImage));
         assert!(done.record.scores.is_none() && done.overlay.is_none());
         assert_eq!(done.record.position_source, "none");
+        // The header written for an evaluation without frames is a finished frame's.
+        let names: Vec<&str> = done.record.fields().into_iter().map(|(n, _)| n).collect();
+        assert_eq!(names, FrameRecord::field_names());
     }
 }
