@@ -1028,6 +1028,7 @@ async function renderCompare(force = false): Promise<void> {
     message.dataset.state = 'refused';
     ma.setCells(null);
     differenceLegend(false);
+    showVerdict(null);
   };
   if (!a || !b) return refuse('Choose two finished evaluations.');
   if (a === b) return refuse('A and B are the same evaluation: choose two different ones.');

@@ -580,8 +580,9 @@ await step('bad compare input clears the old cells and says why', async () => {
   await page.selectOption('#compare-b', a);
   await page.click('#compare-go');
   await page.waitForFunction(() => document.getElementById('compare-message').dataset.state === 'refused');
-  const after = await page.evaluate(() => ({ cells: window.__roadtruth.compareCells(), message: document.getElementById('compare-message').textContent, legend: !!document.getElementById('difference-legend') }));
+  const after = await page.evaluate(() => ({ cells: window.__roadtruth.compareCells(), message: document.getElementById('compare-message').textContent, legend: !!document.getElementById('difference-legend'), verdict: document.getElementById('compare-verdict').textContent, classes: document.querySelectorAll('#compare-by-condition li').length }));
   assert(after.cells === 0 && !after.legend, `the old cells are gone (${after.cells})`);
+  assert(after.verdict === '' && after.classes === 0, `the old verdict is gone ("${after.verdict}", ${after.classes} classes)`);
   assert(after.message.includes('same evaluation'), after.message);
   await page.fill('#compare-cell', '3');
   await page.selectOption('#compare-b', evaluations.find((e) => e.id !== a).id);
