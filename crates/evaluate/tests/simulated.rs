@@ -292,7 +292,7 @@ fn shifted(mask: &RoadMask, px: usize) -> RoadMask {
 fn paired_comparisons_find_a_shifted_model_worse_itself_no_different_and_shadow_blind_worse_in_shade()
  {
     // A road 40 px to the right of where it is: the lidar road pixels within 40 px of the
-    // road's left edge become misses, about 1 point of validation %.
+    // road's left edge become misses (about 9 points of validation % on this drive).
     const SHIFT_PX: usize = 40;
     let params = Params::default();
     let (mut exact, mut moved) = (Vec::new(), Vec::new());
