@@ -2,7 +2,7 @@
 // distribution), mean score by condition class (the camera-condition figure), and the model ×
 // recording table (Table II) with the best model of each row marked.
 
-import type { ComparisonTable } from './api';
+import type { ComparisonTable, Interval } from './api';
 import { palette } from './bands';
 import { fmt, h, s } from './dom';
 
@@ -89,10 +89,13 @@ export function legend(labels: string[]): HTMLElement {
   );
 }
 
-/** Mean validation % per condition class, one bar per series in each group. */
+/**
+ * Mean validation % per condition class, one bar per series in each group, with the 95 %
+ * interval as an error bar where the API gave one (`cis`).
+ */
 export function conditionChart(
   groups: string[],
-  series: { label: string; means: (number | null)[]; counts: number[] }[],
+  series: { label: string; means: (number | null)[]; counts: number[]; cis?: (Interval | null)[]; effective?: (number | null)[] }[],
 ): SVGElement {
   const rowH = 14 * Math.max(1, series.length) + 10;
   const height = M.top + groups.length * rowH + 30;
@@ -113,7 +116,23 @@ export function conditionChart(
         return;
       }
       svg.append(s('rect', { x: left, y: yy, width: x(mean) - left, height: 11, fill: SERIES[k % SERIES.length] }));
-      svg.append(s('text', { x: x(mean) + 4, y: yy + 10, class: 'tick' }, `${mean.toFixed(1)} % (${ser.counts[gi]})`));
+      const ci = ser.cis?.[gi] ?? null;
+      let labelX = x(mean) + 4;
+      if (ci) {
+        // The error bar: the interval as a line with caps, over the bar's end.
+        const [x1, x2, ym] = [x(ci.lower), x(ci.upper), yy + 5.5];
+        svg.append(s('g', { class: 'error-bar', 'data-lower': ci.lower, 'data-upper': ci.upper },
+          s('title', {}, `95 % interval ${ci.lower.toFixed(1)}–${ci.upper.toFixed(1)} %, ~${Math.round(ser.effective?.[gi] ?? 0)} effective frames`),
+          s('line', { x1, x2, y1: ym, y2: ym, stroke: '#111827', 'stroke-width': 1.2 }),
+          s('line', { x1, x2: x1, y1: yy + 1, y2: yy + 10, stroke: '#111827', 'stroke-width': 1.2 }),
+          s('line', { x1: x2, x2, y1: yy + 1, y2: yy + 10, stroke: '#111827', 'stroke-width': 1.2 })));
+        labelX = Math.max(labelX, x2 + 4);
+      }
+      // The interval in the label; frames and effective frames in its tooltip (the row is narrow).
+      const eff = typeof ser.effective?.[gi] === 'number' ? `, ~${Math.round(ser.effective[gi] as number)} effective` : '';
+      svg.append(s('text', { x: labelX, y: yy + 10, class: 'tick' },
+        s('title', {}, `${ser.counts[gi]} frames${eff}`),
+        ci ? `${mean.toFixed(1)} % (${ci.lower.toFixed(1)}–${ci.upper.toFixed(1)})` : `${mean.toFixed(1)} % (${ser.counts[gi]})`));
     });
   });
   const axisY = M.top + groups.length * rowH + 4;
@@ -146,11 +165,37 @@ export function comparisonTable(t: ComparisonTable, utcOffset: string): HTMLTabl
       ...r.cells.map((c) => {
         // "Best" compares models: a row with one scored model has none.
         const best = c?.best === true && scored >= 2;
+        const worse = c?.below_best === true && scored >= 2;
         return c && c.mean_validation_pct !== null
-          ? h('td', { class: best ? 'num best' : 'num', title: best ? 'best of this row' : '' },
-              `${fmt(c.mean_validation_pct, 2)} %`, best ? h('span', { 'aria-label': 'best' }, ' ★') : null)
+          ? h('td', {
+              class: best ? 'num best' : worse ? 'num worse' : 'num',
+              title: best ? 'best of this row' : worse ? 'below the best of this row beyond both 95 % intervals' : scored >= 2 ? 'within the uncertainty of the best of this row' : '',
+              'data-lower': c.mean_validation_pct_ci?.lower ?? '', 'data-upper': c.mean_validation_pct_ci?.upper ?? '',
+            },
+              `${fmt(c.mean_validation_pct, 2)} %`, best ? h('span', { 'aria-label': 'best' }, ' ★') : null,
+              c.mean_validation_pct_ci ? h('div', { class: 'ci small' }, `${fmt(c.mean_validation_pct_ci.lower, 2)}–${fmt(c.mean_validation_pct_ci.upper, 2)}, ~${Math.round(c.effective_frames ?? 0)} eff.`) : null,
+              c.mean_validation_pct_ci ? errorBar(c.mean_validation_pct, c.mean_validation_pct_ci, rowRange(r.cells)) : null)
           : h('td', { class: 'num muted' }, '–');
       }));
   });
   return h('table', { class: 'table2' }, h('thead', {}, head), h('tbody', {}, ...rows));
+}
+
+/** The span of a row's intervals (and means), so its cells' error bars share one scale. */
+function rowRange(cells: ComparisonTable['rows'][number]['cells']): [number, number] {
+  const v = cells.flatMap((c) => (c ? [c.mean_validation_pct, c.mean_validation_pct_ci?.lower, c.mean_validation_pct_ci?.upper] : []))
+    .filter((x): x is number => typeof x === 'number');
+  const [lo, hi] = [Math.min(...v), Math.max(...v)];
+  return hi > lo ? [lo, hi] : [lo - 0.5, hi + 0.5];
+}
+
+/** A small error bar: the interval as a line with caps and the mean as a dot, on `range`. */
+function errorBar(mean: number, ci: Interval, range: [number, number]): SVGElement {
+  const [w, pad] = [80, 4];
+  const x = (v: number) => pad + ((v - range[0]) / (range[1] - range[0])) * (w - 2 * pad);
+  return s('svg', { viewBox: `0 0 ${w} 10`, width: w, height: 10, class: 'error-bar', role: 'img', 'aria-label': `95 % interval ${ci.lower.toFixed(2)}–${ci.upper.toFixed(2)} %` },
+    s('line', { x1: x(ci.lower), x2: x(ci.upper), y1: 5, y2: 5, stroke: 'currentColor', 'stroke-width': 1.2 }),
+    s('line', { x1: x(ci.lower), x2: x(ci.lower), y1: 1, y2: 9, stroke: 'currentColor', 'stroke-width': 1.2 }),
+    s('line', { x1: x(ci.upper), x2: x(ci.upper), y1: 1, y2: 9, stroke: 'currentColor', 'stroke-width': 1.2 }),
+    s('circle', { cx: x(mean), cy: 5, r: 2.2, fill: 'currentColor' }));
 }

@@ -25,6 +25,7 @@ import {
 } from './api';
 import { BANDS, BAND_LABELS, UNSCORED, onPaletteChange, palette, paletteName, setPalette, type PaletteName } from './bands';
 import { comparisonTable, conditionChart, histogramChart, legend } from './charts';
+import { meanWithInterval, pairedVerdict } from './intervals';
 import { bytes, byId, download, fmt, h, human, slug } from './dom';
 import { RegionDrawer } from './draw';
 import {
@@ -871,6 +872,9 @@ async function regionStats(): Promise<void> {
       h('td', { class: 'num' }, fmt(st.median_validation_pct, 1)),
       h('td', { class: 'num' }, fmt(st.p10_validation_pct, 1)),
       h('td', { class: 'bands-cell' }, ...BANDS.map((b) => h('span', { class: 'band-count', style: `border-color:${p[b]}`, title: `band ${b}: ${BAND_LABELS[b]}` }, String(st.band_counts[String(b)] ?? 0))))),
+    // The mean's 95 % interval and how many independent frames the region's frames are worth.
+    h('tr', { class: 'ci', 'data-ci-evaluation': st.evaluation },
+      h('td', { colspan: 5 }, `mean ${meanWithInterval(st.mean_validation_pct, st.mean_validation_pct_ci, st.effective_frames)}`)),
   ]);
   out.replaceChildren(h('div', {},
     h('table', { class: 'stats', 'data-source': state.regionStats.source },
@@ -954,6 +958,20 @@ async function renderCharts(): Promise<void> {
   const share = byId<HTMLInputElement>('hist-share').checked;
   histBox.replaceChildren(histogramChart(series, undefined, share), legend(series.map((x) => x.label)));
   const perEval = await Promise.all(ids.map(async (id) => {
+    // The classes' means with intervals from the API (the region's statistics, else the
+    // evaluation's summary); the frames in the page only where neither has them.
+    const inRegionStats = region ? state.regionStats?.evaluations.find((x) => x.evaluation === id) : undefined;
+    const classes = region ? inRegionStats?.by_condition : (await evaluationDetails(id)).summary?.by_condition;
+    if (classes) {
+      const at = CONDITION_CLASSES.map((c) => classes[`${String(c.field)}=${c.value}`] ?? null);
+      return {
+        label: label(id),
+        means: at.map((c) => c?.mean_validation_pct ?? null),
+        counts: at.map((c) => c?.frames ?? 0),
+        cis: at.map((c) => c?.mean_validation_pct_ci ?? null),
+        effective: at.map((c) => c?.effective_frames ?? null),
+      };
+    }
     const frames = (await framesOf(id)).filter((f) => !region || inRegion(f.geometry.coordinates as [number, number], region)).map((f) => f.properties);
     const rows = byCondition(frames);
     return { label: label(id), means: rows.map((r) => r.mean), counts: rows.map((r) => r.frames) };
@@ -964,6 +982,8 @@ async function renderCharts(): Promise<void> {
 // ---------------------------------------------------------------- compare
 
 let compareMaps: [FrameMap, FrameMap] | null = null;
+/** The bbox and cell of the last difference map asked for (the browser tests read it). */
+let lastCompare: { bbox: number[]; cell: number } | null = null;
 
 function renderCompareSelects(): void {
   const done = state.evaluations.filter((e) => e.status === 'succeeded');
@@ -1011,6 +1031,7 @@ async function renderCompare(force = false): Promise<void> {
     message.dataset.state = 'refused';
     ma.setCells(null);
     differenceLegend(false);
+    showVerdict(null);
   };
   if (!a || !b) return refuse('Choose two finished evaluations.');
   if (a === b) return refuse('A and B are the same evaluation: choose two different ones.');
@@ -1032,6 +1053,7 @@ async function renderCompare(force = false): Promise<void> {
   mb.setTracks(tracks);
   if (mode === 'side') {
     ma.setCells(null);
+    showVerdict(null);
     differenceLegend(false);
     const [fa, fb] = [await framesOf(a), await framesOf(b)];
     await Promise.all([ma.showEvaluation(a, fa), mb.showEvaluation(b, fb)]);
@@ -1047,12 +1069,15 @@ async function renderCompare(force = false): Promise<void> {
     ? [Math.min(...coords.map((c) => c[0])), Math.min(...coords.map((c) => c[1])), Math.max(...coords.map((c) => c[0])), Math.max(...coords.map((c) => c[1]))]
     : [bounds.getWest(), bounds.getSouth(), bounds.getEast(), bounds.getNorth()];
   try {
+    lastCompare = { bbox, cell };
     const c = await getJson<Comparison>(urls.compare(a, b, bbox, cell));
     ma.setCells(c.cells);
     ma.hoverCells();
     differenceLegend(true);
     const cells = c.cells.features.filter((f) => f.properties?.difference != null);
-    message.textContent = `${message.textContent ? `${message.textContent} ` : ''}${cells.length} cells with both; mean A ${fmt(c.evaluations[0]?.mean_validation_pct)} %, B ${fmt(c.evaluations[1]?.mean_validation_pct)} %`;
+    const [sa, sb] = c.evaluations;
+    message.textContent = `${message.textContent ? `${message.textContent} ` : ''}${cells.length} cells with both; mean A ${meanWithInterval(sa?.mean_validation_pct, sa?.mean_validation_pct_ci, sa?.effective_frames)}, B ${meanWithInterval(sb?.mean_validation_pct, sb?.mean_validation_pct_ci, sb?.effective_frames)}`;
+    showVerdict(c);
   } catch (err) {
     refuse(`No difference map: ${err instanceof Error ? err.message : String(err)}`);
   }
@@ -1072,6 +1097,22 @@ function differenceLegend(show: boolean): void {
     h('div', { class: 'ramp-labels small muted' }, h('span', {}, '← A better'), h('span', {}, 'B better →')),
     h('div', { class: 'legend-row' }, h('span', { class: 'dot', style: `background:${ONE_SIDE_ONLY};border-radius:2px` }), 'frames of one only'),
     h('div', { class: 'small muted' }, 'Hover a cell for its values.')));
+}
+
+/** The paired comparison's verdict with its interval, overall and per condition class. */
+function showVerdict(c: Comparison | null): void {
+  const verdict = byId('compare-verdict');
+  const list = byId('compare-by-condition');
+  list.replaceChildren();
+  if (!c) return void (verdict.textContent = '');
+  if (!c.paired) return void (verdict.textContent = 'A and B evaluate different recordings: no frame-by-frame comparison.');
+  const overall = c.paired.overall;
+  verdict.textContent = overall ? pairedVerdict(overall) : 'No frame scored by both inside the view.';
+  verdict.dataset.verdict = overall?.verdict ?? '';
+  list.replaceChildren(...CONDITION_CLASSES.flatMap((cls) => {
+    const d = c.paired?.by_condition[`${String(cls.field)}=${cls.value}`];
+    return d ? [h('li', { 'data-condition': `${String(cls.field)}=${cls.value}`, 'data-verdict': d.verdict }, `${cls.label}: ${pairedVerdict(d)}`)] : [];
+  }));
 }
 
 /** Keeps two maps on the same view. */
@@ -1127,6 +1168,7 @@ function exposeForTests(): void {
     renderedFrames: () => mainMap.renderedFrames().map((f) => ({ ...f.properties, coordinates: (f.geometry as GeoJSON.Point).coordinates })),
     source: () => mainMap.sourceKind(),
     compareMaps: () => compareMaps?.map((m) => m.map) ?? [],
+    lastCompare: () => lastCompare,
     compareCells: () => compareMaps?.[0].cellCount() ?? 0,
     palette: () => palette(),
   };
