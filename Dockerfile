@@ -27,6 +27,37 @@ RUN --mount=type=cache,target=/usr/local/cargo/registry \
     cargo build --release --locked --bin roadtruth \
  && cp target/release/roadtruth /usr/local/bin/roadtruth
 
+# ---- GPU variant: `docker build --target gpu -t roadtruth:gpu .` ------------------------------
+# The same binary with the onnxruntime-gpu wheel's library (CUDA and TensorRT execution
+# providers) on NVIDIA's CUDA 12 + cuDNN 9 runtime image; run it with `docker run --gpus all`
+# (NVIDIA Container Toolkit). Ubuntu 24.04, because the binary is built against bookworm's
+# glibc 2.36. Not built by `docker compose build` (the default target is the last stage).
+# The tag and the wheel's CUDA needs were not checked on a GPU machine here: see README, "GPU".
+FROM python:3.11-slim-bookworm AS ort-gpu
+RUN pip install --no-cache-dir --no-deps onnxruntime-gpu==1.31.1 \
+ && mkdir -p /opt/onnxruntime \
+ && cp /usr/local/lib/python3.11/site-packages/onnxruntime/capi/libonnxruntime*.so* /opt/onnxruntime/
+
+FROM nvidia/cuda:12.8.1-cudnn-runtime-ubuntu24.04 AS gpu
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends ca-certificates libstdc++6 \
+ && rm -rf /var/lib/apt/lists/* \
+ && useradd --system --uid 10001 --home-dir /var/lib/roadtruth roadtruth \
+ && mkdir -p /var/lib/roadtruth \
+ && chown roadtruth:roadtruth /var/lib/roadtruth
+COPY --from=ort-gpu /opt/onnxruntime/ /usr/local/lib/onnxruntime/
+COPY --from=builder /usr/local/bin/roadtruth /usr/local/bin/roadtruth
+# The providers' own libraries (libonnxruntime_providers_cuda.so, …) sit beside the main one.
+ENV ROADTRUTH_ORT_LIBRARY=/usr/local/lib/onnxruntime/libonnxruntime.so.1.31.1 \
+    ROADTRUTH_DEVICE=cuda \
+    ROADTRUTH_DATA_DIR=/var/lib/roadtruth \
+    RUST_LOG=info
+USER roadtruth
+WORKDIR /var/lib/roadtruth
+EXPOSE 8080
+ENTRYPOINT ["roadtruth"]
+CMD ["--help"]
+
 # ---- run --------------------------------------------------------------------------------------
 FROM debian:bookworm-slim
 

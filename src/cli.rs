@@ -103,6 +103,14 @@ pub struct WorkerArgs {
     /// Intra-op threads of an ONNX session.
     #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 2)]
     pub intra_threads: usize,
+
+    /// Where ONNX models run: cpu, cuda, tensorrt, openvino, or auto (the best available).
+    #[arg(long, env = "ROADTRUTH_DEVICE", default_value = "cpu")]
+    pub device: roadtruth_segmentation::Device,
+
+    /// Frames per ONNX inference call where the model's batch axis is dynamic.
+    #[arg(long, env = "ROADTRUTH_BATCH", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=64))]
+    pub batch: u64,
 }
 
 /// `roadtruth work`.
@@ -404,6 +412,10 @@ pub struct ModelCheckArgs {
     #[arg(long, env = "ROADTRUTH_ORT_LIBRARY")]
     pub ort_library: Option<PathBuf>,
 
+    /// Where the model runs: cpu, cuda, tensorrt, openvino, or auto (the best available).
+    #[arg(long, env = "ROADTRUTH_DEVICE", default_value = "cpu")]
+    pub device: roadtruth_segmentation::Device,
+
     /// Intra-op threads of the session (0: one per core).
     #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 2)]
     pub threads: usize,
@@ -483,6 +495,27 @@ pub struct EvalArgs {
     /// Intra-op threads of an ONNX session (0: one per core).
     #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 2)]
     pub threads: usize,
+
+    /// Where an ONNX model runs: cpu, cuda, tensorrt, openvino, or auto (the best available,
+    /// said in the log). A device asked for by name that is missing is an error (exit 3).
+    #[arg(long, env = "ROADTRUTH_DEVICE", default_value = "cpu")]
+    pub device: roadtruth_segmentation::Device,
+
+    /// Frames per ONNX inference call, where the model's batch axis is dynamic.
+    #[arg(long, env = "ROADTRUTH_BATCH", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=64))]
+    pub batch: u64,
+
+    /// Evaluate every n-th frame only (sampled-out frames are not rows).
+    #[arg(long, conflicts_with_all = ["every_m", "every_s"], value_parser = clap::value_parser!(u64).range(1..))]
+    pub every: Option<u64>,
+
+    /// Evaluate a frame each time the vehicle has travelled another D metres, and one per stop.
+    #[arg(long, value_name = "D", conflicts_with = "every_s")]
+    pub every_m: Option<f64>,
+
+    /// Evaluate a frame every T seconds of the recording.
+    #[arg(long, value_name = "T")]
+    pub every_s: Option<f64>,
 
     /// Print the summary as JSON on stdout.
     #[arg(long)]

@@ -184,6 +184,46 @@ pub struct NewEvaluationBody {
     #[serde(default)]
     #[schema(value_type = Option<Object>)]
     pub params: Option<serde_json::Value>,
+    /// Which frames to evaluate (sets `params.sample`); absent: every frame. Frames sampled
+    /// out are not rows; the evaluation's summary and provenance record the sampling.
+    #[serde(default)]
+    pub sampling: Option<SamplingBody>,
+}
+
+/// Frame sampling of an evaluation: at most one rule.
+#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SamplingBody {
+    /// Every n-th frame (≥ 1).
+    #[serde(default)]
+    pub every: Option<u64>,
+    /// A frame each time the vehicle has travelled another this many metres (> 0), and one
+    /// frame per stop.
+    #[serde(default)]
+    pub every_m: Option<f64>,
+    /// A frame every this many seconds (> 0).
+    #[serde(default)]
+    pub every_s: Option<f64>,
+}
+
+impl SamplingBody {
+    /// Applies the rule to `params.sample` (its other keys, e.g. the stop speed, stay).
+    fn apply(self, params: &mut Params) -> Result<(), ApiError> {
+        for (name, v) in [("every_m", self.every_m), ("every_s", self.every_s)] {
+            if let Some(v) = v
+                && !(v.is_finite() && v > 0.0)
+            {
+                return Err(ApiError::Unprocessable(format!(
+                    "sampling.{name} must be a positive number, not {v}"
+                )));
+            }
+        }
+        let sample = &mut params.sample;
+        sample.every = self.every.unwrap_or(1);
+        sample.every_m = self.every_m.unwrap_or(0.0);
+        sample.every_s = self.every_s.unwrap_or(0.0);
+        Ok(())
+    }
 }
 
 /// Starts an evaluation of a recording with a model, or returns the one that exists for the
@@ -199,7 +239,7 @@ pub async fn create(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<NewEvaluationBody>,
 ) -> Result<Response, ApiError> {
-    let params: Params = match body.params {
+    let mut params: Params = match body.params {
         None => Params::default(),
         Some(value) if has_nul(&value) => {
             return Err(ApiError::Unprocessable(
@@ -214,6 +254,9 @@ pub async fn create(
             )));
         }
     };
+    if let Some(sampling) = body.sampling {
+        sampling.apply(&mut params)?;
+    }
     params
         .validate()
         .map_err(|e| ApiError::Unprocessable(format!("params: {e}")))?;

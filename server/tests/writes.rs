@@ -250,6 +250,63 @@ async fn an_evaluation_is_created_once_and_bad_requests_say_what_was_wrong(pool:
 }
 
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn an_evaluation_request_samples_frames_into_its_params_and_bad_sampling_is_named(
+    pool: PgPool,
+) {
+    let api = Api::new(pool).await;
+    let (recording, model) = (api.recording("r").await, api.model("/seg/truth").await);
+    let sampled = |sampling: Value| {
+        api.call(
+            Method::POST,
+            "/api/v1/evaluations",
+            &api.uploader,
+            Some(json!({"recording": recording, "model": model, "sampling": sampling})),
+        )
+    };
+    let all = api.evaluate(recording, model, None).await;
+    assert_eq!(all.status, StatusCode::ACCEPTED);
+    let every_2m = sampled(json!({"every_m": 2})).await;
+    assert_eq!(every_2m.status, StatusCode::ACCEPTED, "{:?}", every_2m.body);
+    let id = every_2m.json()["id"].as_str().expect("id").to_owned();
+    assert_ne!(json!(id), all.json()["id"], "another evaluation than every frame's");
+    let details = api
+        .call(
+            Method::GET,
+            &format!("/api/v1/evaluations/{id}"),
+            &api.uploader,
+            None,
+        )
+        .await
+        .json();
+    assert_eq!(details["params"]["sample"]["every_m"], json!(2.0), "{details}");
+    assert_eq!(details["params"]["sample"]["every"], json!(1));
+    // The same sampling again is the same evaluation; the same rule as params too.
+    assert_eq!(sampled(json!({"every_m": 2})).await.json()["id"], json!(id));
+    let as_params = api
+        .evaluate(recording, model, Some(json!({"sample": {"every_m": 2.0}})))
+        .await;
+    assert_eq!(as_params.json()["id"], json!(id));
+
+    for (bad, named) in [
+        (json!({"every_m": -1}), "sampling.every_m"),
+        (json!({"every_s": 0}), "sampling.every_s"),
+        (json!({"every": 0}), "sample.every"),
+        (json!({"every": 3, "every_m": 2}), "at most one"),
+        (json!({"every_km": 2}), "every_km"),
+    ] {
+        let answer = sampled(bad.clone()).await;
+        assert!(
+            answer.status == StatusCode::UNPROCESSABLE_ENTITY
+                || answer.status == StatusCode::BAD_REQUEST,
+            "{bad}: {}",
+            answer.status
+        );
+        let detail = answer.json()["detail"].as_str().unwrap_or_default().to_owned();
+        assert!(detail.contains(named), "{bad}: {detail}");
+    }
+}
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn cancel_stops_a_queued_evaluation_once_and_its_events_end(pool: PgPool) {
     let api = Api::new(pool).await;
     let (recording, model) = (api.recording("r").await, api.model("/seg/truth").await);

@@ -40,6 +40,7 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         }
         None => Params::default(),
     };
+    let params = with_sampling(params, args)?;
     let model: Model = model
         .parse()
         .map_err(|e| Failure::BadInput(anyhow::Error::new(e)))?;
@@ -68,6 +69,8 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         runtime: RuntimeOptions {
             intra_threads: args.threads,
             ort_library: args.ort_library.clone(),
+            device: args.device,
+            batch: usize::try_from(args.batch).unwrap_or(1),
         },
     };
     let bar = progress_bar();
@@ -86,6 +89,9 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         _ => Failure::BadInput(e.into()),
     })?;
     bar.finish_and_clear();
+    if let Some(rss) = peak_rss_mib() {
+        tracing::info!("peak resident memory {rss:.0} MiB");
+    }
     report(&summary, args)?;
     if let Some(threshold) = args.fail_under {
         let mean = summary.mean_validation_pct.unwrap_or(f64::NAN);
@@ -97,6 +103,41 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         }
     }
     Ok(())
+}
+
+/// The params with `--every`, `--every-m` or `--every-s` (over the params file's `[sample]`).
+fn with_sampling(mut params: Params, args: &EvalArgs) -> Result<Params, Failure> {
+    if args.every.is_none() && args.every_m.is_none() && args.every_s.is_none() {
+        return Ok(params);
+    }
+    let keep = params.sample.stopped_below_m_s;
+    params.sample = roadtruth_pipeline::params::SampleParams {
+        every: args.every.unwrap_or(1),
+        every_m: args.every_m.unwrap_or(0.0),
+        every_s: args.every_s.unwrap_or(0.0),
+        stopped_below_m_s: keep,
+    };
+    for (flag, v) in [("--every-m", args.every_m), ("--every-s", args.every_s)] {
+        if let Some(v) = v
+            && !(v.is_finite() && v > 0.0)
+        {
+            return Err(Failure::BadInput(anyhow::anyhow!(
+                "{flag} must be a positive number, not {v}"
+            )));
+        }
+    }
+    params
+        .validate()
+        .map_err(|e| Failure::BadInput(anyhow::Error::new(e)))?;
+    Ok(params)
+}
+
+/// The process's peak resident set (VmHWM), in MiB, where /proc tells it.
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 fn progress_bar() -> indicatif::ProgressBar {
@@ -131,6 +172,28 @@ fn report(summary: &EvalSummary, args: &EvalArgs) -> Result<(), Failure> {
                 .collect::<Vec<_>>()
                 .join(", "),
         );
+        let sampling = &summary.sampling;
+        if sampling.rule != "all" {
+            let _ = writeln!(
+                t,
+                "sampling {} = {}: {} of {} frames kept{}",
+                sampling.rule,
+                sampling.value,
+                sampling.frames_kept,
+                sampling.frames_seen,
+                sampling
+                    .distance_m
+                    .map_or_else(String::new, |d| format!(" over {d:.0} m"))
+            );
+        }
+        if summary.provenance.device.is_some() {
+            let _ = writeln!(
+                t,
+                "model run on {} for {} frames (the others could not be scored)",
+                summary.provenance.device.unwrap_or("cpu"),
+                summary.frames_sent_to_model
+            );
+        }
         if !summary.unscored_by_reason.is_empty() {
             let _ = writeln!(
                 t,

@@ -51,6 +51,8 @@ struct Report {
     model_sha256: String,
     ort_library: PathBuf,
     intra_threads: usize,
+    /// The execution provider the checks ran on (`--device`, `auto` resolved).
+    device: &'static str,
     input_name: String,
     /// The shape fed to the graph.
     input_shape: Vec<i64>,
@@ -85,6 +87,8 @@ fn check(args: &ModelCheckArgs) -> Result<(), Failure> {
     let options = RuntimeOptions {
         intra_threads: args.threads,
         ort_library: args.ort_library.clone(),
+        device: args.device,
+        batch: 1,
     };
     let started = Instant::now();
     let mut seg = OnnxSegmenter::new(&manifest, &options).map_err(seg_failure)?;
@@ -167,6 +171,7 @@ fn check(args: &ModelCheckArgs) -> Result<(), Failure> {
         model_sha256: manifest.sha256(),
         ort_library,
         intra_threads: args.threads,
+        device: seg.device().name(),
         input_name: input.name.clone(),
         input_shape,
         graph_input_shape: seg.graph().input_shape.clone(),
@@ -268,8 +273,9 @@ fn human(r: &Report, m: &Manifest) -> String {
     );
     let _ = writeln!(
         s,
-        "runtime   {}, {} intra-op thread(s)",
+        "runtime   {} on {}, {} intra-op thread(s)",
         r.ort_library.display(),
+        r.device,
         r.intra_threads
     );
     let _ = writeln!(

@@ -54,6 +54,8 @@ pub fn worker(service: &Service, args: &WorkerArgs, concurrency: usize) -> Resul
     config.runtime = roadtruth_evaluate::RuntimeOptions {
         intra_threads: args.intra_threads,
         ort_library: args.ort_library.clone(),
+        device: args.device,
+        batch: usize::try_from(args.batch).unwrap_or(1),
     };
     Ok(Worker::new(
         service.store.clone(),

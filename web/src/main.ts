@@ -402,7 +402,22 @@ function renderEvaluateForm(): void {
   if (keep[1] && state.models.some((m) => m.id === keep[1])) model.value = keep[1];
 }
 
+/** The start form's frame sampling as the API's `sampling`, `undefined` for every frame, or an error. */
+function sampling(): Record<string, number> | undefined | string {
+  const rule = byId<HTMLSelectElement>('eval-sample').value;
+  if (rule === 'all') return undefined;
+  const value = Number(byId<HTMLInputElement>('eval-sample-value').value);
+  if (!Number.isFinite(value) || value <= 0 || (rule === 'every' && !Number.isInteger(value))) {
+    return rule === 'every' ? 'n must be a whole number ≥ 1.' : 'D or T must be a number > 0.';
+  }
+  return { [rule]: value };
+}
+
 function setUpEvaluate(): void {
+  const rule = byId<HTMLSelectElement>('eval-sample');
+  rule.addEventListener('change', () => {
+    byId<HTMLInputElement>('eval-sample-value').hidden = rule.value === 'all';
+  });
   byId('eval-start').addEventListener('click', async () => {
     const recording = byId<HTMLSelectElement>('eval-recording').value;
     const model = byId<HTMLSelectElement>('eval-model').value;
@@ -411,8 +426,14 @@ function setUpEvaluate(): void {
       message.textContent = 'Choose a drive and a model.';
       return;
     }
+    const sample = sampling();
+    if (typeof sample === 'string') {
+      message.textContent = sample;
+      return;
+    }
     try {
-      const e = await sendJson<Evaluation>('POST', urls.evaluations, { recording, model });
+      const body = sample ? { recording, model, sampling: sample } : { recording, model };
+      const e = await sendJson<Evaluation>('POST', urls.evaluations, body);
       message.textContent = `Evaluation ${e.id.slice(0, 8)} ${e.status}.`;
       message.dataset.evaluation = e.id;
       await refreshAll();

@@ -468,6 +468,33 @@ await step('an evaluation starts from the page and its progress reaches the end'
   return `${uploaded ? 'fresh' : 'existing (no upload route)'} evaluation ${id} succeeded`;
 }, { needs: ['POST /api/v1/evaluations', '/api/v1/evaluations/{id}/events'] });
 
+await step('the start form samples frames every 2 m: rows are the kept frames, one per 2 m travelled', async () => {
+  const models = (await (await api('/api/v1/models')).json()).items;
+  const recording = uploaded ?? evaluations[0].recording_id;
+  await page.selectOption('#eval-recording', recording);
+  await page.selectOption('#eval-model', models[0].id);
+  await page.selectOption('#eval-sample', 'every_m');
+  await page.fill('#eval-sample-value', '2');
+  const before = await page.evaluate(() => document.getElementById('eval-message')?.dataset.evaluation);
+  await page.click('#eval-start');
+  const id = await (await page.waitForFunction((before) => {
+    const id = document.getElementById('eval-message')?.dataset.evaluation;
+    return id && id !== before ? id : undefined;
+  }, before)).jsonValue();
+  await page.waitForFunction((id) => document.querySelector(`li[data-evaluation="${id}"]`)?.dataset.status === 'succeeded', id, { timeout: 180_000 });
+  const e = await (await api(`/api/v1/evaluations/${id}`)).json();
+  assert(e.params.sample?.every_m === 2, `params.sample is ${JSON.stringify(e.params.sample)}`);
+  const s = e.summary.sampling;
+  assert(s.rule === 'every_m' && s.value === 2, `summary.sampling is ${JSON.stringify(s)}`);
+  assert(s.frames_kept < s.frames_seen, `sampled out nothing: ${JSON.stringify(s)}`);
+  // The rule: the first frame, one per 2 m cell entered, one per stop.
+  const expected = 1 + Math.floor(s.distance_m / 2) + s.frames_kept_at_stops;
+  assert(s.frames_kept === expected, `kept ${s.frames_kept}, expected ${expected} over ${s.distance_m} m`);
+  const rows = (await (await api(`/api/v1/evaluations/${id}/frames?limit=500`)).json()).items;
+  assert(rows.length === s.frames_kept, `${rows.length} rows for ${s.frames_kept} kept frames`);
+  return `${s.frames_kept} of ${s.frames_seen} frames over ${s.distance_m.toFixed(1)} m`;
+}, { needs: ['POST /api/v1/evaluations', '/api/v1/evaluations/{id}/frames'] });
+
 // ------------------------------------------------------------------ performance (a figure, not a test)
 
 await step('performance: the map at city zoom', async () => {

@@ -80,7 +80,18 @@ pub(crate) async fn run(worker: &Worker, job: &ClaimedJob, stop: &Stop) -> Resul
         .recording_details(recording.id)
         .await?
         .and_then(|(summary, _)| summary);
-    let frames_total = stored_summary.as_ref().and_then(camera_count);
+    // Sampled by distance or time, how many frames will be rows is known only at the end.
+    let frames_total = stored_summary
+        .as_ref()
+        .and_then(camera_count)
+        .and_then(|n| match &params.sample {
+            s if s.keeps_every_frame() => Some(n),
+            s if s.every_m == 0.0 && s.every_s == 0.0 => {
+                let every = i64::try_from(s.every.max(1)).unwrap_or(i64::MAX);
+                Some((n + every - 1) / every)
+            }
+            _ => None,
+        });
     store.start_evaluation(id, frames_total).await?;
 
     let mut options = EvalOptions::new(spec);

@@ -428,3 +428,93 @@ async fn a_folder_recording_with_a_broken_image_succeeds_with_that_frame_unscore
     assert_eq!(frames[3]["unscored_reason"], "no_image");
     assert!(e.warnings >= 1, "warnings {}", e.warnings);
 }
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn a_sampled_evaluation_stores_a_frame_per_2_m_and_one_in_a_10_s_stop(pool: PgPool) {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let mut sim = roadtruth_simulator::drive::Params {
+        seconds: 32.0,
+        width: 320,
+        height: 200,
+        camera_hz: 10.0,
+        moving_car: false,
+        ..roadtruth_simulator::drive::Params::default()
+    };
+    sim.driving.stop_s = 10.0;
+    let drive = tmp.path().join("stop.mcap");
+    tokio::task::spawn_blocking({
+        let (sim, drive) = (sim.clone(), drive.clone());
+        move || {
+            roadtruth_simulator::drive::write_drive(
+                &sim,
+                &drive,
+                roadtruth_simulator::output::Format::Mcap,
+                &mut |_| {},
+            )
+        }
+    })
+    .await
+    .expect("joined")
+    .expect("simulated");
+    let plan = roadtruth_simulator::drive::Simulator::new(sim.clone()).expect("plan");
+    let store = Store::from_pool(pool);
+    let objects =
+        Objects::from_url(&tmp.path().join("objects").display().to_string()).expect("objects");
+    let (recording, _) = submit::recording(&store, &objects, &drive, None, &[])
+        .await
+        .expect("recording stored");
+    let (model, _) = submit::model(&store, &objects, &ModelSpec::LabelTopic(TRUTH.into()), None)
+        .await
+        .expect("model stored");
+    // What `POST /evaluations {"sampling": {"every_m": 2}}` stores.
+    let mut params = Params::default();
+    params.sample.every_m = 2.0;
+    let (evaluation, _) = submit::evaluation(&store, &recording, &model, &params)
+        .await
+        .expect("evaluation queued");
+    let worker = worker(&store, &objects, &tmp.path().join("scratch"));
+    for job in ["index", "evaluate"] {
+        assert_eq!(
+            worker.run_next().await.expect("claim"),
+            Some(Outcome::Succeeded),
+            "{job}"
+        );
+    }
+    let rows = store.frames(evaluation.id, None, 100_000).await.expect("frames");
+    let summary = store
+        .evaluation_details(evaluation.id)
+        .await
+        .expect("details")
+        .expect("row")
+        .summary
+        .expect("summary");
+    assert_eq!(
+        summary["sampling"]["frames_kept"].as_u64(),
+        Some(rows.len() as u64),
+        "{}",
+        summary["sampling"]
+    );
+    let t: Vec<f64> = rows
+        .iter()
+        .map(|r| (r["stamp_ns"].as_i64().expect("stamp") - sim.start_unix_ns) as f64 * 1e-9)
+        .collect();
+    let stopped: Vec<f64> = (100..3200)
+        .map(|i| f64::from(i) * 0.01)
+        .filter(|&t| plan.trajectory.state(t).speed_m_s == 0.0)
+        .collect();
+    let stop = stopped[0]..=stopped[stopped.len() - 1];
+    assert_eq!(t.iter().filter(|t| stop.contains(t)).count(), 1, "one frame in the stop");
+    let arc: Vec<f64> = t
+        .iter()
+        .filter(|t| !stop.contains(t))
+        .map(|&t| plan.trajectory.state(t).s_m)
+        .collect();
+    let distance = arc[arc.len() - 1] - arc[0];
+    let intervals = (arc.len() - 1) as f64;
+    assert!(
+        (intervals - distance / 2.0).abs() <= 0.1 * distance / 2.0,
+        "{intervals} intervals over {distance:.1} m"
+    );
+    let e = store.evaluation(evaluation.id).await.expect("get").expect("exists");
+    assert_eq!(e.frames_done, rows.len() as i64);
+}

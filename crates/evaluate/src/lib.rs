@@ -10,13 +10,14 @@ pub mod drive;
 pub mod model;
 pub mod output;
 pub mod record;
+pub mod sample;
 pub mod summary;
 
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
-use std::sync::mpsc::{Receiver, sync_channel};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
 use roadtruth_pipeline::engine::FrameTruth;
 use roadtruth_pipeline::params::Params;
@@ -26,7 +27,8 @@ use roadtruth_types::RoadMask;
 
 pub use model::{Model, ModelError, OpenModel};
 pub use record::FrameRecord;
-pub use roadtruth_segmentation::RuntimeOptions;
+pub use roadtruth_segmentation::{Device, RuntimeOptions};
+pub use sample::{Sampler, SamplingSummary};
 pub use summary::EvalSummary;
 
 /// Seconds read from the start of a recording to discover its topics' roles.
@@ -140,11 +142,7 @@ pub fn evaluate(
         summary: &source.summary,
     });
 
-    let model = OpenModel::open(
-        &options.model,
-        &options.runtime,
-        rayon::current_num_threads(),
-    )?;
+    let model = OpenModel::open(&options.model, &options.runtime)?;
     let mut engine = source.engine(&options.params, options.use_odometry, false);
     let mut writer = match &options.out_dir {
         Some(dir) => Some(output::Writer::create(dir)?),
@@ -161,6 +159,8 @@ pub fn evaluate(
     };
     let model_topic = model.topic().map(str::to_owned);
     let extra: Vec<&str> = model_topic.iter().map(String::as_str).collect();
+    let mut sampler = Sampler::new(&options.params.sample);
+    let batch = model.batch();
     // Frames are finished on the pool while this thread reads on; the scope ends once every
     // frame it started is done (also when the stream stops on an error).
     let messages_skipped = rayon::in_place_scope(|scope| {
@@ -169,7 +169,12 @@ pub fn evaluate(
             model: &model,
             scope,
             finishing: VecDeque::new(),
-            max_finishing: 2 * rayon::current_num_threads(),
+            // Room for the batch being run, the next one being preprocessed, and the
+            // unscoreable frames between them.
+            max_finishing: 2 * rayon::current_num_threads() + 2 * batch,
+            sampler: &mut sampler,
+            batch: Vec::with_capacity(batch),
+            batch_size: batch,
             sink: Sink {
                 writer: writer.as_mut(),
                 records: &mut records,
@@ -196,16 +201,32 @@ pub fn evaluate(
         ),
     );
     eval_summary.messages_skipped = messages_skipped;
+    eval_summary.sampling = sampler.summary();
+    eval_summary.frames_sent_to_model = model.frames_sent();
+    let busy = model.inference_time();
+    if !busy.is_zero() {
+        let sent = model.frames_sent();
+        tracing::info!(
+            frames = sent,
+            inference_s = busy.as_secs_f64(),
+            "model on {}: {sent} frames in {:.2} s of inference ({:.3} frames/s for the model alone)",
+            model.device().map_or("cpu", Device::name),
+            busy.as_secs_f64(),
+            sent as f64 / busy.as_secs_f64()
+        );
+    }
     if let Some(w) = writer {
         w.finish(&eval_summary)?;
     }
     Ok(eval_summary)
 }
 
-/// The evaluation's side of the drive: each frame is finished (decoded, predicted, scored,
-/// drawn) by a job on the pool as soon as its truth is out, and handed on in stream order.
-/// There is no barrier: the stream goes on reading while frames are finished, and waits only
-/// when `max_finishing` frames are out.
+/// The evaluation's side of the drive: each frame the sampling keeps is finished (decoded,
+/// predicted, scored, drawn) by a job on the pool as soon as its truth is out, and handed on
+/// in stream order. Its truth decides first: a frame that cannot be scored is finished
+/// without the model; the others go to the model `batch_size` at a time. There is no
+/// barrier: the stream goes on reading while frames are finished, and waits only when
+/// `max_finishing` frames are out.
 struct Scorer<'a, 'scope, 's, 'e> {
     context: &'scope Context<'scope>,
     model: &'scope OpenModel,
@@ -213,7 +234,36 @@ struct Scorer<'a, 'scope, 's, 'e> {
     /// Frames being finished, oldest first.
     finishing: VecDeque<Receiver<(FrameTruth, Done)>>,
     max_finishing: usize,
+    sampler: &'a mut Sampler,
+    /// Scoreable frames waiting for the model, in stream order (their receivers are queued).
+    batch: Vec<Pending>,
+    batch_size: usize,
     sink: Sink<'s, 'e>,
+}
+
+/// A kept frame on its way to being finished.
+struct Pending {
+    truth: FrameTruth,
+    image: Option<Payload>,
+    job: model::Job,
+    done: SyncSender<(FrameTruth, Done)>,
+}
+
+impl<'scope> Scorer<'_, 'scope, '_, '_> {
+    /// Finishes `frames` in one job on the pool: with the model (one call for all) or, for a
+    /// frame that cannot be scored, without it.
+    fn spawn(&self, frames: Vec<Pending>, with_model: bool) {
+        let (context, model) = (self.context, self.model);
+        self.scope.spawn(move |_| context.finish_all(frames, with_model, model));
+    }
+
+    /// Sends the frames waiting for the model on their way.
+    fn flush(&mut self) {
+        if !self.batch.is_empty() {
+            let frames = std::mem::replace(&mut self.batch, Vec::with_capacity(self.batch_size));
+            self.spawn(frames, true);
+        }
+    }
 }
 
 impl drive::Consumer for Scorer<'_, '_, '_, '_> {
@@ -236,17 +286,35 @@ impl drive::Consumer for Scorer<'_, '_, '_, '_> {
             let image = images.remove(&truth.index);
             // In stream order: the model's labels are taken as the frames come out.
             let job = self.model.take(truth.stamp);
-            let (context, model) = (self.context, self.model);
-            let (tx, rx) = sync_channel(1);
-            self.scope.spawn(move |_| {
-                let done = context.finish(&truth, image, job, model);
-                // The receiver is gone only if the stream stopped on an error: nothing to tell.
-                let _ = tx.send((truth, done));
-            });
+            if !self.sampler.keep(&truth) {
+                continue;
+            }
+            let (done, rx) = sync_channel(1);
             self.finishing.push_back(rx);
+            let pending = Pending {
+                truth,
+                image,
+                job,
+                done,
+            };
+            if self.context.unscoreable(&pending.truth).is_some() {
+                self.spawn(vec![pending], false);
+            } else {
+                self.batch.push(pending);
+                if self.batch.len() >= self.batch_size {
+                    self.flush();
+                }
+            }
         }
-        while let Some(rx) = self.finishing.front() {
+        while !self.finishing.is_empty() {
             let wait = finished || self.finishing.len() > self.max_finishing;
+            if wait {
+                // The frame waited for may be one of the batch: never wait for an unsent one.
+                self.flush();
+            }
+            let Some(rx) = self.finishing.front() else {
+                break;
+            };
             let Some(result) = roadtruth_pipeline::jobs::receive(rx, wait) else {
                 break;
             };
@@ -361,7 +429,58 @@ struct Done {
 }
 
 impl Context<'_> {
+    /// Why a frame cannot be scored whatever the model says, from its truth alone: then it is
+    /// never sent to the model.
+    fn unscoreable(&self, truth: &FrameTruth) -> Option<Unscored> {
+        truth.unscored.or(match &truth.truth {
+            None => Some(Unscored::NoScan),
+            // Scoring counts lidar road pixels the prediction does not ignore: never more.
+            Some(_)
+                if truth.quality.lidar_road_pixels
+                    < self.params.score.min_lidar_road_pixels.max(1) =>
+            {
+                Some(Unscored::TooFewLidarRoadPixels)
+            }
+            Some(_) => None,
+        })
+    }
+
+    /// Finishes frames: decodes their images, asks the model for those that can be scored
+    /// (all in one call) when `with_model`, scores, and sends each on.
+    fn finish_all(&self, frames: Vec<Pending>, with_model: bool, model: &model::OpenModel) {
+        let mut frames: Vec<(Pending, Option<image::RgbImage>)> = frames
+            .into_iter()
+            .map(|mut p| {
+                let rgb = decode(p.image.take());
+                (p, rgb)
+            })
+            .collect();
+        let mut predictions: Vec<Option<RoadMask>> = Vec::new();
+        let mut jobs = Vec::new();
+        for (p, rgb) in &mut frames {
+            let job = std::mem::replace(&mut p.job, model::Job::Dir);
+            if let (true, Some(rgb)) = (with_model, rgb.as_ref()) {
+                jobs.push((job, p.truth.index, p.truth.stamp, rgb));
+            }
+        }
+        if !jobs.is_empty() {
+            predictions = model.run_batch(jobs);
+        }
+        let mut predictions = predictions.into_iter();
+        for (p, rgb) in frames {
+            let prediction = if with_model && rgb.is_some() {
+                predictions.next().flatten()
+            } else {
+                None
+            };
+            let done = self.complete(&p.truth, rgb, prediction);
+            // The receiver is gone only if the stream stopped on an error: nothing to tell.
+            let _ = p.done.send((p.truth, done));
+        }
+    }
+
     /// Scores one frame: decodes its image, asks the model, scores.
+    #[cfg(test)]
     fn finish(
         &self,
         truth: &FrameTruth,
@@ -369,22 +488,29 @@ impl Context<'_> {
         job: model::Job,
         model: &model::OpenModel,
     ) -> Done {
-        let rgb = image.and_then(|p| match p {
-            Payload::Image(i) => roadtruth_recording::image_decode::into_rgb8(i).ok(),
-            Payload::CompressedImage(i) => {
-                roadtruth_recording::image_decode::decode_compressed(&i).ok()
-            }
+        let rgb = decode(image);
+        let prediction = match (&rgb, self.unscoreable(truth)) {
+            (Some(rgb), None) => model.run(job, truth.index, truth.stamp, rgb),
             _ => None,
-        });
+        };
+        self.complete(truth, rgb, prediction)
+    }
+
+    /// Scores one frame from its image and the model's answer (`None`: not asked or none).
+    fn complete(
+        &self,
+        truth: &FrameTruth,
+        rgb: Option<image::RgbImage>,
+        prediction: Option<RoadMask>,
+    ) -> Done {
         let mut record = FrameRecord::new(truth);
         record.locate(&truth.location);
+        if record.unscored.is_none() {
+            record.unscored = self.unscoreable(truth);
+        }
         if rgb.is_none() && record.unscored.is_none() {
             record.unscored = Some(Unscored::NoImage);
         }
-        let prediction = match &rgb {
-            Some(rgb) => model.run(job, truth.index, truth.stamp, rgb),
-            None => None,
-        };
         if record.unscored.is_none() {
             match (&truth.truth, &prediction) {
                 (Some(t), Some(p)) => match score(t, p, self.params) {
@@ -414,6 +540,15 @@ impl Context<'_> {
             overlay,
         }
     }
+}
+
+/// A frame's image as RGB, `None` when it is missing or cannot be decoded.
+fn decode(image: Option<Payload>) -> Option<image::RgbImage> {
+    image.and_then(|p| match p {
+        Payload::Image(i) => roadtruth_recording::image_decode::into_rgb8(i).ok(),
+        Payload::CompressedImage(i) => roadtruth_recording::image_decode::decode_compressed(&i).ok(),
+        _ => None,
+    })
 }
 
 /// The paper's figure for one frame: image, lidar truth, prediction with its score.
@@ -559,7 +694,11 @@ mod tests {
             index: 3,
             stamp: Stamp(1),
             truth: Some(roadtruth_pipeline::TruthImage::new(8, 8)),
-            quality: roadtruth_pipeline::frame::Quality::default(),
+            // Enough lidar road for a score: only the missing image stands in the way.
+            quality: roadtruth_pipeline::frame::Quality {
+                lidar_road_pixels: 1000,
+                ..roadtruth_pipeline::frame::Quality::default()
+            },
             unscored: None,
             camera: None,
             odom_from_base: None,

@@ -4,12 +4,13 @@
 
 use std::collections::BTreeMap;
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use image::RgbImage;
 use roadtruth_recording::Payload;
 use roadtruth_segmentation::{
-    LabelDir, LabelRule, Manifest, ModelSpec, OnnxSegmenter, RuntimeOptions, SegError,
-    label_image_to_mask,
+    Device, LabelDir, LabelRule, Manifest, ModelSpec, OnnxSegmenter, RuntimeOptions, SegError,
+    SharedSegmenter, class_map_to_mask, label_image_to_mask, shared_segmenter,
 };
 use roadtruth_types::{Image, RoadMask, Stamp};
 
@@ -32,10 +33,21 @@ pub enum OpenModel {
         dir: LabelDir,
         rule: LabelRule,
     },
-    /// One session per worker thread: a session runs one image at a time.
+    /// The process's one session of the model ([`shared_segmenter`]): frames are preprocessed
+    /// on any thread, then take turns on it, `batch` at a time.
     Onnx {
-        sessions: Vec<Mutex<OnnxSegmenter>>,
+        session: SharedSegmenter,
+        manifest: Box<Manifest>,
         hash: String,
+        device: Device,
+        /// Frames per run (1 unless asked for and the graph's batch axis is dynamic).
+        batch: usize,
+        /// Input tensors given back after their run, reused by the next batch.
+        tensors: Mutex<Vec<Vec<f32>>>,
+        /// Frames sent to the network.
+        sent: AtomicU64,
+        /// Nanoseconds the session spent running them (the lock held, waits excluded).
+        busy_ns: AtomicU64,
     },
 }
 
@@ -52,12 +64,9 @@ pub enum Job {
 }
 
 impl OpenModel {
-    /// Opens a source; an ONNX model loads `sessions` sessions here, once.
-    pub fn open(
-        spec: &ModelSpec,
-        runtime: &RuntimeOptions,
-        sessions: usize,
-    ) -> Result<Self, SegError> {
+    /// Opens a source; an ONNX model takes the process's session of it (loaded here the
+    /// first time, on `runtime.device`).
+    pub fn open(spec: &ModelSpec, runtime: &RuntimeOptions) -> Result<Self, SegError> {
         Ok(match spec {
             ModelSpec::LabelTopic(topic) => Self::LabelTopic {
                 topic: topic.clone(),
@@ -71,10 +80,30 @@ impl OpenModel {
             ModelSpec::Onnx(path) => {
                 let manifest = Manifest::load(path)?;
                 let hash = manifest.sha256();
-                let sessions = (0..sessions.max(1))
-                    .map(|_| OnnxSegmenter::new(&manifest, runtime).map(Mutex::new))
-                    .collect::<Result<Vec<_>, _>>()?;
-                Self::Onnx { sessions, hash }
+                let session = shared_segmenter(&manifest, runtime)?;
+                let (device, dynamic) = {
+                    let s = session
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner);
+                    (s.device(), s.graph().dynamic_batch)
+                };
+                let asked = runtime.batch.max(1);
+                if asked > 1 && !dynamic {
+                    tracing::warn!(
+                        "--batch {asked}: {} has a fixed batch axis, so frames run one per call",
+                        manifest.onnx.display()
+                    );
+                }
+                Self::Onnx {
+                    session,
+                    manifest: Box::new(manifest),
+                    hash,
+                    device,
+                    batch: if dynamic { asked } else { 1 },
+                    tensors: Mutex::new(Vec::new()),
+                    sent: AtomicU64::new(0),
+                    busy_ns: AtomicU64::new(0),
+                }
             }
         })
     }
@@ -94,6 +123,44 @@ impl OpenModel {
         match self {
             Self::Onnx { hash, .. } => Some(hash),
             _ => None,
+        }
+    }
+
+    /// Frames per model call.
+    #[must_use]
+    pub fn batch(&self) -> usize {
+        match self {
+            Self::Onnx { batch, .. } => *batch,
+            _ => 1,
+        }
+    }
+
+    /// Where an ONNX model runs (`None` for label sources).
+    #[must_use]
+    pub fn device(&self) -> Option<Device> {
+        match self {
+            Self::Onnx { device, .. } => Some(*device),
+            _ => None,
+        }
+    }
+
+    /// Frames sent to the network so far (0 for label sources).
+    #[must_use]
+    pub fn frames_sent(&self) -> u64 {
+        match self {
+            Self::Onnx { sent, .. } => sent.load(Ordering::Relaxed),
+            _ => 0,
+        }
+    }
+
+    /// Time the network spent on the frames sent (zero for label sources): the model alone.
+    #[must_use]
+    pub fn inference_time(&self) -> std::time::Duration {
+        match self {
+            Self::Onnx { busy_ns, .. } => {
+                std::time::Duration::from_nanos(busy_ns.load(Ordering::Relaxed))
+            }
+            _ => std::time::Duration::ZERO,
         }
     }
 
@@ -126,7 +193,7 @@ impl OpenModel {
                 image.map(|image| label_image_to_mask(&image, rule))
             }
             (Self::LabelDir { dir, rule }, _) => dir.mask_for(index, stamp, rule).transpose(),
-            (Self::Onnx { sessions, .. }, _) => Some(run_free_session(sessions, rgb)),
+            (Self::Onnx { .. }, _) => self.run_onnx(&[rgb]).pop(),
             (Self::LabelTopic { .. }, _) => None,
         };
         match result? {
@@ -139,30 +206,83 @@ impl OpenModel {
     }
 }
 
-/// The labels, also after a panic elsewhere poisoned the lock (a map is never half-updated).
-fn lock(
-    labels: &Mutex<BTreeMap<Stamp, Image>>,
-) -> std::sync::MutexGuard<'_, BTreeMap<Stamp, Image>> {
-    labels
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner)
-}
+impl OpenModel {
+    /// The model's answers for several frames (one call of the network for an ONNX model);
+    /// `None` (with a warning) where it has none.
+    pub fn run_batch(&self, frames: Vec<(Job, u64, Stamp, &RgbImage)>) -> Vec<Option<RoadMask>> {
+        if !matches!(self, Self::Onnx { .. }) {
+            return frames
+                .into_iter()
+                .map(|(job, index, stamp, rgb)| self.run(job, index, stamp, rgb))
+                .collect();
+        }
+        let rgbs: Vec<&RgbImage> = frames.iter().map(|f| f.3).collect();
+        self.run_onnx(&rgbs)
+            .into_iter()
+            .zip(&frames)
+            .map(|(mask, (_, index, ..))| match mask {
+                Ok(mask) => Some(mask),
+                Err(e) => {
+                    tracing::warn!("frame {index}: {e}");
+                    None
+                }
+            })
+            .collect()
+    }
 
-fn run_free_session(
-    sessions: &[Mutex<OnnxSegmenter>],
-    rgb: &RgbImage,
-) -> Result<RoadMask, SegError> {
-    // Try each session without waiting; if all are busy, wait for the first.
-    for s in sessions {
-        if let Ok(mut session) = s.try_lock() {
-            return session.segment(rgb);
+    /// Preprocesses `rgbs` into a pooled tensor (no lock held), runs them through the session
+    /// in one call, and maps the class maps back to each image (again without the lock).
+    fn run_onnx(&self, rgbs: &[&RgbImage]) -> Vec<Result<RoadMask, SegError>> {
+        let Self::Onnx {
+            session,
+            manifest,
+            tensors,
+            sent,
+            busy_ns,
+            ..
+        } = self
+        else {
+            return Vec::new();
+        };
+        let mut tensor = lock(tensors).pop().unwrap_or_default();
+        let maps = OnnxSegmenter::fill_batch(manifest, rgbs, &mut tensor).and_then(|()| {
+            sent.fetch_add(rgbs.len() as u64, Ordering::Relaxed);
+            let mut session = session
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            let started = std::time::Instant::now();
+            let maps = session.classify_prepared(&tensor, rgbs.len());
+            let ns = u64::try_from(started.elapsed().as_nanos()).unwrap_or(u64::MAX);
+            busy_ns.fetch_add(ns, Ordering::Relaxed);
+            maps
+        });
+        lock(tensors).push(tensor);
+        let output = &manifest.output;
+        match maps {
+            Ok(maps) => maps
+                .iter()
+                .zip(rgbs)
+                .map(|(map, rgb)| {
+                    Ok(class_map_to_mask(
+                        map,
+                        rgb.width(),
+                        rgb.height(),
+                        &output.road_ids,
+                        &output.ignore_ids,
+                    ))
+                })
+                .collect(),
+            Err(e) => {
+                let message = e.to_string();
+                rgbs.iter()
+                    .map(|_| Err(SegError::Image(message.clone())))
+                    .collect()
+            }
         }
     }
-    match sessions.first().map(Mutex::lock) {
-        Some(Ok(mut session)) => session.segment(rgb),
-        Some(Err(poisoned)) => poisoned.into_inner().segment(rgb),
-        None => Err(SegError::ModelSpec {
-            given: "onnx model without a session".into(),
-        }),
-    }
+}
+
+/// The labels, also after a panic elsewhere poisoned the lock (a map is never half-updated).
+fn lock<T>(value: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    value.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }

@@ -25,6 +25,10 @@ pub struct Provenance {
     /// projected with.
     pub calibration_hash: String,
     pub topics: BTreeMap<&'static str, Option<String>>,
+    /// Which frames were evaluated (also inside the params hash when any rule is on).
+    pub sample: roadtruth_pipeline::params::SampleParams,
+    /// The execution provider an ONNX model ran on (`cpu`, `cuda`, …); `null` for labels.
+    pub device: Option<&'static str>,
 }
 
 impl Provenance {
@@ -56,6 +60,8 @@ impl Provenance {
             params_hash: params_hash(&options.params),
             calibration_hash: sha256(calibration.as_bytes()),
             topics,
+            sample: options.params.sample.clone(),
+            device: model.device().map(crate::Device::name),
         }
     }
 }
@@ -100,6 +106,10 @@ pub struct EvalSummary {
     pub worst_regions: Vec<Region>,
     /// Messages of the recording that could not be decoded and were skipped.
     pub messages_skipped: usize,
+    /// Which frames were evaluated: the frames sampled out are not in `frames_total`.
+    pub sampling: crate::SamplingSummary,
+    /// Frames sent to the model: only frames whose truth can be scored are.
+    pub frames_sent_to_model: u64,
     pub provenance: Provenance,
 }
 
@@ -194,6 +204,8 @@ impl EvalSummary {
             worst_frames: worst,
             worst_regions: worst_regions(records),
             messages_skipped: 0,
+            sampling: crate::SamplingSummary::default(),
+            frames_sent_to_model: 0,
             provenance,
         }
     }

@@ -17,6 +17,46 @@ pub struct Params {
     pub conditions: crate::conditions::ConditionParams,
     pub geolocation: crate::geolocate::GeolocateParams,
     pub overlay: crate::overlay::OverlayParams,
+    /// Which frames are evaluated at all; left out of the TOML (and so of the params hash)
+    /// while it keeps every frame.
+    #[serde(skip_serializing_if = "SampleParams::keeps_every_frame")]
+    pub sample: SampleParams,
+}
+
+/// Frame sampling: which camera frames an evaluation looks at. Frames sampled out are not
+/// evaluated and are not rows. At most one rule is on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SampleParams {
+    /// Every n-th camera frame, by frame index (1: all).
+    pub every: u64,
+    /// A frame each time the vehicle has travelled another this many metres (0: off), plus one
+    /// frame when it comes to a stop, so a stop gives one frame, not one per period.
+    pub every_m: f64,
+    /// A frame each time another this many seconds have passed since the first frame (0: off).
+    pub every_s: f64,
+    /// Below this speed (m/s, over the time since the previous frame) the vehicle is stopped,
+    /// for `every_m`.
+    pub stopped_below_m_s: f64,
+}
+
+impl Default for SampleParams {
+    fn default() -> Self {
+        Self {
+            every: 1,
+            every_m: 0.0,
+            every_s: 0.0,
+            stopped_below_m_s: 0.1,
+        }
+    }
+}
+
+impl SampleParams {
+    /// True when no rule is on: every frame is evaluated.
+    #[must_use]
+    pub fn keeps_every_frame(&self) -> bool {
+        self.every <= 1 && self.every_m == 0.0 && self.every_s == 0.0
+    }
 }
 
 /// How the lidar is interpreted (step 1 and 4). `auto` picks a profile from the ring count.
@@ -284,7 +324,12 @@ impl Params {
     /// The defaults as TOML, every key written out.
     #[must_use]
     pub fn default_toml() -> String {
-        toml::to_string_pretty(&Self::default()).unwrap_or_default()
+        let mut text = toml::to_string_pretty(&Self::default()).unwrap_or_default();
+        // `sample` is skipped while it keeps every frame; the defaults still show it.
+        let sample = toml::to_string_pretty(&SampleParams::default()).unwrap_or_default();
+        text.push_str("\n[sample]\n");
+        text.push_str(&sample);
+        text
     }
 
     /// Checks the values that would make a step meaningless.
@@ -341,6 +386,30 @@ impl Params {
         if self.project.depth_cell_px == 0 {
             return bad("project.depth_cell_px", "0".into(), "must be ≥ 1");
         }
+        let sample = &self.sample;
+        for (field, value) in [
+            ("sample.every_m", sample.every_m),
+            ("sample.every_s", sample.every_s),
+            ("sample.stopped_below_m_s", sample.stopped_below_m_s),
+        ] {
+            if !value.is_finite() || value < 0.0 {
+                return bad(field, value.to_string(), "must be a number ≥ 0");
+            }
+        }
+        if sample.every == 0 {
+            return bad("sample.every", "0".into(), "must be ≥ 1 (1 keeps every frame)");
+        }
+        let rules = [sample.every > 1, sample.every_m > 0.0, sample.every_s > 0.0];
+        if rules.iter().filter(|on| **on).count() > 1 {
+            return bad(
+                "sample",
+                format!(
+                    "every = {}, every_m = {}, every_s = {}",
+                    sample.every, sample.every_m, sample.every_s
+                ),
+                "at most one of every, every_m and every_s may be on",
+            );
+        }
         let [b1, b2, b3] = self.score.band_thresholds_pct;
         if !(b1 >= b2 && b2 >= b3) {
             return bad(
@@ -377,7 +446,27 @@ mod tests {
         let text = Params::default_toml();
         assert!(text.contains("past_scans = 20"), "{text}");
         assert!(text.contains("voxel_m = 0.05"));
+        assert!(text.contains("[sample]") && text.contains("every_m = 0.0"), "{text}");
         assert_eq!(Params::from_toml(&text).expect("parses"), Params::default());
+    }
+
+    #[test]
+    fn sampling_that_keeps_every_frame_leaves_the_params_hash_text_alone() {
+        let text = toml::to_string(&Params::default()).expect("toml");
+        assert!(!text.contains("sample"), "{text}");
+        let sampled = Params {
+            sample: SampleParams {
+                every_m: 2.0,
+                ..SampleParams::default()
+            },
+            ..Params::default()
+        };
+        let text = toml::to_string(&sampled).expect("toml");
+        assert!(text.contains("[sample]") && text.contains("every_m = 2.0"), "{text}");
+        let err = Params::from_toml("[sample]\nevery_m = -1\n").expect_err("negative");
+        assert!(err.to_string().contains("sample.every_m"), "{err}");
+        let err = Params::from_toml("[sample]\nevery = 0\n").expect_err("zero");
+        assert!(err.to_string().contains("sample.every"), "{err}");
     }
 
     #[test]

@@ -32,7 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &m,
         &RuntimeOptions {
             intra_threads: threads,
-            ort_library: None,
+            ..RuntimeOptions::default()
         },
     )?;
     for img in images.iter().take(2) {

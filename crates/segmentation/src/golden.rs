@@ -169,6 +169,7 @@ pub fn check_golden(seg: &mut OnnxSegmenter) -> Result<Vec<GoldenReport>, SegErr
 
 fn check_case(seg: &mut OnnxSegmenter, case: &GoldenCase) -> Result<GoldenReport, SegError> {
     let input = seg.manifest().input.clone();
+    let tol = case.tolerances(seg.device());
     let road_ids = seg.manifest().output.road_ids.clone();
     let img = RgbImage::from_pixel(input.width, input.height, Rgb(case.fill_rgb));
     let tensor = seg.input_tensor(&img)?;
@@ -180,14 +181,14 @@ fn check_case(seg: &mut OnnxSegmenter, case: &GoldenCase) -> Result<GoldenReport
     let mut findings = Vec::new();
     let mut input_ok = true;
     if let Some(expected) = case.input_values
-        && !close(input_values, expected, case.input_tolerance)
+        && !close(input_values, expected, tol.input)
     {
         input_ok = false;
         findings.extend(diagnose_input(
             &input,
             case.fill_rgb,
             expected,
-            case.input_tolerance,
+            tol.input,
         ));
     }
     let probe = Probe {
@@ -221,12 +222,12 @@ fn check_case(seg: &mut OnnxSegmenter, case: &GoldenCase) -> Result<GoldenReport
             .map(|(a, b)| (a - b).abs())
             .fold(0.0f32, f32::max);
         max_logit_diff = Some(max_logit_diff.map_or(d, |m: f32| m.max(d)));
-        if d.is_nan() || d > case.logit_tolerance {
+        if d.is_nan() || d > tol.logit {
             findings.push(GoldenFinding {
                 field: if input_ok { "model".into() } else { "output".into() },
                 message: format!(
                     "logits at (row {}, col {}) differ from the golden values by up to {d:.4} (tolerance {}); {downstream}",
-                    want.row, want.col, case.logit_tolerance
+                    want.row, want.col, tol.logit
                 ),
             });
         }
@@ -258,7 +259,7 @@ fn check_case(seg: &mut OnnxSegmenter, case: &GoldenCase) -> Result<GoldenReport
             })
             .max_by_key(|&(_, w, g)| w.abs_diff(g));
         if let Some((k, w, g)) =
-            worst.filter(|&(_, w, g)| w.abs_diff(g) as f64 / total > case.histogram_tolerance)
+            worst.filter(|&(_, w, g)| w.abs_diff(g) as f64 / total > tol.histogram)
         {
             findings.push(GoldenFinding {
                 field: if input_ok { "model".into() } else { "output".into() },
@@ -268,7 +269,7 @@ fn check_case(seg: &mut OnnxSegmenter, case: &GoldenCase) -> Result<GoldenReport
     }
     let road_fraction_bottom_half = map.road_fraction_bottom_half(&road_ids);
     if let Some(want) = case.road_fraction_bottom_half
-        && (road_fraction_bottom_half - want).abs() > case.road_fraction_tolerance
+        && (road_fraction_bottom_half - want).abs() > tol.road_fraction
     {
         {
             findings.push(GoldenFinding {

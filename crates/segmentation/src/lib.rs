@@ -9,7 +9,9 @@
 //! Start reading at [`Manifest`] (the format is documented in `models/README.md`), then
 //! [`OnnxSegmenter::new`] and [`golden::check_golden`].
 
+pub mod device;
 mod error;
+pub mod fixtures;
 pub mod golden;
 mod label;
 pub mod manifest;
@@ -18,10 +20,14 @@ pub mod preprocess;
 pub mod runtime;
 mod spec;
 
+pub use device::Device;
 pub use error::SegError;
 pub use label::{LabelDir, LabelRule, label_image_to_mask, label_png_to_mask};
 pub use manifest::Manifest;
-pub use onnx::{ClassMap, GraphInfo, OnnxSegmenter, Probe, Timings, class_map_to_mask};
+pub use onnx::{
+    ClassMap, GraphInfo, OnnxSegmenter, Probe, SharedSegmenter, Timings, class_map_to_mask,
+    shared_segmenter,
+};
 pub use roadtruth_types::RoadMask;
 pub use runtime::RuntimeOptions;
 pub use spec::ModelSpec;

@@ -226,6 +226,47 @@ pub struct GoldenCase {
     /// Allowed difference of that fraction (default 1e-3).
     #[serde(default = "default_fraction_tolerance")]
     pub road_fraction_tolerance: f64,
+    /// Tolerances on other execution providers, by `--device` name (`[golden.providers.cuda]`),
+    /// where their arithmetic differs (fp16, fused kernels); unset keys keep the ones above.
+    #[serde(default)]
+    pub providers: std::collections::BTreeMap<String, ProviderTolerances>,
+}
+
+/// A golden case's tolerances on one execution provider.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProviderTolerances {
+    pub input_tolerance: Option<f32>,
+    pub logit_tolerance: Option<f32>,
+    pub histogram_tolerance: Option<f64>,
+    pub road_fraction_tolerance: Option<f64>,
+}
+
+/// A golden case's tolerances as they apply on one provider.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerances {
+    pub input: f32,
+    pub logit: f32,
+    pub histogram: f64,
+    pub road_fraction: f64,
+}
+
+impl GoldenCase {
+    /// The tolerances on `device` (its `providers` entry over the case's own).
+    #[must_use]
+    pub fn tolerances(&self, device: crate::Device) -> Tolerances {
+        let p = self
+            .providers
+            .get(device.name())
+            .cloned()
+            .unwrap_or_default();
+        Tolerances {
+            input: p.input_tolerance.unwrap_or(self.input_tolerance),
+            logit: p.logit_tolerance.unwrap_or(self.logit_tolerance),
+            histogram: p.histogram_tolerance.unwrap_or(self.histogram_tolerance),
+            road_fraction: p.road_fraction_tolerance.unwrap_or(self.road_fraction_tolerance),
+        }
+    }
 }
 
 fn default_input_tolerance() -> f32 {
@@ -382,6 +423,16 @@ impl Manifest {
             folder.join(raw.onnx)
         };
         for (i, g) in raw.golden.iter().enumerate() {
+            if let Some(bad) = g
+                .providers
+                .keys()
+                .find(|k| k.parse::<crate::Device>().is_err() || *k == "auto")
+            {
+                return Err(field(
+                    &format!("golden[{i}].providers.{bad}"),
+                    "is not a device: use cpu, cuda, tensorrt or openvino".to_owned(),
+                ));
+            }
             if let Some(l) = g.logits.iter().find(|l| l.row >= height || l.col >= width) {
                 return Err(field(
                     &format!("golden[{i}].logits"),

@@ -1,6 +1,7 @@
 //! An ONNX model run through ONNX Runtime as the manifest says: one session, checked against the
 //! graph when it is created, reused for every image of one worker thread.
 
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use image::RgbImage;
@@ -9,6 +10,7 @@ use ort::value::{TensorElementType, TensorRef, ValueType};
 use roadtruth_types::RoadMask;
 
 use crate::SegError;
+use crate::device::{self, Device};
 use crate::manifest::{Layout, Manifest, OutputKind};
 use crate::preprocess::{check_image, fill_input};
 use crate::runtime::{RuntimeOptions, runtime};
@@ -87,6 +89,60 @@ pub struct OnnxSegmenter {
     buffer: Vec<f32>,
     last: Timings,
     last_output_shape: Vec<i64>,
+    /// The execution provider the session runs on (never `Auto`).
+    device: Device,
+    /// Images run through the session since it was created.
+    images_run: u64,
+}
+
+/// One session shared by every evaluation of a process ([`shared_segmenter`]).
+pub type SharedSegmenter = Arc<Mutex<OnnxSegmenter>>;
+
+/// Sessions kept open between evaluations, most recently used last.
+static SHARED: Mutex<Vec<(SessionKey, SharedSegmenter)>> = Mutex::new(Vec::new());
+
+/// Sessions [`shared_segmenter`] keeps open (a session of ESPNet holds ~100–300 MB).
+pub const SHARED_SESSIONS: usize = 2;
+
+/// What makes two sessions interchangeable.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct SessionKey {
+    /// The manifest's and the weights' sha256.
+    model: String,
+    device: Device,
+    intra_threads: usize,
+}
+
+/// The process's session for `manifest` on `options.device`: created (and, on a provider other
+/// than the CPU, checked against the manifest's golden values) the first time, then reused by
+/// every later evaluation, so a worker's jobs find it loaded and warm. One session per model:
+/// evaluations running at once take turns on it (each run uses every intra-op thread).
+pub fn shared_segmenter(
+    manifest: &Manifest,
+    options: &RuntimeOptions,
+) -> Result<SharedSegmenter, SegError> {
+    let key = SessionKey {
+        model: manifest.sha256(),
+        device: options.device,
+        intra_threads: options.intra_threads,
+    };
+    let mut shared = SHARED.lock().unwrap_or_else(PoisonError::into_inner);
+    if let Some(i) = shared.iter().position(|(k, _)| *k == key) {
+        let entry = shared.remove(i);
+        let segmenter = Arc::clone(&entry.1);
+        shared.push(entry);
+        return Ok(segmenter);
+    }
+    let mut segmenter = OnnxSegmenter::new(manifest, options)?;
+    if segmenter.device() != Device::Cpu {
+        segmenter.check_golden_on_device()?;
+    }
+    let segmenter = Arc::new(Mutex::new(segmenter));
+    if shared.len() >= SHARED_SESSIONS {
+        shared.remove(0);
+    }
+    shared.push((key, Arc::clone(&segmenter)));
+    Ok(segmenter)
 }
 
 fn dims(shape: &[i64]) -> String {
@@ -135,6 +191,7 @@ impl OnnxSegmenter {
         builder = builder
             .with_inter_threads(1)
             .map_err(|e| SegError::ort("setting inter-op threads", e))?;
+        let (mut builder, device) = device::register(builder, options.device, &rt.library)?;
         let session = builder
             .commit_from_file(&manifest.onnx)
             .map_err(|e| SegError::ort(format!("loading {}", manifest.onnx.display()), e))?;
@@ -146,7 +203,99 @@ impl OnnxSegmenter {
             buffer: Vec::new(),
             last: Timings::default(),
             last_output_shape: Vec::new(),
+            device,
+            images_run: 0,
         })
+    }
+
+    /// The execution provider the session runs on.
+    #[must_use]
+    pub fn device(&self) -> Device {
+        self.device
+    }
+
+    /// Images run through the session since it was created.
+    #[must_use]
+    pub fn images_run(&self) -> u64 {
+        self.images_run
+    }
+
+    /// Runs the manifest's golden cases on this session's provider; an error names the case,
+    /// what differs and the per-provider tolerances that would accept it.
+    pub fn check_golden_on_device(&mut self) -> Result<(), SegError> {
+        let reports = crate::golden::check_golden(self)?;
+        let failed: Vec<String> = reports
+            .iter()
+            .filter(|r| !r.passed)
+            .map(|r| {
+                let findings: Vec<String> = r
+                    .findings
+                    .iter()
+                    .map(|f| format!("{}: {}", f.field, f.message))
+                    .collect();
+                format!("golden case `{}`: {}", r.case, findings.join("; "))
+            })
+            .collect();
+        if failed.is_empty() {
+            tracing::info!(
+                device = self.device.name(),
+                cases = reports.len(),
+                "golden values hold on {}",
+                self.device.provider_name()
+            );
+            return Ok(());
+        }
+        Err(SegError::Runtime(format!(
+            "manifest {}: on --device {} ({}) {}; if that provider's precision explains it, give \
+             the case tolerances for it ([golden.providers.{}] logit_tolerance = …, see \
+             models/README.md)",
+            self.manifest.path.display(),
+            self.device,
+            self.device.provider_name(),
+            failed.join(" | "),
+            self.device
+        )))
+    }
+
+    /// Fills `buffer` with the input tensor of `rgbs` as the manifest says (preprocessing only:
+    /// no session, so it runs on any thread while a session is busy).
+    pub fn fill_batch(
+        manifest: &Manifest,
+        rgbs: &[&RgbImage],
+        buffer: &mut Vec<f32>,
+    ) -> Result<(), SegError> {
+        let input = &manifest.input;
+        let per_image = 3 * input.width as usize * input.height as usize;
+        buffer.resize(per_image * rgbs.len(), 0.0);
+        for (rgb, chunk) in rgbs.iter().zip(buffer.chunks_exact_mut(per_image)) {
+            check_image(rgb)?;
+            fill_input(rgb, input, chunk)?;
+        }
+        Ok(())
+    }
+
+    /// Class maps of the `images` whose input tensor [`Self::fill_batch`] made: one run when
+    /// the graph's batch axis is dynamic, else one run per image.
+    pub fn classify_prepared(
+        &mut self,
+        tensor: &[f32],
+        images: usize,
+    ) -> Result<Vec<ClassMap>, SegError> {
+        if images == 0 {
+            return Ok(Vec::new());
+        }
+        if self.graph.dynamic_batch || images == 1 {
+            return self
+                .run_tensor(tensor, images, Duration::ZERO, &Probe::default())
+                .map(|(maps, _)| maps);
+        }
+        let per_image = tensor.len() / images;
+        let mut maps = Vec::with_capacity(images);
+        for chunk in tensor.chunks_exact(per_image) {
+            let (mut m, _) = self.run_tensor(chunk, 1, Duration::ZERO, &Probe::default())?;
+            maps.append(&mut m);
+        }
+        Ok(maps)
     }
 
     /// The manifest this segmenter runs.
@@ -257,25 +406,32 @@ impl OnnxSegmenter {
         if rgbs.is_empty() {
             return Ok((Vec::new(), Vec::new()));
         }
-        for rgb in rgbs {
-            check_image(rgb)?;
-        }
         let started = Instant::now();
+        let mut buffer = std::mem::take(&mut self.buffer);
+        let filled = Self::fill_batch(&self.manifest, rgbs, &mut buffer);
+        let preprocess = started.elapsed();
+        let result = filled.and_then(|()| self.run_tensor(&buffer, rgbs.len(), preprocess, probe));
+        self.buffer = buffer;
+        result
+    }
+
+    /// One run of the session on a filled input tensor of `images` images.
+    fn run_tensor(
+        &mut self,
+        buffer: &[f32],
+        images: usize,
+        preprocess: Duration,
+        probe: &Probe,
+    ) -> Result<(Vec<ClassMap>, Vec<Vec<f32>>), SegError> {
         let input = &self.manifest.input;
-        let per_image = 3 * input.width as usize * input.height as usize;
-        self.buffer.resize(per_image * rgbs.len(), 0.0);
-        for (rgb, chunk) in rgbs.iter().zip(self.buffer.chunks_exact_mut(per_image)) {
-            fill_input(rgb, input, chunk)?;
-        }
-        let n = rgbs.len() as i64;
+        let n = images as i64;
         let (h, w) = (i64::from(input.height), i64::from(input.width));
         let shape = match input.layout {
             Layout::Nchw => [n, 3, h, w],
             Layout::Nhwc => [n, h, w, 3],
         };
-        let preprocess = started.elapsed();
         let started = Instant::now();
-        let tensor = TensorRef::from_array_view((shape, &self.buffer[..]))
+        let tensor = TensorRef::from_array_view((shape, buffer))
             .map_err(|e| SegError::ort("building the input tensor", e))?;
         let input_name = input.name.clone();
         let output = self.manifest.output.clone();
@@ -283,6 +439,7 @@ impl OnnxSegmenter {
             .session
             .run(ort::inputs![input_name => tensor])
             .map_err(|e| SegError::ort(format!("running {}", self.manifest.onnx.display()), e))?;
+        self.images_run += images as u64;
         let inference = started.elapsed();
         let started = Instant::now();
         let value = outputs.get(&output.name).ok_or_else(|| {
@@ -300,10 +457,10 @@ impl OnnxSegmenter {
                     .try_extract_tensor::<f32>()
                     .map_err(|e| SegError::ort(format!("reading output `{}`", output.name), e))?;
                 let (b, c, oh, ow) = logits_dims(shape, output.layout, &output.name)?;
-                if b != rgbs.len() {
+                if b != images {
                     return Err(SegError::ort(
                         "reading the output",
-                        format!("batch of {} images gave {b} outputs", rgbs.len()),
+                        format!("batch of {} images gave {b} outputs", images),
                     ));
                 }
                 if let Some(bad) = output
@@ -348,7 +505,7 @@ impl OnnxSegmenter {
                 (maps, scores)
             }
             OutputKind::ClassIds => {
-                let maps = extract_ids(value, &output.name, rgbs.len())?;
+                let maps = extract_ids(value, &output.name, images)?;
                 (maps, Vec::new())
             }
         };
@@ -356,7 +513,7 @@ impl OnnxSegmenter {
             preprocess,
             inference,
             postprocess: started.elapsed(),
-            images: rgbs.len(),
+            images,
         };
         Ok((maps, scores))
     }

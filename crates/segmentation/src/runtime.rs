@@ -22,6 +22,10 @@ pub struct RuntimeOptions {
     pub intra_threads: usize,
     /// The `libonnxruntime.so` to load; `None` searches (see [`resolve_library`]).
     pub ort_library: Option<PathBuf>,
+    /// The execution provider (`--device`).
+    pub device: crate::Device,
+    /// Frames per inference call where the graph's batch axis is dynamic (0 or 1: one).
+    pub batch: usize,
 }
 
 /// Where a library path came from, for messages.

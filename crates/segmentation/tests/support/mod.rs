@@ -48,7 +48,7 @@ pub fn runtime() -> Option<RuntimeOptions> {
     match roadtruth_segmentation::runtime::resolve_library(None) {
         Ok(_) => Some(RuntimeOptions {
             intra_threads: 2,
-            ort_library: None,
+            ..RuntimeOptions::default()
         }),
         Err(e) => {
             println!("SKIP: {e}");
