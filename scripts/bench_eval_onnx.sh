@@ -7,7 +7,7 @@
 #       decoded up front, preprocessing + argmax + mask included,
 # with --batch 1 and --batch BATCH, REPEAT times each, alternating in one run; peak RSS by
 # /usr/bin/time. Prints every run, then a table of medians (and min–max).
-#   scripts/bench_eval_onnx.sh [REPEAT=3] [FRAMES=108] [BATCH=4]
+#   [ROADTRUTH_BIN=…] scripts/bench_eval_onnx.sh [REPEAT=3] [FRAMES=108] [BATCH=4]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 REPEAT=${1:-3}
@@ -16,11 +16,23 @@ BATCH=${3:-4}
 SHARED=${ROADTRUTH_SHARED_DATA:-../shared/data}
 PY=${ROADTRUTH_PYTHON:-.venv/bin/python}
 MANIFEST=models/espnet_p2_q8.toml
-cargo build --release --locked --bin roadtruth >&2
-BIN=${CARGO_TARGET_DIR:-target}/release/roadtruth
+# ROADTRUTH_BIN=target/debug/roadtruth skips the release build (the dev profile optimises every
+# crate on this path at opt-level 2: see Cargo.toml).
+if [[ -n "${ROADTRUTH_BIN:-}" ]]; then
+  BIN=$ROADTRUTH_BIN
+else
+  cargo build --release --locked --bin roadtruth >&2
+  BIN=${CARGO_TARGET_DIR:-target}/release/roadtruth
+fi
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 drive="$work/kitti_0052_x$FRAMES"
+# The manifest's onnx path is relative to models/; point a copy at $SHARED when that is elsewhere.
+if [[ ! -f models/../../shared/data/models/espnet_cityscapes/espnet_p2_q8.onnx ]]; then
+  sed "s|^onnx = .*|onnx = \"$(realpath "$SHARED")/models/espnet_cityscapes/espnet_p2_q8.onnx\"|" \
+    "$MANIFEST" >"$work/espnet_p2_q8.toml"
+  MANIFEST="$work/espnet_p2_q8.toml"
+fi
 "$PY" scripts/reference/kitti_repeat.py "$SHARED/kitti/raw/2011_09_26_drive_0052_sync" "$drive" "$FRAMES"
 runs="$work/runs.jsonl"
 for i in $(seq "$REPEAT"); do

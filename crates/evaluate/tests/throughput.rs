@@ -122,8 +122,8 @@ fn every_m_2_on_a_drive_with_a_10_s_stop_gives_frames_2_m_apart_and_one_in_the_s
     assert!(worst <= 2.0 + 1.3, "largest gap {worst:.2} m");
 }
 
-/// The drive at `src` without the lidar's and the GNSS's messages in `gap` (s of log time
-/// from the first message), copied record by record.
+/// The drive at `src` without the lidar's (both clouds) and the GNSS's messages in `gap` (s
+/// of log time from the first message), copied record by record.
 fn drop_out(src: &Path, dst: &Path, gap: std::ops::Range<f64>) -> usize {
     let bytes = std::fs::read(src).expect("read");
     let file = std::fs::File::create(dst).expect("create");
@@ -135,7 +135,7 @@ fn drop_out(src: &Path, dst: &Path, gap: std::ops::Range<f64>) -> usize {
         let t0 = *start.get_or_insert(message.log_time);
         let t = (message.log_time - t0) as f64 * 1e-9;
         let topic = message.channel.topic.as_str();
-        if (topic == "/lidar/points" || topic == "/gnss/fix") && gap.contains(&t) {
+        if (topic.starts_with("/lidar/") || topic == "/gnss/fix") && gap.contains(&t) {
             dropped += 1;
             continue;
         }
