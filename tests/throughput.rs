@@ -28,7 +28,16 @@ fn simulate(dir: &Path) -> PathBuf {
     let drive = dir.join("drive.mcap");
     succeed(
         roadtruth()
-            .args(["simulate", "--seconds", "6", "--width", "480", "--height", "302", "--out"])
+            .args([
+                "simulate",
+                "--seconds",
+                "6",
+                "--width",
+                "480",
+                "--height",
+                "302",
+                "--out",
+            ])
             .arg(&drive),
     );
     drive
@@ -56,7 +65,12 @@ fn eval_every_m_writes_only_the_kept_frames_and_records_the_sampling() {
         roadtruth()
             .arg("eval")
             .arg(&drive)
-            .args(["--model", "label-topic:/segmentation/truth", "--every-m", "2"])
+            .args([
+                "--model",
+                "label-topic:/segmentation/truth",
+                "--every-m",
+                "2",
+            ])
             .args(["--overlay-every", "0", "--out"])
             .arg(&out),
     );
@@ -75,20 +89,34 @@ fn eval_every_m_writes_only_the_kept_frames_and_records_the_sampling() {
     assert_eq!(summary["frames_total"].as_u64(), Some(kept));
     assert_eq!(summary["provenance"]["sample"]["every_m"], 2.0);
     let csv = std::fs::read_to_string(out.join("frames.csv")).expect("csv");
-    assert_eq!(csv.lines().count() as u64, kept + 1, "one row per kept frame");
+    assert_eq!(
+        csv.lines().count() as u64,
+        kept + 1,
+        "one row per kept frame"
+    );
 
     // Two rules at once are refused, naming them.
     let both = roadtruth()
         .arg("eval")
         .arg(&drive)
-        .args(["--model", "label-topic:/segmentation/truth", "--every-m", "2", "--every", "3"])
+        .args([
+            "--model",
+            "label-topic:/segmentation/truth",
+            "--every-m",
+            "2",
+            "--every",
+            "3",
+        ])
         .arg("--out")
         .arg(dir.path().join("both"))
         .output()
         .expect("runs");
     assert_eq!(both.status.code(), Some(2));
     let err = String::from_utf8_lossy(&both.stderr);
-    assert!(err.contains("--every-m") && err.contains("--every"), "{err}");
+    assert!(
+        err.contains("--every-m") && err.contains("--every"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -151,7 +179,15 @@ fn eval_on_auto_without_a_gpu_runs_on_the_cpu_with_a_warning() {
             .arg(&drive)
             .arg("--model")
             .arg(format!("onnx:{}", manifest.display()))
-            .args(["--device", "auto", "--batch", "4", "--overlay-every", "0", "--out"])
+            .args([
+                "--device",
+                "auto",
+                "--batch",
+                "4",
+                "--overlay-every",
+                "0",
+                "--out",
+            ])
             .arg(&results),
     );
     let err = String::from_utf8_lossy(&out.stderr);

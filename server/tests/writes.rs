@@ -268,7 +268,11 @@ async fn an_evaluation_request_samples_frames_into_its_params_and_bad_sampling_i
     let every_2m = sampled(json!({"every_m": 2})).await;
     assert_eq!(every_2m.status, StatusCode::ACCEPTED, "{:?}", every_2m.body);
     let id = every_2m.json()["id"].as_str().expect("id").to_owned();
-    assert_ne!(json!(id), all.json()["id"], "another evaluation than every frame's");
+    assert_ne!(
+        json!(id),
+        all.json()["id"],
+        "another evaluation than every frame's"
+    );
     let details = api
         .call(
             Method::GET,
@@ -278,7 +282,11 @@ async fn an_evaluation_request_samples_frames_into_its_params_and_bad_sampling_i
         )
         .await
         .json();
-    assert_eq!(details["params"]["sample"]["every_m"], json!(2.0), "{details}");
+    assert_eq!(
+        details["params"]["sample"]["every_m"],
+        json!(2.0),
+        "{details}"
+    );
     assert_eq!(details["params"]["sample"]["every"], json!(1));
     // The same sampling again is the same evaluation; the same rule as params too.
     assert_eq!(sampled(json!({"every_m": 2})).await.json()["id"], json!(id));
@@ -301,7 +309,10 @@ async fn an_evaluation_request_samples_frames_into_its_params_and_bad_sampling_i
             "{bad}: {}",
             answer.status
         );
-        let detail = answer.json()["detail"].as_str().unwrap_or_default().to_owned();
+        let detail = answer.json()["detail"]
+            .as_str()
+            .unwrap_or_default()
+            .to_owned();
         assert!(detail.contains(named), "{bad}: {detail}");
     }
 }

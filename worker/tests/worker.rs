@@ -480,7 +480,10 @@ async fn a_sampled_evaluation_stores_a_frame_per_2_m_and_one_in_a_10_s_stop(pool
             "{job}"
         );
     }
-    let rows = store.frames(evaluation.id, None, 100_000).await.expect("frames");
+    let rows = store
+        .frames(evaluation.id, None, 100_000)
+        .await
+        .expect("frames");
     let summary = store
         .evaluation_details(evaluation.id)
         .await
@@ -503,7 +506,11 @@ async fn a_sampled_evaluation_stores_a_frame_per_2_m_and_one_in_a_10_s_stop(pool
         .filter(|&t| plan.trajectory.state(t).speed_m_s == 0.0)
         .collect();
     let stop = stopped[0]..=stopped[stopped.len() - 1];
-    assert_eq!(t.iter().filter(|t| stop.contains(t)).count(), 1, "one frame in the stop");
+    assert_eq!(
+        t.iter().filter(|t| stop.contains(t)).count(),
+        1,
+        "one frame in the stop"
+    );
     let arc: Vec<f64> = t
         .iter()
         .filter(|t| !stop.contains(t))
@@ -515,6 +522,10 @@ async fn a_sampled_evaluation_stores_a_frame_per_2_m_and_one_in_a_10_s_stop(pool
         (intervals - distance / 2.0).abs() <= 0.1 * distance / 2.0,
         "{intervals} intervals over {distance:.1} m"
     );
-    let e = store.evaluation(evaluation.id).await.expect("get").expect("exists");
+    let e = store
+        .evaluation(evaluation.id)
+        .await
+        .expect("get")
+        .expect("exists");
     assert_eq!(e.frames_done, rows.len() as i64);
 }

@@ -254,7 +254,8 @@ impl<'scope> Scorer<'_, 'scope, '_, '_> {
     /// frame that cannot be scored, without it.
     fn spawn(&self, frames: Vec<Pending>, with_model: bool) {
         let (context, model) = (self.context, self.model);
-        self.scope.spawn(move |_| context.finish_all(frames, with_model, model));
+        self.scope
+            .spawn(move |_| context.finish_all(frames, with_model, model));
     }
 
     /// Sends the frames waiting for the model on their way.
@@ -546,7 +547,9 @@ impl Context<'_> {
 fn decode(image: Option<Payload>) -> Option<image::RgbImage> {
     image.and_then(|p| match p {
         Payload::Image(i) => roadtruth_recording::image_decode::into_rgb8(i).ok(),
-        Payload::CompressedImage(i) => roadtruth_recording::image_decode::decode_compressed(&i).ok(),
+        Payload::CompressedImage(i) => {
+            roadtruth_recording::image_decode::decode_compressed(&i).ok()
+        }
         _ => None,
     })
 }

@@ -284,5 +284,7 @@ impl OpenModel {
 
 /// The labels, also after a panic elsewhere poisoned the lock (a map is never half-updated).
 fn lock<T>(value: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    value.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    value
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }

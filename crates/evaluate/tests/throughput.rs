@@ -71,7 +71,11 @@ fn every_m_2_on_a_drive_with_a_10_s_stop_gives_frames_2_m_apart_and_one_in_the_s
 
     let s = &summary.sampling;
     assert_eq!((s.rule, s.value), ("every_m", 2.0));
-    assert_eq!(summary.frames_total, kept.len(), "sampled-out frames are not rows");
+    assert_eq!(
+        summary.frames_total,
+        kept.len(),
+        "sampled-out frames are not rows"
+    );
     assert_eq!(s.frames_kept as usize, kept.len());
     assert_eq!(summary.provenance.sample.every_m, 2.0);
 
@@ -163,14 +167,19 @@ fn the_model_is_called_exactly_for_the_frames_that_can_be_scored() {
     let drive = dir.path().join("dropout.mcap");
     let dropped = drop_out(&full, &drive, 3.0..5.5);
     assert!(dropped > 20, "{dropped} messages dropped");
-    let manifest_path = roadtruth_segmentation::fixtures::write_tiny_model(dir.path()).expect("tiny");
+    let manifest_path =
+        roadtruth_segmentation::fixtures::write_tiny_model(dir.path()).expect("tiny");
     let runtime = RuntimeOptions {
         intra_threads: 1,
         ..RuntimeOptions::default()
     };
     let options = EvalOptions {
         runtime: runtime.clone(),
-        ..EvalOptions::new(format!("onnx:{}", manifest_path.display()).parse().expect("model"))
+        ..EvalOptions::new(
+            format!("onnx:{}", manifest_path.display())
+                .parse()
+                .expect("model"),
+        )
     };
     let min = Params::default().score.min_lidar_road_pixels;
     let (mut scoreable, mut predicted, mut frames, mut no_scan) = (0u64, 0u64, 0u64, 0u64);
@@ -201,13 +210,22 @@ fn the_model_is_called_exactly_for_the_frames_that_can_be_scored() {
          unscored {:?}",
         summary.frames_sent_to_model, summary.unscored_by_reason
     );
-    assert!(mismatches.is_empty(), "predicted ≠ scoreable: {mismatches:?}");
+    assert!(
+        mismatches.is_empty(),
+        "predicted ≠ scoreable: {mismatches:?}"
+    );
     assert_eq!(summary.frames_sent_to_model, scoreable);
     assert_eq!(predicted, scoreable);
-    assert!(scoreable > 0 && scoreable < frames, "{scoreable} of {frames}");
+    assert!(
+        scoreable > 0 && scoreable < frames,
+        "{scoreable} of {frames}"
+    );
     // 2.5 s without lidar at 5 Hz: the frames in it have no scan.
     assert!(no_scan >= 8, "{no_scan} frames without a scan");
-    assert_eq!(summary.frames_scored as u64, scoreable, "the tiny model finds road");
+    assert_eq!(
+        summary.frames_scored as u64, scoreable,
+        "the tiny model finds road"
+    );
     // The session counts its own runs: the process's one session of the model ran exactly
     // those frames.
     let manifest = roadtruth_segmentation::Manifest::load(&manifest_path).expect("manifest");

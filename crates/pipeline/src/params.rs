@@ -397,7 +397,11 @@ impl Params {
             }
         }
         if sample.every == 0 {
-            return bad("sample.every", "0".into(), "must be ≥ 1 (1 keeps every frame)");
+            return bad(
+                "sample.every",
+                "0".into(),
+                "must be ≥ 1 (1 keeps every frame)",
+            );
         }
         let rules = [sample.every > 1, sample.every_m > 0.0, sample.every_s > 0.0];
         if rules.iter().filter(|on| **on).count() > 1 {
@@ -446,7 +450,10 @@ mod tests {
         let text = Params::default_toml();
         assert!(text.contains("past_scans = 20"), "{text}");
         assert!(text.contains("voxel_m = 0.05"));
-        assert!(text.contains("[sample]") && text.contains("every_m = 0.0"), "{text}");
+        assert!(
+            text.contains("[sample]") && text.contains("every_m = 0.0"),
+            "{text}"
+        );
         assert_eq!(Params::from_toml(&text).expect("parses"), Params::default());
     }
 
@@ -462,7 +469,10 @@ mod tests {
             ..Params::default()
         };
         let text = toml::to_string(&sampled).expect("toml");
-        assert!(text.contains("[sample]") && text.contains("every_m = 2.0"), "{text}");
+        assert!(
+            text.contains("[sample]") && text.contains("every_m = 2.0"),
+            "{text}"
+        );
         let err = Params::from_toml("[sample]\nevery_m = -1\n").expect_err("negative");
         assert!(err.to_string().contains("sample.every_m"), "{err}");
         let err = Params::from_toml("[sample]\nevery = 0\n").expect_err("zero");

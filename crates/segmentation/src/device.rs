@@ -167,7 +167,10 @@ pub(crate) fn register(
                 Device::compiled_in_list()?.join(", ")
             )
         } else {
-            format!("no GPU execution provider registered ({})", tried.join("; "))
+            format!(
+                "no GPU execution provider registered ({})",
+                tried.join("; ")
+            )
         };
         tracing::warn!(
             "--device auto: {why}; running on the CPU. For CUDA install {}",
@@ -187,15 +190,16 @@ pub(crate) fn register(
             device.install_hint()
         )));
     }
-    try_register(builder, device).map_err(|(_, e)| {
-        SegError::Runtime(format!(
-            "--device {device}: {} is in {} but could not start: {e}; install {}",
-            device.provider_name(),
-            library.display(),
-            device.install_hint()
-        ))
-    })
-    .map(|b| (b, device))
+    try_register(builder, device)
+        .map_err(|(_, e)| {
+            SegError::Runtime(format!(
+                "--device {device}: {} is in {} but could not start: {e}; install {}",
+                device.provider_name(),
+                library.display(),
+                device.install_hint()
+            ))
+        })
+        .map(|b| (b, device))
 }
 
 /// Registers one provider, failing (with the builder back) instead of falling back.

@@ -104,11 +104,7 @@ pub fn tiny_onnx() -> Vec<u8> {
             d
         };
         bytes_field(&mut shape, 1, &dim_param("batch"));
-        for v in [
-            channels,
-            i64::from(TINY_HEIGHT),
-            i64::from(TINY_WIDTH),
-        ] {
+        for v in [channels, i64::from(TINY_HEIGHT), i64::from(TINY_WIDTH)] {
             bytes_field(&mut shape, 1, &dim_value(v));
         }
         let mut tensor_type = Vec::new();

@@ -184,12 +184,7 @@ fn check_case(seg: &mut OnnxSegmenter, case: &GoldenCase) -> Result<GoldenReport
         && !close(input_values, expected, tol.input)
     {
         input_ok = false;
-        findings.extend(diagnose_input(
-            &input,
-            case.fill_rgb,
-            expected,
-            tol.input,
-        ));
+        findings.extend(diagnose_input(&input, case.fill_rgb, expected, tol.input));
     }
     let probe = Probe {
         pixels: case.logits.iter().map(|l| (l.row, l.col)).collect(),

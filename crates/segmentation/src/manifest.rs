@@ -264,7 +264,9 @@ impl GoldenCase {
             input: p.input_tolerance.unwrap_or(self.input_tolerance),
             logit: p.logit_tolerance.unwrap_or(self.logit_tolerance),
             histogram: p.histogram_tolerance.unwrap_or(self.histogram_tolerance),
-            road_fraction: p.road_fraction_tolerance.unwrap_or(self.road_fraction_tolerance),
+            road_fraction: p
+                .road_fraction_tolerance
+                .unwrap_or(self.road_fraction_tolerance),
         }
     }
 }

@@ -188,9 +188,14 @@ impl OnnxSegmenter {
                 .with_intra_threads(options.intra_threads)
                 .map_err(|e| SegError::ort("setting intra-op threads", e))?;
         }
+        // Without the memory pattern (buffers planned once and kept for the largest shape),
+        // ESPNet's session peaks ~80 MiB lower (302 → 221 MiB in a Python process running it,
+        // BENCHMARKS.md) at no speed seen under load.
         builder = builder
             .with_inter_threads(1)
-            .map_err(|e| SegError::ort("setting inter-op threads", e))?;
+            .map_err(|e| SegError::ort("setting inter-op threads", e))?
+            .with_memory_pattern(false)
+            .map_err(|e| SegError::ort("turning the memory pattern off", e))?;
         let (mut builder, device) = device::register(builder, options.device, &rt.library)?;
         let session = builder
             .commit_from_file(&manifest.onnx)

@@ -138,7 +138,10 @@ fn auto_takes_the_cpu_when_the_library_has_no_gpu_provider() {
     )
     .expect("auto never fails for want of a GPU");
     if gpu {
-        println!("SKIP: this library has a GPU provider; auto chose {}", seg.device());
+        println!(
+            "SKIP: this library has a GPU provider; auto chose {}",
+            seg.device()
+        );
         return;
     }
     assert_eq!(seg.device(), Device::Cpu);
@@ -189,5 +192,8 @@ fn espnet_golden_values_hold_on_cuda_where_a_cuda_device_is_present() {
         seg.segment(rgb).expect("runs");
     }
     let per_s = rgbs.len() as f64 / started.elapsed().as_secs_f64();
-    println!("ESPNet p2_q8 on CUDA: golden values hold; {per_s:.1} images/s over {} images", rgbs.len());
+    println!(
+        "ESPNet p2_q8 on CUDA: golden values hold; {per_s:.1} images/s over {} images",
+        rgbs.len()
+    );
 }
