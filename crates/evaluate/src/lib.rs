@@ -249,7 +249,7 @@ struct Pending {
     done: SyncSender<(FrameTruth, Done)>,
 }
 
-impl<'scope> Scorer<'_, 'scope, '_, '_> {
+impl Scorer<'_, '_, '_, '_> {
     /// Finishes `frames` in one job on the pool: with the model (one call for all) or, for a
     /// frame that cannot be scored, without it.
     fn spawn(&self, frames: Vec<Pending>, with_model: bool) {
@@ -474,7 +474,7 @@ impl Context<'_> {
             } else {
                 None
             };
-            let done = self.complete(&p.truth, rgb, prediction);
+            let done = self.complete(&p.truth, rgb.as_ref(), prediction);
             // The receiver is gone only if the stream stopped on an error: nothing to tell.
             let _ = p.done.send((p.truth, done));
         }
@@ -494,14 +494,14 @@ impl Context<'_> {
             (Some(rgb), None) => model.run(job, truth.index, truth.stamp, rgb),
             _ => None,
         };
-        self.complete(truth, rgb, prediction)
+        self.complete(truth, rgb.as_ref(), prediction)
     }
 
     /// Scores one frame from its image and the model's answer (`None`: not asked or none).
     fn complete(
         &self,
         truth: &FrameTruth,
-        rgb: Option<image::RgbImage>,
+        rgb: Option<&image::RgbImage>,
         prediction: Option<RoadMask>,
     ) -> Done {
         let mut record = FrameRecord::new(truth);
@@ -522,12 +522,12 @@ impl Context<'_> {
                 (None, _) => record.unscored = Some(Unscored::NoScan),
             }
         }
-        if let Some(rgb) = &rgb {
+        if let Some(rgb) = rgb {
             record.conditions = conditions_fields(rgb, truth, self.params);
         } else {
             record.conditions = conditions_fields(&image::RgbImage::new(0, 0), truth, self.params);
         }
-        let overlay = match (&rgb, &truth.truth) {
+        let overlay = match (rgb, &truth.truth) {
             (Some(rgb), Some(t))
                 if self.overlay_every > 0 && truth.index.is_multiple_of(self.overlay_every) =>
             {

@@ -70,14 +70,15 @@ fn every_m_2_on_a_drive_with_a_10_s_stop_gives_frames_2_m_apart_and_one_in_the_s
     .expect("evaluates");
 
     let s = &summary.sampling;
-    assert_eq!((s.rule, s.value), ("every_m", 2.0));
+    assert_eq!(s.rule, "every_m");
+    assert!((s.value - 2.0).abs() < 1e-12, "{}", s.value);
     assert_eq!(
         summary.frames_total,
         kept.len(),
         "sampled-out frames are not rows"
     );
     assert_eq!(s.frames_kept as usize, kept.len());
-    assert_eq!(summary.provenance.sample.every_m, 2.0);
+    assert!((summary.provenance.sample.every_m - 2.0).abs() < 1e-12);
 
     let in_stop: Vec<_> = kept
         .iter()

@@ -465,7 +465,7 @@ impl OnnxSegmenter {
                 if b != images {
                     return Err(SegError::ort(
                         "reading the output",
-                        format!("batch of {} images gave {b} outputs", images),
+                        format!("batch of {images} images gave {b} outputs"),
                     ));
                 }
                 if let Some(bad) = output
