@@ -106,6 +106,9 @@ pub(crate) async fn run(worker: &Worker, job: &ClaimedJob, stop: &Stop) -> Resul
     let (tx, mut rx) = mpsc::channel::<Frame>(CHANNEL_FRAMES);
     let recording_path = path.clone();
     let recording_name = recording.name.clone();
+    // One past the last frame index seen (frame indices are sparse when sampled).
+    let frames_end = std::sync::Arc::new(std::sync::atomic::AtomicI64::new(0));
+    let frames_end_in = std::sync::Arc::clone(&frames_end);
     // The stream runs on a blocking thread of its own, not on a rayon thread: it waits for
     // chunk decompression and frame batches that run on the (global) rayon pool, which the
     // jobs of this process share.
@@ -115,6 +118,10 @@ pub(crate) async fn run(worker: &Worker, job: &ClaimedJob, stop: &Stop) -> Resul
                 record, overlay, ..
             } = event
             {
+                let end = i64::try_from(record.index)
+                    .unwrap_or(i64::MAX)
+                    .saturating_add(1);
+                frames_end_in.fetch_max(end, std::sync::atomic::Ordering::Relaxed);
                 // A closed channel means the writer gave up; the stop flag ends the run.
                 let _ = tx.blocking_send(Frame {
                     row: frame_row(record),
@@ -151,6 +158,7 @@ pub(crate) async fn run(worker: &Worker, job: &ClaimedJob, stop: &Stop) -> Resul
         serde_json::to_value(&summary).map_err(|e| JobError::Permanent(format!("summary: {e}")))?;
     let finished = Finished {
         frames_total: i64::try_from(summary.frames_total).unwrap_or(i64::MAX),
+        frames_end: frames_end.load(std::sync::atomic::Ordering::Relaxed),
         frames_scored: i64::try_from(summary.frames_scored).unwrap_or(i64::MAX),
         warnings: unscored.saturating_add(skipped),
         summary: summary_json,

@@ -460,7 +460,10 @@ mod tests {
     #[test]
     fn sampling_that_keeps_every_frame_leaves_the_params_hash_text_alone() {
         let text = toml::to_string(&Params::default()).expect("toml");
-        assert!(!text.contains("[sample]") && !text.contains("every_m"), "{text}");
+        assert!(
+            !text.contains("[sample]") && !text.contains("every_m"),
+            "{text}"
+        );
         let sampled = Params {
             sample: SampleParams {
                 every_m: 2.0,

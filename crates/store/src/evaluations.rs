@@ -61,6 +61,9 @@ pub struct EvaluationFilter {
 #[derive(Debug, Clone)]
 pub struct Finished {
     pub frames_total: i64,
+    /// One past the last frame index written: rows at or past it are an earlier run's. With
+    /// frame sampling the indices are sparse, so this is not `frames_total`.
+    pub frames_end: i64,
     pub frames_scored: i64,
     pub warnings: i64,
     pub summary: serde_json::Value,
@@ -236,7 +239,7 @@ impl Store {
         }
         sqlx::query("DELETE FROM frames WHERE evaluation_id = $1 AND frame_index >= $2")
             .bind(id)
-            .bind(finished.frames_total)
+            .bind(finished.frames_end)
             .execute(&mut *tx)
             .await?;
         sqlx::query(

@@ -221,6 +221,7 @@ async fn finishing_an_evaluation_stores_its_summary_and_drops_frames_past_the_la
         .expect("progress");
     let finished = Finished {
         frames_total: 10,
+        frames_end: 10,
         frames_scored: 9,
         warnings: 1,
         summary: json!({"frames_total": 10}),
