@@ -2,9 +2,9 @@
 //! band, score and conditions, frames.csv, region statistics and saved regions, comparisons,
 //! vector tiles and TileJSON. Every expected value is computed here from the rows written.
 
-#![allow(clippy::print_stdout, reason = "the ogrinfo test says why it skips")]
-
 mod common;
+#[path = "../../tests/support/skip.rs"]
+mod skip;
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -710,7 +710,9 @@ fn full_frame(i: u64) -> FrameRow {
         }
         let value = match *field {
             "band" => continue,
-            "pose_source" | "overlay_key" => json!(format!("{field}-{i}")),
+            "pose_source" | "overlay_key" | "path_source" | "forward_source" => {
+                json!(format!("{field}-{i}"))
+            }
             "deskewed" => json!(true),
             "rings_used" | "scans_accumulated" => json!(i + n as u64),
             f if f.ends_with("_positive") || f.ends_with("_negative") || f.ends_with("pixels") => {
@@ -759,7 +761,7 @@ async fn ogrinfo_reads_frames_geojson_and_a_regions_frames_geojson(pool: PgPool)
         .output()
         .is_err()
     {
-        println!("SKIP: ogrinfo (Debian gdal-bin) is not installed");
+        skip::skip_or_fail("ogrinfo (Debian gdal-bin) is not installed");
         return;
     }
     let store = Store::from_pool(pool);
