@@ -2,10 +2,10 @@
 //! and `--device` (a provider asked for by name that the ONNX Runtime library lacks is exit 3
 //! naming what to install; `auto` falls back to the CPU and says so).
 
-#![allow(clippy::print_stdout, reason = "tests print why they skip")]
-
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+mod support;
 
 use roadtruth_segmentation::{Device, Manifest, OnnxSegmenter, RuntimeOptions};
 use serde_json::Value;
@@ -43,11 +43,11 @@ fn simulate(dir: &Path) -> PathBuf {
     drive
 }
 
-/// The tiny ONNX model's manifest, when the ONNX Runtime library is here (else SKIP), with
+/// The tiny ONNX model's manifest, when the ONNX Runtime library is here (else `skip_or_fail`), with
 /// the library loaded in this process so that it can be asked what it has.
 fn tiny_model(dir: &Path) -> Option<PathBuf> {
     if let Err(e) = roadtruth_segmentation::runtime::resolve_library(None) {
-        println!("SKIP: {e}");
+        support::skip::skip_or_fail(e);
         return None;
     }
     let path = roadtruth_segmentation::fixtures::write_tiny_model(dir).expect("tiny model");
@@ -126,7 +126,7 @@ fn eval_on_a_gpu_device_the_library_lacks_exits_3_naming_what_to_install() {
         return;
     };
     if Device::Cuda.compiled_in().expect("providers") {
-        println!("SKIP: this ONNX Runtime library has CUDA");
+        support::skip::not_here("this ONNX Runtime library has CUDA");
         return;
     }
     let drive = simulate(dir.path());
@@ -168,7 +168,7 @@ fn eval_on_auto_without_a_gpu_runs_on_the_cpu_with_a_warning() {
         .into_iter()
         .any(|d| d.compiled_in().expect("providers"))
     {
-        println!("SKIP: this ONNX Runtime library has a GPU provider");
+        support::skip::not_here("this ONNX Runtime library has a GPU provider");
         return;
     }
     let drive = simulate(dir.path());

@@ -6,6 +6,7 @@
 //! Outside CI the test prints `SKIP: <why>` and returns, for people without the optional parts.
 //! Under CI (`CI` set, and not `false` or `0`) a missing prerequisite is a failure: the test
 //! panics with `SKIP under CI: <why>`, so a broken install cannot turn into a green run.
+//! Hardware the machine lacks (a CUDA device) is not such a prerequisite: [`not_here`].
 
 /// Whether this is a CI run: `CI` is set to anything but empty, `false` or `0`.
 #[must_use]
@@ -25,4 +26,19 @@ pub fn skip_or_fail(why: impl std::fmt::Display) {
         "SKIP under CI: {why} (CI=true requires every prerequisite; unset CI to skip)"
     );
     eprintln!("SKIP: {why}");
+}
+
+/// Reports that the calling test's subject is hardware or a build this machine does not have
+/// (a CUDA device, an ONNX Runtime library with a GPU provider; or, for a test of the CPU-only
+/// path, one with it): prints `NOT HERE: <why>` and the caller returns. Not a missing
+/// prerequisite that CI installs, so never a failure, under CI neither; everything the test
+/// could not do without that hardware it has already checked.
+#[allow(
+    clippy::print_stderr,
+    dead_code,
+    reason = "the NOT HERE line is the report of a test that had nothing to run on; \
+              only the crates with hardware-dependent tests call it"
+)]
+pub fn not_here(why: impl std::fmt::Display) {
+    eprintln!("NOT HERE: {why}");
 }

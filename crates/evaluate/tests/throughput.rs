@@ -3,7 +3,7 @@
 //! where there is truth (a drive whose lidar and GNSS drop out for a stretch, scored by a tiny
 //! ONNX model through the manifest path, which counts its runs).
 
-#![allow(clippy::print_stdout, reason = "reports its measurements and SKIPs")]
+#![allow(clippy::print_stdout, reason = "reports its measurements")]
 
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -13,6 +13,9 @@ use roadtruth_pipeline::params::SampleParams;
 use roadtruth_pipeline::{Params, Unscored};
 use roadtruth_simulator::drive::{Params as SimParams, Simulator, write_drive};
 use roadtruth_simulator::output::Format;
+
+#[path = "../../../tests/support/skip.rs"]
+mod skip;
 
 fn simulate(dir: &Path, params: &SimParams) -> PathBuf {
     let path = dir.join("drive.mcap");
@@ -153,7 +156,7 @@ fn drop_out(src: &Path, dst: &Path, gap: std::ops::Range<f64>) -> usize {
 #[test]
 fn the_model_is_called_exactly_for_the_frames_that_can_be_scored() {
     if let Err(e) = roadtruth_segmentation::runtime::resolve_library(None) {
-        println!("SKIP: {e}");
+        skip::skip_or_fail(e);
         return;
     }
     let dir = tempfile::tempdir().expect("tempdir");

@@ -2,7 +2,7 @@
 //! path on the CPU, the errors for a provider the library does not have, `auto`'s fallback,
 //! and ESPNet's golden values on CUDA where a CUDA device is present.
 
-#![allow(clippy::print_stdout, reason = "reports SKIPs and images/s")]
+#![allow(clippy::print_stdout, reason = "reports images/s")]
 
 mod support;
 
@@ -95,7 +95,10 @@ fn an_explicit_gpu_device_that_the_library_lacks_names_what_to_install() {
         (Device::OpenVino, "onnxruntime-openvino"),
     ] {
         if device.compiled_in().expect("providers") {
-            println!("SKIP: {device}: the library has {}", device.provider_name());
+            support::not_here(format_args!(
+                "{device}: the library has {}",
+                device.provider_name()
+            ));
             continue;
         }
         let e = OnnxSegmenter::new(
@@ -138,10 +141,10 @@ fn auto_takes_the_cpu_when_the_library_has_no_gpu_provider() {
     )
     .expect("auto never fails for want of a GPU");
     if gpu {
-        println!(
-            "SKIP: this library has a GPU provider; auto chose {}",
+        support::not_here(format_args!(
+            "this library has a GPU provider; auto chose {}",
             seg.device()
-        );
+        ));
         return;
     }
     assert_eq!(seg.device(), Device::Cpu);
@@ -158,10 +161,10 @@ fn espnet_golden_values_hold_on_cuda_where_a_cuda_device_is_present() {
     let dir = tempfile::tempdir().expect("tempdir");
     OnnxSegmenter::new(&tiny(dir.path()), &options).expect("cpu session");
     if !Device::Cuda.compiled_in().expect("providers") {
-        println!(
-            "SKIP: the ONNX Runtime library has no CUDAExecutionProvider (install {})",
+        support::not_here(format_args!(
+            "the ONNX Runtime library has no CUDAExecutionProvider (install {})",
             Device::Cuda.install_hint()
-        );
+        ));
         return;
     }
     let cuda = RuntimeOptions {
@@ -171,7 +174,7 @@ fn espnet_golden_values_hold_on_cuda_where_a_cuda_device_is_present() {
     let mut seg = match OnnxSegmenter::new(&manifest, &cuda) {
         Ok(seg) => seg,
         Err(e) => {
-            println!("SKIP: no usable CUDA device: {e}");
+            support::not_here(format_args!("no usable CUDA device: {e}"));
             return;
         }
     };

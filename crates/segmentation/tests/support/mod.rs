@@ -11,6 +11,11 @@ pub use skip::skip_or_fail;
 
 use roadtruth_segmentation::{Manifest, RuntimeOptions};
 
+/// Hardware or a provider this machine lacks: `NOT HERE: <why>`, never a failure.
+pub fn not_here(why: impl std::fmt::Display) {
+    skip::not_here(why);
+}
+
 pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
