@@ -443,6 +443,7 @@ const ROUTE_STEPS: &[&str] = &[
     "a recording's conditions and tags are edited on the page",
     "a drive uploads through the file input with a progress bar to 100 %",
     "an evaluation starts from the page and its progress reaches the end",
+    "the start form samples frames every 2 m: rows are the kept frames, one per 2 m travelled",
 ];
 
 fn root() -> PathBuf {
