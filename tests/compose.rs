@@ -367,8 +367,12 @@ fn every_roadtruth_service_runs_a_subcommand_that_exists() {
         .filter_map(|i| i.strip_prefix("ENTRYPOINT ").map(str::to_owned))
         .collect();
     // The services' commands are the binary's arguments only because the image's entrypoint is
-    // the binary.
-    assert_eq!(entrypoint, [r#"["roadtruth"]"#]);
+    // the binary: in the default image and in the GPU variant's stage alike.
+    assert!(!entrypoint.is_empty(), "the Dockerfile has no ENTRYPOINT");
+    assert!(
+        entrypoint.iter().all(|e| e == r#"["roadtruth"]"#),
+        "every stage's entrypoint is the binary: {entrypoint:?}"
+    );
     for service in roadtruth_services() {
         let sub = service.subcommand();
         assert!(
