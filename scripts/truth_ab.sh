@@ -29,6 +29,7 @@ for r in "${recordings[@]}"; do
         [[ $side == new ]] && bin=$new
         dir="$out/$side/$name"
         rm -rf "$dir"
+        mkdir -p "$(dirname "$dir")"
         extra=()
         [[ $side == new && -n "${NO_ODOMETRY:-}" ]] && extra=(--no-odometry)
         "$bin" eval "$r" --model "$model" --out "$dir" --overlay-every 1 --json "${extra[@]}" >"$dir.json" 2>"$dir.log" ||
