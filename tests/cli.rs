@@ -1,6 +1,5 @@
 //! End-to-end tests of the `roadtruth` binary: real processes, real files, exit codes.
 
-use std::path::PathBuf;
 use std::process::Command;
 
 #[path = "support/skip.rs"]
@@ -10,20 +9,6 @@ use serde_json::Value;
 
 fn roadtruth() -> Command {
     Command::new(env!("CARGO_BIN_EXE_roadtruth"))
-}
-
-fn shared(rel: &str) -> Option<PathBuf> {
-    let dir = std::env::var_os("ROADTRUTH_SHARED_DATA").map_or_else(
-        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
-        PathBuf::from,
-    );
-    let p = dir.join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        skip::skip_or_fail(format_args!("{} is absent", p.display()));
-        None
-    }
 }
 
 fn inspect_json(path: &std::path::Path) -> Value {
@@ -44,7 +29,7 @@ fn inspect_json(path: &std::path::Path) -> Value {
 
 #[test]
 fn inspect_json_of_the_ros1_bag_lists_topics_roles_and_warnings() {
-    let Some(bag) = shared("bags/kitti_2011_09_26_0052_ros1_bz2.bag") else {
+    let Some(bag) = skip::shared_data("bags/kitti_2011_09_26_0052_ros1_bz2.bag") else {
         return;
     };
     let v = inspect_json(&bag);
@@ -84,7 +69,7 @@ fn inspect_json_of_the_ros1_bag_lists_topics_roles_and_warnings() {
 
 #[test]
 fn inspect_of_a_kitti_folder_reports_its_synthesized_topics_the_same_way() {
-    let Some(dir) = shared("kitti/raw/2011_09_26_drive_0052_sync") else {
+    let Some(dir) = skip::shared_data("kitti/raw/2011_09_26_drive_0052_sync") else {
         return;
     };
     let v = inspect_json(&dir);

@@ -42,3 +42,33 @@ pub fn skip_or_fail(why: impl std::fmt::Display) {
 pub fn not_here(why: impl std::fmt::Display) {
     eprintln!("NOT HERE: {why}");
 }
+
+/// `rel` inside the shared test data (`ROADTRUTH_SHARED_DATA`, else `shared/data` beside the
+/// workspace's folder), or `None` after [`skip_or_fail`] named what is absent.
+#[allow(
+    dead_code,
+    reason = "only the crates with tests on the shared data call it"
+)]
+pub fn shared_data(rel: &str) -> Option<std::path::PathBuf> {
+    let dir = std::env::var_os("ROADTRUTH_SHARED_DATA").map_or_else(
+        || {
+            let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+            let root = manifest
+                .ancestors()
+                .find(|a| a.join("Cargo.lock").is_file())
+                .unwrap_or(manifest);
+            root.join("../shared/data")
+        },
+        std::path::PathBuf::from,
+    );
+    let p = dir.join(rel);
+    if p.exists() {
+        Some(p)
+    } else {
+        skip_or_fail(format_args!(
+            "{} is absent (set ROADTRUTH_SHARED_DATA)",
+            p.display()
+        ));
+        None
+    }
+}

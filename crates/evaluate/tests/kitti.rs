@@ -16,23 +16,6 @@ use roadtruth_pipeline::Params;
 
 const DRIVE: &str = "kitti/raw/2011_09_26_drive_0052_sync";
 
-fn shared(rel: &str) -> Option<PathBuf> {
-    let dir = std::env::var_os("ROADTRUTH_SHARED_DATA").map_or_else(
-        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
-        PathBuf::from,
-    );
-    let p = dir.join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        skip_or_fail(format_args!(
-            "{} is absent (set ROADTRUTH_SHARED_DATA)",
-            p.display()
-        ));
-        None
-    }
-}
-
 /// A "model" by a trivial rule, as label PNGs: road is the lower 45 % of the image between
 /// two slanted lines (roughly where the lane ahead is), everything else class 1.
 fn trivial_labels(dir: &Path, frames: usize, width: u32, height: u32) {
@@ -69,7 +52,9 @@ fn run(recording: &Path, labels: &Path, params: Params) -> (EvalSummary, Vec<Fra
 
 #[test]
 fn the_kitti_drive_is_scored_frame_by_frame() {
-    let Some(drive) = shared(DRIVE) else { return };
+    let Some(drive) = skip::shared_data(DRIVE) else {
+        return;
+    };
     let tmp = tempfile::tempdir().expect("tmp");
     trivial_labels(tmp.path(), 9, 1242, 375);
     let (summary, records) = run(&drive, tmp.path(), Params::default());
@@ -129,7 +114,9 @@ fn three_frame_folder(drive: &Path, to: &Path) {
 
 #[test]
 fn the_bags_and_the_kitti_folder_of_the_same_frames_give_the_same_scores() {
-    let Some(drive) = shared(DRIVE) else { return };
+    let Some(drive) = skip::shared_data(DRIVE) else {
+        return;
+    };
     let tmp = tempfile::tempdir().expect("tmp");
     let folder = tmp.path().join("2011_09_26_drive_0052_sync");
     three_frame_folder(&drive, &folder);
@@ -145,7 +132,9 @@ fn the_bags_and_the_kitti_folder_of_the_same_frames_give_the_same_scores() {
         "bags/kitti_2011_09_26_0052_mcap",
         "bags/kitti_2011_09_26_0052_sqlite3",
     ] {
-        let Some(path) = shared(bag) else { return };
+        let Some(path) = skip::shared_data(bag) else {
+            return;
+        };
         bags.push((bag, path));
     }
     assert_eq!(bags.len(), 3);
@@ -184,7 +173,9 @@ fn road_points_of_the_walk_are_patchwork_ground() {
     use roadtruth_pipeline::walk::label;
     use roadtruth_recording::{Payload, Recording};
 
-    let Some(drive) = shared(DRIVE) else { return };
+    let Some(drive) = skip::shared_data(DRIVE) else {
+        return;
+    };
     let Some(py) = patchwork::python() else {
         skip_or_fail("no Python venv (.venv or ROADTRUTH_PYTHON)");
         return;

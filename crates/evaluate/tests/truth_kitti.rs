@@ -31,23 +31,6 @@ use roadtruth_types::StampedTransform;
 const MOVING: &str = "kitti/raw/2011_09_26_drive_0052_sync";
 const STOPPED: &str = "kitti/raw/2011_09_26_drive_0052_stopped";
 
-fn shared(rel: &str) -> Option<PathBuf> {
-    let dir = std::env::var_os("ROADTRUTH_SHARED_DATA").map_or_else(
-        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
-        PathBuf::from,
-    );
-    let p = dir.join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        skip_or_fail(format_args!(
-            "{} is absent (set ROADTRUTH_SHARED_DATA)",
-            p.display()
-        ));
-        None
-    }
-}
-
 /// Label PNGs that call the whole image road: every frame with lidar truth is then scored,
 /// and the test is about the truth, not the model.
 fn all_road_labels(dir: &Path, frames: usize) {
@@ -95,7 +78,9 @@ fn eval(drive: &Path, frames: usize, use_odometry: bool) -> Vec<FrameRecord> {
 
 #[test]
 fn every_frame_of_the_drive_stopped_in_traffic_is_scored_from_its_own_ground() {
-    let Some(drive) = shared(STOPPED) else { return };
+    let Some(drive) = skip::shared_data(STOPPED) else {
+        return;
+    };
     let records = eval(&drive, 8, true);
     assert_eq!(records.len(), 8);
     for r in &records {
@@ -127,7 +112,9 @@ fn every_frame_of_the_drive_stopped_in_traffic_is_scored_from_its_own_ground() {
 #[test]
 fn without_odometry_every_frame_of_both_excerpts_is_scored() {
     for (rel, frames) in [(MOVING, 9), (STOPPED, 8)] {
-        let Some(drive) = shared(rel) else { return };
+        let Some(drive) = skip::shared_data(rel) else {
+            return;
+        };
         let records = eval(&drive, frames, false);
         assert_eq!(records.len(), frames, "{rel}");
         for r in &records {
@@ -263,7 +250,9 @@ fn road_points(frame: &FrameTruth) -> Vec<bool> {
 
 #[test]
 fn a_lidar_yawed_90_degrees_with_only_a_camera_transform_finds_the_same_road() {
-    let Some(drive) = shared(MOVING) else { return };
+    let Some(drive) = skip::shared_data(MOVING) else {
+        return;
+    };
     let straight = rotated_rig_frames(&drive, 0.0);
     for yaw in [90.0, -90.0, 180.0] {
         let turned = rotated_rig_frames(&drive, yaw);
@@ -324,7 +313,9 @@ fn road_points_are_patchwork_ground_and_cover_its_ground_in_the_lane_ahead() {
     }
     let params = Params::default();
     for (rel, frames) in [(MOVING, 9), (STOPPED, 8)] {
-        let Some(drive) = shared(rel) else { return };
+        let Some(drive) = skip::shared_data(rel) else {
+            return;
+        };
         let scans: Vec<PathBuf> = (0..frames)
             .map(|i| drive.join(format!("velodyne_points/data/{i:010}.bin")))
             .collect();

@@ -20,23 +20,6 @@ use roadtruth_labels::{LabelOptions, export};
 
 const DRIVE: &str = "kitti/raw/2011_09_26_drive_0052_sync";
 
-fn shared(rel: &str) -> Option<PathBuf> {
-    let dir = std::env::var_os("ROADTRUTH_SHARED_DATA").map_or_else(
-        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
-        PathBuf::from,
-    );
-    let p = dir.join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        skip_or_fail(format_args!(
-            "{} is absent (set ROADTRUTH_SHARED_DATA)",
-            p.display()
-        ));
-        None
-    }
-}
-
 /// Where the overlays go for a person to look at (the target folder, never the repository).
 fn overlay_dir() -> PathBuf {
     let tmp = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
@@ -82,7 +65,9 @@ fn read_u32(path: &Path) -> Vec<u32> {
 
 #[test]
 fn kitti_points_labelled_road_are_ground_for_patchwork() {
-    let Some(drive) = shared(DRIVE) else { return };
+    let Some(drive) = skip::shared_data(DRIVE) else {
+        return;
+    };
     let Some(py) = patchwork::python() else {
         skip_or_fail("no Python (set ROADTRUTH_PYTHON or run scripts/setup.sh)");
         return;

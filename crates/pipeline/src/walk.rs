@@ -783,15 +783,7 @@ mod tests {
     #[test]
     fn the_walk_labels_the_road_between_the_curbs() {
         let (points, rings) = street(3600);
-        let mut labels = vec![label::UNKNOWN; points.len()];
-        let s = walk(
-            &points,
-            &rings,
-            1,
-            &straight_path(),
-            &WalkParams::default(),
-            &mut labels,
-        );
+        let (s, labels) = walk_without_plane(&points, &rings);
         assert_eq!(s.rings_walked, 1);
         for (p, l) in points.iter().zip(&labels) {
             let on_road = p[1].abs() < 3.5 && p[0] > 0.0;
@@ -850,6 +842,21 @@ mod tests {
         assert_eq!((s.rings_walked, s.rings_blocked), (2, 1));
     }
 
+    /// Walks one ring of `street` along the straight path, heights from the lidar's own z (no
+    /// ground plane: the start is the lowest surface the path meets).
+    fn walk_without_plane(points: &[[f32; 3]], rings: &Rings) -> (WalkSummary, Vec<u8>) {
+        let mut labels = vec![label::UNKNOWN; points.len()];
+        let s = walk(
+            points,
+            rings,
+            1,
+            &straight_path(),
+            &WalkParams::default(),
+            &mut labels,
+        );
+        (s, labels)
+    }
+
     /// Walks one ring of `street` along the straight path, heights taken from the road
     /// plane 1.8 m below the sensor.
     fn walk_on_plane(points: &[[f32; 3]], rings: &Rings) -> (WalkSummary, Vec<u8>) {
@@ -895,15 +902,7 @@ mod tests {
         }
         assert!(beside[0] > 10 && beside[1] > 10, "{beside:?}");
         // Without the plane (the old quorum rule, one ring) the ring's only start is the car's.
-        let mut labels = vec![label::UNKNOWN; points.len()];
-        let s = walk(
-            &points,
-            &rings,
-            1,
-            &straight_path(),
-            &WalkParams::default(),
-            &mut labels,
-        );
+        let (s, _) = walk_without_plane(&points, &rings);
         assert_eq!(s.side_seeds, 0);
     }
 
