@@ -444,6 +444,7 @@ const ROUTE_STEPS: &[&str] = &[
     "a drive uploads through the file input with a progress bar to 100 %",
     "an evaluation starts from the page and its progress reaches the end",
     "the start form samples frames every 2 m: rows are the kept frames, one per 2 m travelled",
+    "the UTC/local toggle shifts the frame panel's time by the recording's offset and is kept",
 ];
 
 fn root() -> PathBuf {

@@ -153,6 +153,7 @@ export function comparisonTable(t: ComparisonTable, utcOffset: string): HTMLTabl
     ...t.models.map((m) => h('th', { scope: 'col', class: 'num' }, m.name)));
   const rows = t.rows.map((r) => {
     const conditions = Object.entries(r.conditions ?? {})
+      .filter(([k]) => k !== 'utc_offset') // metadata, not a condition (web/src/time.ts)
       .filter(([, v]) => v !== false && v !== null)
       .map(([k, v]) => (v === true ? k : `${k}: ${v}`))
       .join(', ');

@@ -48,6 +48,7 @@ import { DIFFERENCE_STOPS, FrameMap, ONE_SIDE_ONLY } from './map';
 import { onSignOut, signIn, signOut, token } from './session';
 import { readEvents } from './sse';
 import { startUpload } from './upload';
+import { type TimeMode, type Zone, clock, formatOffset, formatStamp, setTimeMode, timeMode, zoneFor, zoneLabel } from './time';
 
 interface State {
   config: PageConfig;
@@ -99,6 +100,7 @@ async function start(): Promise<void> {
   setUpSignIn();
   setUpTabs();
   setUpPalette();
+  setUpTimes();
   if (token()) await enter();
   else showSignIn();
 }
@@ -208,6 +210,36 @@ function setUpTabs(): void {
       }
     });
   });
+}
+
+/** The UTC/local toggle: re-renders every time shown when it changes. */
+function setUpTimes(): void {
+  const sel = byId<HTMLSelectElement>('times');
+  sel.value = timeMode();
+  sel.addEventListener('change', () => {
+    setTimeMode(sel.value as TimeMode);
+    refreshTimes();
+  });
+}
+
+/** The zone the chosen mode shows a recording's times in (its `utc_offset` metadata, if any). */
+function recordingZone(recordingId: string | undefined): Zone {
+  const r = state.recordings.find((x) => x.id === recordingId);
+  return zoneFor(timeMode(), (r?.conditions as Record<string, unknown> | undefined)?.utc_offset);
+}
+
+/** An element showing the instant `ms` of a recording's time, which the toggle re-renders. */
+function timeText(ms: number, recordingId: string | undefined, millis = true): HTMLElement {
+  return h('span', { class: 'stamp', 'data-stamp-ms': ms, 'data-recording': recordingId ?? '', 'data-millis': millis ? '1' : '' },
+    formatStamp(ms, recordingZone(recordingId), millis));
+}
+
+function refreshTimes(): void {
+  for (const el of document.querySelectorAll<HTMLElement>('[data-stamp-ms]')) {
+    el.textContent = formatStamp(Number(el.dataset.stampMs), recordingZone(el.dataset.recording || undefined), el.dataset.millis === '1');
+  }
+  setTimeWindow(false);
+  if (!byId('view-table').hidden && byId('table').childElementCount > 0) void renderTable();
 }
 
 function setUpPalette(): void {
@@ -524,11 +556,19 @@ function evaluationItem(e: Evaluation): HTMLElement {
     h('div', { class: 'item-head' }, h('label', { class: 'inline' }, show, h('strong', { title: n.model }, n.model)),
       h('label', { class: 'inline small' }, chart, 'chart')),
     h('div', { class: 'small muted', title: n.recording }, n.recording),
+    driveStart(e.recording_id),
     h('div', { class: 'row small' },
       h('progress', { max: 1, value: fraction, 'aria-label': `progress of ${n.model}` }),
       h('span', { class: `status status-${e.status}` }, e.status),
       h('span', { class: 'muted' }, progressText), cancel),
     e.error ? h('div', { class: 'small message' }, e.error) : null);
+}
+
+/** The drive's start time on its evaluation's card, in the chosen zone (none when unknown). */
+function driveStart(recordingId: string): HTMLElement | null {
+  const start = state.recordings.find((r) => r.id === recordingId)?.start_time;
+  const ms = start ? Date.parse(start) : Number.NaN;
+  return Number.isFinite(ms) ? h('div', { class: 'small muted drive-start' }, 'drive from ', timeText(ms, recordingId, false)) : null;
 }
 
 /** Follows an evaluation's progress over SSE (fetch), polling when the stream is not there. */
@@ -689,10 +729,11 @@ async function showFrame(props: Record<string, unknown>): Promise<void> {
     if (panelShift !== 0) mainMap.map.panBy([-panelShift, 0], { duration: 0 });
     panelShift = 0;
   });
-  const row = (k: string, v: string) => h('tr', {}, h('th', { scope: 'row' }, k), h('td', {}, v));
+  const row = (k: string, v: string | HTMLElement) => h('tr', {}, h('th', { scope: 'row' }, k), h('td', {}, v));
   // Precision, IoU and coverage are fractions (crates/pipeline score.rs, frame.rs).
   const pct = (v: unknown) => fmt(typeof v === 'number' ? v * 100 : v, 1, ' %');
-  const stamp = typeof p.stamp_ns === 'number' ? new Date(p.stamp_ns / 1e6).toISOString().replace('T', ' ').replace('Z', ' UTC') : '–';
+  const recordingId = state.evaluations.find((e) => e.id === evaluation)?.recording_id;
+  const stamp = typeof p.stamp_ns === 'number' ? timeText(p.stamp_ns / 1e6, recordingId) : '–';
   const band = typeof p.band === 'number' ? p.band : 0;
   panel.replaceChildren(
     h('div', { class: 'item-head' }, h('h2', {}, `Frame ${index}`), close),
@@ -818,8 +859,9 @@ function setTimeWindow(reset = true): void {
   const b = t0 + ((t1 - t0) * Number(to.value)) / 1000;
   const whole = Number(from.value) === 0 && Number(to.value) === 1000;
   state.selection.time = whole ? null : [Math.min(a, b), Math.max(a, b)];
-  const clock = (ns: number) => new Date(ns / 1e6).toISOString().slice(11, 19);
-  byId('time-label').textContent = `${clock(Math.min(a, b))} – ${clock(Math.max(a, b))} UTC (${((Math.abs(b - a)) / 1e9).toFixed(1)} s)`;
+  const zone = recordingZone(state.evaluations.find((e) => e.id === state.current)?.recording_id);
+  const [lo, hi] = [Math.min(a, b) / 1e6, Math.max(a, b) / 1e6];
+  byId('time-label').textContent = `${clock(lo, zone)} – ${clock(hi, zone)} ${zoneLabel(zone, lo)} (${((Math.abs(b - a)) / 1e9).toFixed(1)} s)`;
 }
 
 function applySelection(): void {
@@ -1167,7 +1209,8 @@ async function renderTable(): Promise<void> {
   const tag = byId<HTMLInputElement>('table-tag').value.trim();
   const message = byId('table-message');
   if (models.length === 0) return void (message.textContent = 'Tick at least one model.');
-  const offset = browserUtcOffset();
+  // The table spans recordings: local here is this browser's zone.
+  const offset = timeMode() === 'utc' ? '+00:00' : browserUtcOffset();
   let table: ComparisonTable;
   try {
     table = await getJson<ComparisonTable>(urls.table(models, offset, tag || undefined));
@@ -1197,10 +1240,7 @@ function exposeForTests(): void {
 
 /** This browser's offset from UTC now, as the table route takes it (`+10:00`, `-05:30`). */
 function browserUtcOffset(): string {
-  const minutes = -new Date().getTimezoneOffset();
-  const abs = Math.abs(minutes);
-  const pad = (n: number) => String(n).padStart(2, '0');
-  return `${minutes < 0 ? '-' : '+'}${pad(Math.floor(abs / 60))}:${pad(abs % 60)}`;
+  return formatOffset(-new Date().getTimezoneOffset());
 }
 
 function sleep(ms: number): Promise<void> {

@@ -783,6 +783,64 @@ await step('the start form samples frames every 2 m: rows are the kept frames, o
   return `${s.frames_kept} of ${s.frames_seen} frames over ${s.distance_m.toFixed(1)} m`;
 }, { needs: ['POST /api/v1/evaluations', '/api/v1/evaluations/{id}/frames'] });
 
+// ------------------------------------------------------------------ times
+
+await step('the UTC/local toggle shifts the frame panel\'s time by the recording\'s offset and is kept', async () => {
+  // The recording's UTC offset, as its metadata names it (the conditions' utc_offset).
+  const rec = await (await api(`/api/v1/recordings/${worst.recording_id}`)).json();
+  const patch = (conditions) => api(`/api/v1/recordings/${worst.recording_id}`, {
+    method: 'PATCH', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify({ conditions }),
+  });
+  await patch({ ...rec.conditions, utc_offset: '+10:00' });
+  try {
+    await page.click('#tab-map');
+    await page.selectOption('#times', 'utc');
+    await page.reload();
+    await page.waitForFunction(() => document.getElementById('map-status')?.dataset.evaluation);
+    await showOnMap(worst.id);
+    const rendered = await page.evaluate(() => window.__roadtruth.renderedFrames());
+    const frame = rendered.find((f) => f.band === 4) ?? rendered[0];
+    const box = await mapRect();
+    const xy = await page.evaluate((c) => window.__roadtruth.map.project(c), frame.coordinates);
+    await page.mouse.click(box.x + xy.x, box.y + xy.y);
+    await page.locator('#frame-panel .stamp').waitFor({ state: 'visible' });
+    await page.waitForFunction(() => ['loaded', 'missing'].includes(document.getElementById('frame-panel')?.dataset.overlay));
+    const read = () => page.evaluate((id) => ({
+      panel: document.querySelector('#frame-panel .stamp').textContent,
+      range: document.getElementById('time-label').textContent,
+      card: document.querySelector(`#evaluations li[data-evaluation="${id}"] .drive-start .stamp`)?.textContent ?? null,
+    }), worst.id);
+    const panelBox = await page.locator('#frame-panel').boundingBox();
+    const utc = await read();
+    await page.screenshot({ path: join(outDir, 'frame-panel-utc.png'), clip: panelBox });
+    await page.selectOption('#times', 'local');
+    await page.waitForFunction((before) => document.querySelector('#frame-panel .stamp').textContent !== before, utc.panel);
+    const local = await read();
+    await page.screenshot({ path: join(outDir, 'frame-panel-local.png'), clip: panelBox });
+    // `2026-06-14 23:00:00.100 UTC` (or to the second) → Unix ms of the wall-clock digits.
+    const wall = (text) => Date.parse(`${/^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d(\.\d{3})?/.exec(text)?.[0].replace(' ', 'T')}Z`);
+    assert(utc.panel.endsWith(' UTC'), `UTC mode says UTC: ${utc.panel}`);
+    assert(local.panel.endsWith(' UTC+10:00 (recording)'), `local mode names the recording's offset: ${local.panel}`);
+    assert(wall(local.panel) - wall(utc.panel) === 10 * 3600_000, `the panel's time moved by +10:00: ${utc.panel} → ${local.panel}`);
+    assert(utc.range.includes('UTC') && local.range.includes('UTC+10:00 (recording)') && local.range !== utc.range, `the time range follows: ${utc.range} → ${local.range}`);
+    const clockOf = (text) => text.slice(0, 8).split(':').map(Number);
+    const [hu, hl] = [clockOf(utc.range)[0], clockOf(local.range)[0]];
+    assert((hl - hu + 24) % 24 === 10, `the time range's clock moved by 10 h: ${utc.range} → ${local.range}`);
+    assert(utc.card !== null, 'the evaluation card shows its drive start');
+    {
+      assert(wall(local.card) - wall(utc.card) === 10 * 3600_000, `the evaluation card's drive start moved by +10:00: ${utc.card} → ${local.card}`);
+    }
+    await page.reload();
+    await page.waitForFunction(() => document.getElementById('map-status')?.dataset.evaluation);
+    const kept = await page.evaluate(() => [document.getElementById('times').value, localStorage.getItem('roadtruth.times')]);
+    assert(kept[0] === 'local' && kept[1] === 'local', `the choice is kept over a reload: ${kept}`);
+    await page.selectOption('#times', 'utc');
+    return `${utc.panel} → ${local.panel}; card ${utc.card} → ${local.card}`;
+  } finally {
+    await patch(rec.conditions ?? {});
+  }
+}, { needs: ['PATCH /api/v1/recordings/{id}'] });
+
 // ------------------------------------------------------------------ performance (a figure, not a test)
 
 await step('performance: the map at city zoom', async () => {
