@@ -97,19 +97,16 @@ pub fn fit(
 ) -> Option<GroundPlane> {
     let up = up.try_normalize(1e-9)?;
     let candidates = candidates(points, rings, ground_rings, valid);
-    if candidates.len() < 12 {
+    let count = candidates.len();
+    if count < 12 {
         return None;
     }
     let min_cos = MAX_TILT_DEG.to_radians().cos();
-    let weights: Vec<f64> = candidates
-        .iter()
-        .map(|p| 1.0 / (p.x * p.x + p.y * p.y).max(4.0))
-        .collect();
     let mut best: Option<(f64, f64, Vector3<f64>)> = None;
     let mut rng = SplitMix(0x9e37_79b9_7f4a_7c15);
     for _ in 0..DRAWS {
-        let pick = |r: &mut SplitMix| candidates[(r.next() % candidates.len() as u64) as usize];
-        let (a, b, c) = (pick(&mut rng), pick(&mut rng), pick(&mut rng));
+        let mut pick = || candidates.point((rng.next() % count as u64) as usize);
+        let (a, b, c) = (pick(), pick(), pick());
         let Some(mut n) = (b - a).cross(&(c - a)).try_normalize(1e-9) else {
             continue;
         };
@@ -120,25 +117,7 @@ pub fn fit(
             continue;
         }
         let d = -n.dot(&a);
-        // Near candidates weigh more (1/r²: a ring's candidates grow with its radius): the
-        // vehicle stands on the road, while far rings are mostly sidewalks, verges and plazas.
-        // A candidate a little below a plane counts against it: the ground has nothing just
-        // under it, so a plane tilted through a sidewalk on one side (with the road below it)
-        // loses to the road's own plane. Returns far below (multipath) do not count.
-        let inliers = candidates
-            .iter()
-            .zip(&weights)
-            .map(|(p, w)| {
-                let h = n.dot(p) + d;
-                if h.abs() <= DRAW_INLIER_M {
-                    *w
-                } else if (-BELOW_M..-DRAW_INLIER_M).contains(&h) {
-                    -2.0 * w
-                } else {
-                    0.0
-                }
-            })
-            .sum::<f64>();
+        let inliers = f64::from(candidates.draw_support(&n, d));
         // Most support wins; between planes of (nearly) equal support the lower one, because
         // the road is the lowest wide surface (sidewalks and car bodies stand on it).
         let better = match best {
@@ -171,22 +150,124 @@ pub fn fit(
             break;
         }
     }
-    let support = candidates
-        .iter()
-        .filter(|p| (plane.normal.dot(p) + plane.d).abs() <= INLIER_M)
-        .count();
-    plane.support = support as f64 / candidates.len() as f64;
+    let support = candidates.within(&plane.normal, plane.d, INLIER_M);
+    plane.support = support as f64 / count as f64;
     (support >= 10 && plane.support >= MIN_SUPPORT).then_some(plane)
 }
 
+/// Lanes of the column loops: each lane sums its own share, so the loops vectorise and the
+/// sums do not depend on how the compiler schedules them (the same scan, the same plane).
+const LANES: usize = 8;
+
+/// One chunk of [`LANES`] points: x, y, z and weight.
+type Chunk<'a> = (
+    &'a [f32; LANES],
+    &'a [f32; LANES],
+    &'a [f32; LANES],
+    &'a [f32; LANES],
+);
+
+/// Points as columns, padded with zeros to a whole number of [`LANES`] (the padding has
+/// weight 0, and `len` excludes it).
+#[derive(Default)]
+struct Columns {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    z: Vec<f32>,
+    /// RANSAC weight of a candidate: 1/r² (r ≥ 2 m): a ring's candidates grow with its
+    /// radius, and the vehicle stands on the road while far rings are mostly sidewalks,
+    /// verges and plazas. Zero for the padding.
+    w: Vec<f32>,
+    len: usize,
+}
+
+impl Columns {
+    fn push(&mut self, p: [f32; 3]) {
+        self.x.push(p[0]);
+        self.y.push(p[1]);
+        self.z.push(p[2]);
+        self.w.push(1.0 / (p[0] * p[0] + p[1] * p[1]).max(4.0));
+        self.len += 1;
+    }
+
+    fn pad(mut self) -> Self {
+        let padded = self.len.div_ceil(LANES) * LANES;
+        for column in [&mut self.x, &mut self.y, &mut self.z, &mut self.w] {
+            column.resize(padded, 0.0);
+        }
+        self
+    }
+
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    fn point(&self, i: usize) -> Vector3<f64> {
+        Vector3::new(
+            f64::from(self.x[i]),
+            f64::from(self.y[i]),
+            f64::from(self.z[i]),
+        )
+    }
+
+    /// The lanes' chunks of the four columns (arrays: no bounds checks in the lane loops).
+    fn chunks(&self) -> impl Iterator<Item = Chunk<'_>> {
+        fn lanes(c: &[f32]) -> &[[f32; LANES]] {
+            c.as_chunks::<LANES>().0
+        }
+        lanes(&self.x)
+            .iter()
+            .zip(lanes(&self.y))
+            .zip(lanes(&self.z))
+            .zip(lanes(&self.w))
+            .map(|(((x, y), z), w)| (x, y, z, w))
+    }
+
+    /// The weighted support of the plane `n·p + d = 0` as RANSAC counts it: candidates within
+    /// [`DRAW_INLIER_M`] add their weight; a candidate a little below the plane takes twice
+    /// its weight away (the ground has nothing just under it, so a plane tilted through a
+    /// sidewalk on one side, with the road below it, loses to the road's own plane); returns
+    /// far below (multipath) do not count.
+    fn draw_support(&self, n: &Vector3<f64>, d: f64) -> f32 {
+        let (nx, ny, nz, d) = (n.x as f32, n.y as f32, n.z as f32, d as f32);
+        let (inlier, below) = (DRAW_INLIER_M as f32, BELOW_M as f32);
+        let mut sum = [0f32; LANES];
+        for (x, y, z, w) in self.chunks() {
+            for l in 0..LANES {
+                let h = nx * x[l] + ny * y[l] + nz * z[l] + d;
+                let near = f32::from(u8::from(h.abs() <= inlier));
+                let under = f32::from(u8::from(h < -inlier && h >= -below));
+                sum[l] += w[l] * (near - 2.0 * under);
+            }
+        }
+        sum.iter().sum()
+    }
+
+    /// How many of the points lie within `threshold` of the plane.
+    fn within(&self, n: &Vector3<f64>, d: f64, threshold: f64) -> usize {
+        let (nx, ny, nz, d, t) = (
+            n.x as f32,
+            n.y as f32,
+            n.z as f32,
+            d as f32,
+            threshold as f32,
+        );
+        let mut count = [0u32; LANES];
+        for (x, y, z, w) in self.chunks() {
+            for l in 0..LANES {
+                let h = nx * x[l] + ny * y[l] + nz * z[l] + d;
+                count[l] += u32::from(h.abs() <= t && w[l] > 0.0);
+            }
+        }
+        count.iter().map(|&c| c as usize).sum()
+    }
+}
+
 /// The lowest return of each (ring, azimuth sector) within the candidates' range.
-fn candidates(
-    points: &[[f32; 3]],
-    rings: &Rings,
-    ground_rings: usize,
-    valid: &[bool],
-) -> Vec<Vector3<f64>> {
-    let mut out = Vec::new();
+fn candidates(points: &[[f32; 3]], rings: &Rings, ground_rings: usize, valid: &[bool]) -> Columns {
+    // Sectors from the azimuth by one multiplication (a division per point costs more).
+    let per_rad = SECTORS as f32 / std::f32::consts::TAU;
+    let mut out = Columns::default();
     for ring in rings.rings.iter().take(ground_rings) {
         let mut lowest: [Option<(f32, u32)>; SECTORS] = [None; SECTORS];
         for &i in ring {
@@ -198,19 +279,16 @@ fn candidates(
                 continue;
             }
             let a = rings.azimuth[i as usize];
-            let s = (((a + std::f32::consts::PI) / std::f32::consts::TAU) * SECTORS as f32)
-                as usize
-                % SECTORS;
+            let s = ((a + std::f32::consts::PI) * per_rad) as usize % SECTORS;
             if lowest[s].is_none_or(|(z, _)| p[2] < z) {
                 lowest[s] = Some((p[2], i));
             }
         }
-        out.extend(lowest.iter().flatten().map(|&(_, i)| {
-            let p = points[i as usize];
-            Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
-        }));
+        for &(_, i) in lowest.iter().flatten() {
+            out.push(points[i as usize]);
+        }
     }
-    out
+    out.pad()
 }
 
 /// Whether a point lies within the candidates' horizontal range (squared: no square root).
@@ -221,45 +299,63 @@ fn in_range(p: [f32; 3]) -> bool {
 
 /// The valid ground-ring points within the candidates' range: what [`refine`] fits, gathered
 /// once for all its rounds.
-fn near_points(
-    points: &[[f32; 3]],
-    rings: &Rings,
-    ground_rings: usize,
-    valid: &[bool],
-) -> Vec<Vector3<f64>> {
-    rings
-        .rings
-        .iter()
-        .take(ground_rings)
-        .flatten()
-        .map(|&i| i as usize)
-        .filter(|&i| valid[i] && in_range(points[i]))
-        .map(|i| {
-            let p = points[i];
-            Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
-        })
-        .collect()
+fn near_points(points: &[[f32; 3]], rings: &Rings, ground_rings: usize, valid: &[bool]) -> Columns {
+    let mut out = Columns::default();
+    for &i in rings.rings.iter().take(ground_rings).flatten() {
+        let p = points[i as usize];
+        if valid[i as usize] && in_range(p) {
+            out.push(p);
+        }
+    }
+    out.pad()
 }
 
 /// Least squares (total: the smallest eigenvector of the scatter) over the ground-ring points
-/// (`near`, from [`near_points`]) within `threshold` of `plane`.
-fn refine(near: &[Vector3<f64>], plane: &GroundPlane, threshold: f64) -> Option<GroundPlane> {
-    let mut sum = Vector3::zeros();
-    let mut scatter = Matrix3::<f64>::zeros();
-    let mut n = 0usize;
-    for v in near {
-        if (plane.normal.dot(v) + plane.d).abs() > threshold {
-            continue;
+/// (`near`, from [`near_points`]) within `threshold` of `plane`. The sums are masked rather
+/// than branched on (a point is in or out at random, as far as a branch predictor can tell).
+fn refine(near: &Columns, plane: &GroundPlane, threshold: f64) -> Option<GroundPlane> {
+    let n = &plane.normal;
+    let (nx, ny, nz, d, t) = (
+        n.x as f32,
+        n.y as f32,
+        n.z as f32,
+        plane.d as f32,
+        threshold as f32,
+    );
+    // Σ1, Σx, Σy, Σz, Σxx, Σxy, Σxz, Σyy, Σyz, Σzz over the inliers.
+    let mut sums = [0f64; 10];
+    for (xs, ys, zs, ws) in near.chunks() {
+        for l in 0..LANES {
+            let (x, y, z) = (xs[l], ys[l], zs[l]);
+            let h = nx * x + ny * y + nz * z + d;
+            let m = if h.abs() <= t && ws[l] > 0.0 {
+                1.0
+            } else {
+                0.0
+            };
+            let (x, y, z) = (f64::from(x) * m, f64::from(y) * m, f64::from(z) * m);
+            let (px, py, pz) = (f64::from(xs[l]), f64::from(ys[l]), f64::from(zs[l]));
+            sums[0] += m;
+            sums[1] += x;
+            sums[2] += y;
+            sums[3] += z;
+            sums[4] += x * px;
+            sums[5] += x * py;
+            sums[6] += x * pz;
+            sums[7] += y * py;
+            sums[8] += y * pz;
+            sums[9] += z * pz;
         }
-        sum += v;
-        scatter += v * v.transpose();
-        n += 1;
     }
-    if n < 30 {
+    let count = sums[0];
+    if count < 30.0 {
         return None;
     }
-    let mean = sum / n as f64;
-    let cov = scatter / n as f64 - mean * mean.transpose();
+    let mean = Vector3::new(sums[1], sums[2], sums[3]) / count;
+    let scatter = Matrix3::new(
+        sums[4], sums[5], sums[6], sums[5], sums[7], sums[8], sums[6], sums[8], sums[9],
+    );
+    let cov = scatter / count - mean * mean.transpose();
     let eig = cov.symmetric_eigen();
     let k = eig.eigenvalues.imin();
     let mut normal = eig.eigenvectors.column(k).into_owned();

@@ -438,8 +438,10 @@ fn deskew(
         let Some(pose) = pose_at(t) else { return false };
         grid.push(nalgebra::convert(reference_inv * pose));
     }
+    // The nearest grid step: t ≥ lo, so adding ½ and truncating rounds (no libm call).
+    let per_s = STEPS as f64 / span;
     for (p, &t) in points.iter_mut().zip(times) {
-        let k = ((f64::from(t - lo) / span * STEPS as f64).round() as usize).min(STEPS);
+        let k = ((f64::from(t - lo) * per_s + 0.5) as usize).min(STEPS);
         let q = grid[k] * Point3::new(p[0], p[1], p[2]);
         *p = [q.x, q.y, q.z];
     }

@@ -142,7 +142,7 @@ pub fn organise(cloud: &PointCloud, params: &SensorParams) -> Result<Rings, Ring
     }
     let count = cloud.ring_count();
     let mut groups: Vec<Vec<u32>> = vec![Vec::new(); count];
-    let azimuth: Vec<f32> = cloud.points.iter().map(|p| p.y.atan2(p.x)).collect();
+    let azimuth: Vec<f32> = cloud.points.iter().map(|p| atan2(p.y, p.x)).collect();
     for (i, &r) in ring_ids.iter().enumerate() {
         groups[usize::from(r)].push(i as u32);
     }
@@ -164,6 +164,43 @@ pub fn organise(cloud: &PointCloud, params: &SensorParams) -> Result<Rings, Ring
         rings: rings.into_iter().map(|(_, g)| g).collect(),
         azimuth,
     })
+}
+
+/// `y.atan2(x)` for finite inputs to within 1e-6 rad (the sign of a zero `y` kept, as the
+/// standard library does), for every point of every sweep: libm's `atan2f` cost 3 % of an
+/// evaluation. Octant reduction to `atan(t)`, 0 ≤ t ≤ 1, and the polynomial of Abramowitz &
+/// Stegun 4.4.49 (error ≤ 2e-8 in exact arithmetic).
+#[must_use]
+pub fn atan2(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    const A: [f32; 8] = [
+        -0.333_331_45,
+        0.199_935_51,
+        -0.142_089,
+        0.106_562_64,
+        -0.075_289_64,
+        0.042_909_614,
+        -0.016_165_737,
+        0.002_866_225_7,
+    ];
+    let (ax, ay) = (x.abs(), y.abs());
+    let steep = ay > ax;
+    let (lo, hi) = if steep { (ax, ay) } else { (ay, ax) };
+    if hi == 0.0 {
+        let r = if x.is_sign_negative() { PI } else { 0.0 };
+        return r.copysign(y);
+    }
+    let t = lo / hi;
+    let t2 = t * t;
+    let poly = A.iter().rev().fold(0.0, |acc, &a| acc * t2 + a);
+    let mut r = t + t * t2 * poly;
+    if steep {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    r.copysign(y)
 }
 
 fn median_elevation_deg(cloud: &PointCloud, indices: &[u32]) -> f64 {
@@ -287,5 +324,39 @@ mod tests {
             ..p
         };
         assert_eq!(SensorProfile::for_cloud(64, &named).name, "os64");
+    }
+
+    #[test]
+    fn the_fast_atan2_agrees_with_the_standard_one_everywhere() {
+        let mut worst = 0f64;
+        for j in 0..20_000 {
+            let a = -std::f64::consts::PI + std::f64::consts::TAU * f64::from(j) / 20_000.0;
+            for r in [1e-3, 0.7, 13.0, 180.0] {
+                let (y, x) = ((r * a.sin()) as f32, (r * a.cos()) as f32);
+                let exact = f64::from(y).atan2(f64::from(x));
+                let diff = crate::sensor::wrap_pi((f64::from(atan2(y, x)) - exact) as f32);
+                worst = worst.max(f64::from(diff.abs()));
+            }
+        }
+        assert!(worst < 1e-6, "worst error {worst:e} rad");
+        // The axes, zeros and their signs as the standard library has them.
+        for (y, x) in [
+            (0.0f32, 1.0f32),
+            (-0.0, 1.0),
+            (0.0, -1.0),
+            (-0.0, -1.0),
+            (1.0, 0.0),
+            (-1.0, 0.0),
+            (0.0, 0.0),
+            (-0.0, -0.0),
+            (3.0, 3.0),
+            (-3.0, -3.0),
+        ] {
+            let (fast, std) = (atan2(y, x), y.atan2(x));
+            assert!(
+                (fast - std).abs() < 1e-6 && fast.is_sign_negative() == std.is_sign_negative(),
+                "atan2({y}, {x}): {fast} vs {std}"
+            );
+        }
     }
 }

@@ -290,7 +290,8 @@ impl LaneIndex {
     pub fn offset_m(&self, p: [f32; 3]) -> Option<f64> {
         let (x, y) = (f64::from(p[0]), f64::from(p[1]));
         let rho = planar(x, y);
-        let q = (*self.at.get((rho / Self::STEP_M).round() as usize)?)?;
+        // rho ≥ 0: adding ½ and truncating rounds (no libm call).
+        let q = (*self.at.get((rho / Self::STEP_M + 0.5) as usize)?)?;
         Some(planar(x - q[0], y - q[1]))
     }
 }
