@@ -115,6 +115,74 @@ fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
     }
 }
 
+/// `roadtruth work` processes, stopped when dropped (a failed assertion leaves none running).
+struct Workers(Vec<Child>);
+
+impl Workers {
+    /// Waits until no job is queued or running. Fails at once, naming the job, when a job is
+    /// claimed a second time or fails, or when a worker exits; and after `timeout`, naming the
+    /// jobs not done: a broken queue fails the test instead of keeping it waiting.
+    fn wait_for_jobs(&mut self, url: &str, logs: &[PathBuf], timeout: Duration) {
+        let start = Instant::now();
+        loop {
+            let jobs = query(
+                url,
+                "SELECT jsonb_build_object('id', id, 'kind', kind, 'status', status,
+                     'attempts', attempts, 'lease_owner', lease_owner, 'last_error', last_error)
+                 FROM jobs ORDER BY id",
+            );
+            for j in &jobs {
+                assert!(
+                    j["attempts"].as_i64().unwrap_or(0) <= 1,
+                    "a job was claimed a second time: {j}"
+                );
+                assert!(
+                    !matches!(j["status"].as_str(), Some("failed" | "cancelled")),
+                    "a job ended without succeeding: {j}"
+                );
+            }
+            for (w, log) in self.0.iter_mut().zip(logs) {
+                if let Ok(Some(status)) = w.try_wait() {
+                    panic!(
+                        "worker {} exited ({status}) before the jobs were done; its log:\n{}",
+                        log.display(),
+                        std::fs::read_to_string(log).unwrap_or_default()
+                    );
+                }
+            }
+            let pending: Vec<&serde_json::Value> = jobs
+                .iter()
+                .filter(|j| matches!(j["status"].as_str(), Some("queued" | "running")))
+                .collect();
+            if pending.is_empty() {
+                return;
+            }
+            assert!(
+                start.elapsed() < timeout,
+                "{} of {} jobs still not done after {timeout:?}: {pending:?}",
+                pending.len(),
+                jobs.len()
+            );
+            std::thread::sleep(Duration::from_millis(250));
+        }
+    }
+
+    fn stop(mut self) {
+        for w in self.0.drain(..) {
+            stop(w);
+        }
+    }
+}
+
+impl Drop for Workers {
+    fn drop(&mut self) {
+        for w in &mut self.0 {
+            let _ = w.kill();
+            let _ = w.wait();
+        }
+    }
+}
+
 /// `frames.csv` of an offline evaluation, as (header, rows).
 fn offline_frames(drive: &Path, out: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let status = roadtruth()
@@ -196,19 +264,13 @@ fn four_workers_do_forty_jobs_each_exactly_once() {
     let logs: Vec<PathBuf> = (0..4)
         .map(|i| tmp.path().join(format!("worker-{i}.log")))
         .collect();
-    let workers: Vec<Child> = logs
-        .iter()
-        .map(|log| worker(&url, &data, log, 10.0))
-        .collect();
-    wait_for("40 jobs to finish", Duration::from_mins(10), || {
-        query(
-            &url,
-            "SELECT to_jsonb(count(*)) FROM jobs WHERE status IN ('queued', 'running')",
-        )[0] == 0
-    });
-    for w in workers {
-        stop(w);
-    }
+    let mut workers = Workers(
+        logs.iter()
+            .map(|log| worker(&url, &data, log, 10.0))
+            .collect(),
+    );
+    workers.wait_for_jobs(&url, &logs, Duration::from_mins(10));
+    workers.stop();
     let jobs = query(&url, "SELECT to_jsonb(j) FROM jobs j ORDER BY id");
     for j in &jobs {
         assert_eq!(j["status"], "succeeded", "{j}");
