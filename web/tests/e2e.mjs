@@ -185,6 +185,24 @@ function rgb(hex) {
   return `rgb(${[1, 3, 5].map((i) => parseInt(hex.slice(i, i + 2), 16)).join(', ')})`;
 }
 
+/** The SPEC's bands (§2) and their colours on the map (§8), written here, not read from the page. */
+const SPEC_BANDS = { 1: ['blue', '≥ 95'], 2: ['green', '90–95'], 3: ['yellow', '85–90'], 4: ['red', '< 85'] };
+
+/** The band of a validation percentage by the SPEC's thresholds. */
+function specBand(pct) {
+  return pct >= 95 ? 1 : pct >= 90 ? 2 : pct >= 85 ? 3 : 4;
+}
+
+/** The colour name a `#rrggbb` reads as: blue, green, yellow or red (else `other`). */
+function colourName(hex) {
+  const [r, g, b] = [1, 3, 5].map((i) => parseInt(hex.slice(i, i + 2), 16));
+  if (b > 1.5 * r && b > 1.2 * g) return 'blue';
+  if (g > 1.5 * r && g > 1.5 * b) return 'green';
+  if (r > 150 && g > 150 && b < 0.5 * Math.min(r, g)) return 'yellow';
+  if (r > 2 * g && r > 2 * b) return 'red';
+  return 'other';
+}
+
 await step('the map draws each frame in its band\'s colour and the legend shows all four', async () => {
   await page.waitForFunction(() => document.getElementById('map-status')?.dataset.evaluation);
   await showOnMap(worst.id);
@@ -193,6 +211,10 @@ await step('the map draws each frame in its band\'s colour and the legend shows 
   const expected = geojsonOf.get(worst.id).features;
   const want = new Set(expected.map((f) => f.properties.band ?? 0));
   const got = new Set(rendered.map((f) => f.band ?? 0));
+  // The demo's data holds all four bands, each frame's by the SPEC's thresholds.
+  for (const b of [1, 2, 3, 4]) assert(want.has(b), `the data has band ${b} (${SPEC_BANDS[b][1]} %) frames (bands in the data: ${[...want].sort()})`);
+  const misbanded = expected.filter((f) => typeof f.properties.validation_pct === 'number' && f.properties.band !== specBand(f.properties.validation_pct));
+  assert(misbanded.length === 0, `${misbanded.length} frames are in another band than their score's (frame ${misbanded[0]?.properties.frame_index}: ${misbanded[0]?.properties.validation_pct} % in band ${misbanded[0]?.properties.band})`);
   assert(rendered.length > 0, 'frames are rendered');
   for (const b of want) assert(got.has(b), `band ${b} is rendered (rendered: ${[...got]})`);
   assert(new Set(rendered.map((f) => f.frame_index)).size === expected.length, `every frame is rendered (${new Set(rendered.map((f) => f.frame_index)).size} of ${expected.length})`);
@@ -202,6 +224,11 @@ await step('the map draws each frame in its band\'s colour and the legend shows 
   assert(wrong.length === 0, `${wrong.length} points carry another frame's band (frame ${wrong[0]?.frame_index})`);
   const expression = await page.evaluate(() => window.__roadtruth.map.getPaintProperty('frames-circles', 'circle-color'));
   const paper = await page.evaluate(() => window.__roadtruth.palette());
+  // The default palette is the SPEC's: blue, green, yellow, red.
+  for (const b of [1, 2, 3, 4]) {
+    const [name, range] = SPEC_BANDS[b];
+    assert(colourName(paper[b]) === name, `band ${b} (${range} %) is ${name} (the page draws it ${paper[b]}, which reads as ${colourName(paper[b])})`);
+  }
   for (const b of [1, 2, 3, 4]) {
     const at = expression.indexOf(b, 2);
     assert(at > 0 && expression[at + 1] === paper[b], `the layer colours band ${b} ${paper[b]} (${JSON.stringify(expression)})`);
@@ -212,7 +239,7 @@ await step('the map draws each frame in its band\'s colour and the legend shows 
   const shot = await page.screenshot({ path: join(outDir, 'map.png'), clip: await mapRect() });
   const palette = await page.evaluate(() => window.__roadtruth.palette());
   const counts = await countColours(shot, palette);
-  for (const b of want) if (b >= 1) assert(counts[b] > 0, `band ${b}'s colour ${palette[b]} is on screen (${JSON.stringify(counts)})`);
+  for (const b of [1, 2, 3, 4]) assert(counts[b] > 0, `band ${b}'s colour ${palette[b]} is on screen (${JSON.stringify(counts)})`);
   perf.query_ms = Date.now() - t0;
   return { bands_in_data: [...want].sort(), bands_rendered: [...got].sort(), pixels_per_band: counts, frames: expected.length, legend: swatches };
 });
@@ -298,11 +325,12 @@ await step('clicking a red point opens its panel with the overlay image', async 
   });
   await page.screenshot({ path: join(outDir, 'frame-panel.png') });
   assert(panel.overlay === 'loaded' && panel.width > 0, `the overlay loaded (${panel.overlay}, ${panel.width} px)`);
-  assert(panel.band === '4', `the panel is the clicked red frame's (got band ${panel.band})`);
+  assert(panel.frame === String(red.frame_index) && panel.band === '4', `the panel is the clicked red frame ${red.frame_index}'s (got frame ${panel.frame}, band ${panel.band})`);
   for (const word of ['validation', 'precision', 'IoU', 'truth quality', 'exposure', 'shadow', 'sun', 'time', 'position']) {
     assert(panel.text.includes(word), `the panel shows ${word}`);
   }
   const props = geojsonOf.get(worst.id).features.find((f) => f.properties.frame_index === Number(panel.frame)).properties;
+  assert(props.band === 4 && props.validation_pct < 85, `the clicked frame is red in the API's data (band ${props.band}, ${props.validation_pct} %)`);
   assert(panel.text.includes(props.validation_pct.toFixed(2)), `the panel's score is the frame's ${props.validation_pct.toFixed(2)}`);
   for (const raw of ['poor_exposure', 'dead_reckoning', 'good_quality', 'direct_sunlight', 'too_few_lidar_road_pixels']) {
     assert(!panel.text.includes(raw), `no raw identifier ${raw} in the panel`);
