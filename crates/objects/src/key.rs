@@ -169,7 +169,17 @@ mod tests {
             }
         }
         let long = "a".repeat(MAX_KEY_BYTES + 1);
-        assert!(ObjectKey::new(long).is_err());
+        assert!(
+            matches!(
+                ObjectKey::new(long),
+                Err(ObjectsError::InvalidKey {
+                    reason: "it is longer than 1024 bytes",
+                    ..
+                })
+            ),
+            "a key of {} bytes",
+            MAX_KEY_BYTES + 1
+        );
         assert!(ObjectKey::new("a".repeat(MAX_KEY_BYTES)).is_ok());
     }
 
@@ -182,6 +192,12 @@ mod tests {
         assert_eq!(key.strip_prefix(&ab), None);
         assert_eq!(rec.strip_prefix(&rec), None);
         assert_eq!(rec.join("x/y.bin").ok(), Some(key));
-        assert!(rec.join("../y").is_err());
+        match rec.join("../y") {
+            Err(ObjectsError::InvalidKey { key, reason }) => assert_eq!(
+                (key.as_str(), reason),
+                ("rec/abc/../y", "it contains a '..' segment")
+            ),
+            other => panic!("joining ../y gave {other:?}"),
+        }
     }
 }

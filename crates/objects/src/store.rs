@@ -436,15 +436,25 @@ mod tests {
 
     #[test]
     fn bad_urls_are_refused_without_echoing_secrets() {
-        for url in [
-            "",
-            "gs://bucket",
-            "s3://",
-            "s3://b/a//c",
-            "memory://x",
-            "s3://b/x?sig=1",
+        for (url, why) in [
+            ("", "it is empty"),
+            (
+                "gs://bucket",
+                "unsupported scheme \"gs\" (use a path, file://, s3:// or memory://)",
+            ),
+            ("s3://", "no bucket: use s3://bucket or s3://bucket/prefix"),
+            (
+                "s3://b/a//c",
+                "bad prefix: invalid object key \"a//c\": it contains '//'",
+            ),
+            ("memory://x", "a memory store takes no name: use memory://"),
+            ("s3://b/x?sig=1", "a query or fragment is not supported"),
         ] {
-            assert!(parse_location(url).is_err(), "{url} accepted");
+            match parse_location(url) {
+                Err(ObjectsError::InvalidUrl { reason, .. }) => assert_eq!(reason, why, "{url}"),
+                Err(other) => panic!("{url} gave {other}, not an invalid URL"),
+                Ok(_) => panic!("{url} accepted"),
+            }
         }
         match parse_location("s3://AKIA:topsecret@bucket/x") {
             Err(e) => {
