@@ -306,16 +306,31 @@ mod tests {
     fn a_bbox_parses_and_refuses_min_above_max_and_out_of_range_values() {
         let b: Bbox = "151.1,-33.9,151.2,-33.8".parse().expect("bbox");
         assert_eq!(b.corners(), [151.1, -33.9, 151.2, -33.8]);
-        for bad in [
-            "151.2,-33.9,151.1,-33.8",
-            "151.1,-33.8,151.2,-33.9",
-            "181,0,182,1",
-            "0,-91,1,0",
-            "1,2,3",
-            "a,b,c,d",
-            "NaN,0,1,1",
+        for (bad, why) in [
+            (
+                "151.2,-33.9,151.1,-33.8",
+                "bbox min longitude 151.2 is east of max longitude 151.1",
+            ),
+            (
+                "151.1,-33.8,151.2,-33.9",
+                "bbox min latitude -33.8 is north of max latitude -33.9",
+            ),
+            (
+                "181,0,182,1",
+                "bbox min: longitude 181 is outside -180..180",
+            ),
+            ("0,-91,1,0", "bbox min: latitude -91 is outside -90..90"),
+            (
+                "1,2,3",
+                "bbox \"1,2,3\" is not four numbers minlon,minlat,maxlon,maxlat",
+            ),
+            ("a,b,c,d", "bbox value \"a\" is not a number"),
+            ("NaN,0,1,1", "bbox min: (NaN, 0) is not a finite position"),
         ] {
-            assert!(bad.parse::<Bbox>().is_err(), "{bad}");
+            match bad.parse::<Bbox>() {
+                Err(StoreError::Invalid(message)) => assert_eq!(message, why, "{bad}"),
+                other => panic!("{bad} gave {other:?}, not StoreError::Invalid({why:?})"),
+            }
         }
     }
 

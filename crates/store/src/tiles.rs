@@ -84,8 +84,21 @@ mod tests {
     fn tiles_outside_the_pyramid_are_refused() {
         assert!(TileId::new(0, 0, 0).is_ok());
         assert!(TileId::new(22, (1 << 22) - 1, 0).is_ok());
-        assert!(TileId::new(23, 0, 0).is_err());
-        assert!(TileId::new(3, 8, 0).is_err());
-        assert!(TileId::new(3, 0, 8).is_err());
+        for ((z, x, y), why) in [
+            ((23, 0, 0), "zoom 23 is over the maximum 22"),
+            (
+                (3, 8, 0),
+                "tile 3/8/0 does not exist: at zoom 3, x and y are below 8",
+            ),
+            (
+                (3, 0, 8),
+                "tile 3/0/8 does not exist: at zoom 3, x and y are below 8",
+            ),
+        ] {
+            match TileId::new(z, x, y) {
+                Err(StoreError::Invalid(message)) => assert_eq!(message, why),
+                other => panic!("{z}/{x}/{y} gave {other:?}, not StoreError::Invalid({why:?})"),
+            }
+        }
     }
 }

@@ -152,6 +152,11 @@ mod tests {
     fn roles_are_ordered_by_what_they_may_do() {
         assert!(Role::Viewer < Role::Uploader && Role::Uploader < Role::Admin);
         assert_eq!(Role::parse("uploader").ok(), Some(Role::Uploader));
-        assert!(Role::parse("root").is_err());
+        match Role::parse("root") {
+            Err(StoreError::Invalid(message)) => {
+                assert_eq!(message, "unknown role \"root\" (viewer, uploader or admin)");
+            }
+            other => panic!("the role \"root\" gave {other:?}, not StoreError::Invalid"),
+        }
     }
 }
