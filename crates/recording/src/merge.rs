@@ -372,6 +372,13 @@ mod tests {
         .collect();
         assert_eq!(items.len(), 2);
         assert!(items[0].is_ok());
-        assert!(items[1].is_err());
+        assert!(
+            matches!(
+                &items[1],
+                Err(crate::error::RecordingError::Mcap { what, .. }) if what == "boom"
+            ),
+            "the loader's own error is reported: {:?}",
+            items[1].as_ref().err()
+        );
     }
 }

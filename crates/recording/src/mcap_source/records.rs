@@ -798,6 +798,18 @@ mod tests {
         }
         // A frame cut inside a block: zstd runs out of input.
         let cut = &frame[..frame.len() / 2];
-        assert!(zstd_in_place(Path::new("t.mcap"), 3, cut, data.len() as u64, 0).is_err());
+        let err = zstd_in_place(Path::new("t.mcap"), 3, cut, data.len() as u64, 0)
+            .expect_err("a cut frame");
+        assert!(
+            matches!(
+                err,
+                RecordingError::Decompress {
+                    offset: 3,
+                    compression: "zstd",
+                    ..
+                }
+            ),
+            "a cut frame is a zstd decompression error at the chunk's offset: {err}"
+        );
     }
 }
