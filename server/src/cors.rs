@@ -131,6 +131,10 @@ mod tests {
         );
         let e = Cors::parse(&["https://a.example/"]).expect_err("trailing slash");
         assert!(e.to_string().contains("https://a.example/"), "{e}");
-        assert!(Cors::parse(&["a.example"]).is_err());
+        let e = Cors::parse(&["a.example"]).expect_err("no scheme");
+        assert_eq!(
+            (e.given.as_str(), e.why),
+            ("a.example", "an origin starts with http:// or https://")
+        );
     }
 }

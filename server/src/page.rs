@@ -65,7 +65,13 @@ mod tests {
     fn page_sizes_outside_the_cap_are_refused() {
         assert_eq!(page_size(None).ok(), Some(DEFAULT_PAGE));
         assert_eq!(page_size(Some(MAX_PAGE)).ok(), Some(MAX_PAGE));
-        assert!(page_size(Some(0)).is_err());
-        assert!(page_size(Some(MAX_PAGE + 1)).is_err());
+        for n in [0, MAX_PAGE + 1] {
+            match page_size(Some(n)) {
+                Err(ApiError::BadRequest(message)) => {
+                    assert_eq!(message, format!("limit {n} is outside 1..={MAX_PAGE}"));
+                }
+                other => panic!("limit {n} gave {other:?}, not a 400 naming the limit"),
+            }
+        }
     }
 }

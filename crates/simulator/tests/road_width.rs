@@ -5,6 +5,7 @@
 #![allow(clippy::print_stderr, reason = "the measured share is worth seeing")]
 
 use nalgebra::Point3;
+use roadtruth_simulator::SimError;
 use roadtruth_simulator::classes::Class;
 use roadtruth_simulator::drive::{Params, Simulator};
 
@@ -90,6 +91,14 @@ fn road_widths_outside_6_to_9_m_are_refused() {
             road_widths_m: [7.5, 7.5, width, 7.5],
             ..Params::default()
         };
-        assert!(Simulator::new(p).is_err(), "{width} accepted");
+        match Simulator::new(p) {
+            Err(SimError::BadParams { name, why }) => assert_eq!(
+                (name, why.as_str()),
+                ("road_widths_m", "each must be in [6, 9]"),
+                "{width}"
+            ),
+            Err(other) => panic!("{width} gave {other}, not a bad road_widths_m"),
+            Ok(_) => panic!("{width} accepted"),
+        }
     }
 }
