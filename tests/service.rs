@@ -62,6 +62,57 @@ fn simulate(dir: &Path, seconds: f64, seed: u64) -> PathBuf {
     out
 }
 
+/// A 32 s simulated drive with a 10 s stop (the crate test's drive: 320 × 200 at 10 Hz, no
+/// moving car) and, beside it, its exact trajectory as JSON for e2e.mjs: the drive's start
+/// (unix ns), the stop's first and last still instant (s), and the distance along the lane
+/// (m) every 10 ms.
+fn stop_drive(dir: &Path) -> (PathBuf, PathBuf) {
+    use roadtruth_simulator::drive::{Params, Simulator, write_drive};
+    let mut params = Params {
+        seconds: 32.0,
+        width: 320,
+        height: 200,
+        camera_hz: 10.0,
+        moving_car: false,
+        seed: 11,
+        ..Params::default()
+    };
+    params.driving.stop_s = 10.0;
+    let drive = dir.join("drive-stop.mcap");
+    write_drive(
+        &params,
+        &drive,
+        roadtruth_simulator::output::Format::Mcap,
+        &mut |_| {},
+    )
+    .expect("the stop drive is written");
+    let sim = Simulator::new(params.clone()).expect("plan");
+    let ts: Vec<f64> = (0..=3200).map(|i| f64::from(i) * 0.01).collect();
+    // Still after it set off (it starts from rest).
+    let still: Vec<f64> = ts
+        .iter()
+        .copied()
+        .filter(|&t| t >= 1.0 && sim.trajectory.state(t).speed_m_s == 0.0)
+        .collect();
+    let (from, to) = (still[0], still[still.len() - 1]);
+    assert!((to - from - 10.0).abs() < 0.1, "a 10 s stop: {from}–{to}");
+    let arc: Vec<f64> = ts.iter().map(|&t| sim.trajectory.state(t).s_m).collect();
+    let truth = dir.join("drive-stop.truth.json");
+    std::fs::write(
+        &truth,
+        serde_json::json!({
+            "start_unix_ns": params.start_unix_ns,
+            "stop_from_s": from,
+            "stop_to_s": to,
+            "arc_step_s": 0.01,
+            "arc_m": arc,
+        })
+        .to_string(),
+    )
+    .expect("truth written");
+    (drive, truth)
+}
+
 fn add(url: &str, data: &Path, drive: &Path, models: &[&str], params: Option<&Path>) {
     let mut c = roadtruth();
     c.args(["add", "--json", "--database-url", url, "--data-dir"])
@@ -444,6 +495,7 @@ const ROUTE_STEPS: &[&str] = &[
     "a drive uploads through the file input with a progress bar to 100 %",
     "an evaluation starts from the page and its progress reaches the end",
     "the start form samples frames every 2 m: rows are the kept frames, one per 2 m travelled",
+    "every 2 m from the start form on a drive with a 10 s stop: frames 2 m apart, one in the stop",
 ];
 
 fn root() -> PathBuf {
@@ -474,6 +526,8 @@ fn the_dashboard_shows_the_demo_drives_by_band_in_a_real_browser() {
     .expect("chmod");
     // A drive of its own to upload (another seed than the demo's, so not stored already).
     let drive = simulate(tmp.path(), 4.0, 7);
+    // A drive with a 10 s stop, for `every_m` from the start form, and its exact trajectory.
+    let (stop_drive, stop_truth) = stop_drive(tmp.path());
     let (demo, address, token) =
         start_demo(&tmp.path().join("data"), &tmp.path().join("demo.log"), 10);
     let url = format!("http://{address}");
@@ -502,6 +556,8 @@ fn the_dashboard_shows_the_demo_drives_by_band_in_a_real_browser() {
         .arg(&drive)
         .env("CHROMIUM", chromium())
         .env("ROADTRUTH_VIEWER_TOKEN", &viewer)
+        .env("ROADTRUTH_STOP_DRIVE", &stop_drive)
+        .env("ROADTRUTH_STOP_TRUTH", &stop_truth)
         .current_dir(root().join("web"))
         .status()
         .expect("node runs");

@@ -783,6 +783,64 @@ await step('the start form samples frames every 2 m: rows are the kept frames, o
   return `${s.frames_kept} of ${s.frames_seen} frames over ${s.distance_m.toFixed(1)} m`;
 }, { needs: ['POST /api/v1/evaluations', '/api/v1/evaluations/{id}/frames'] });
 
+// The issue's case (issue 24): a drive with a 10 s stop, uploaded through the file input and
+// evaluated from the start form with every 2 m. Checked against the simulator's exact trajectory
+// (ROADTRUTH_STOP_TRUTH, written by tests/service.rs), not against the server's own distance:
+// the rows' stamps placed on the lane give their spacing, and the stop's still interval how
+// many rows fall inside it.
+const stopDrive = process.env.ROADTRUTH_STOP_DRIVE;
+const stopTruthFile = process.env.ROADTRUTH_STOP_TRUTH;
+const stopStep = 'every 2 m from the start form on a drive with a 10 s stop: frames 2 m apart, one in the stop';
+if (!stopDrive || !stopTruthFile) {
+  const why = 'ROADTRUTH_STOP_DRIVE and ROADTRUTH_STOP_TRUTH are not set';
+  steps.push({ name: stopStep, status: underCi ? 'failed' : 'skipped', detail: why });
+  log(underCi ? 'FAIL' : 'SKIP', stopStep, '—', why);
+} else {
+  await step(stopStep, async () => {
+    const truth = JSON.parse(readFileSync(stopTruthFile, 'utf8'));
+    await page.setInputFiles('#file', stopDrive);
+    const before = await page.evaluate(() => document.getElementById('upload-status').dataset.recording);
+    const recording = await (await page.waitForFunction((before) => {
+      const el = document.getElementById('upload-status');
+      const id = el.dataset.recording;
+      return el.textContent.includes('uploaded') && id && id !== before ? id : undefined;
+    }, before, { timeout: 300_000 })).jsonValue();
+    await page.waitForFunction((id) => window.__roadtruth.state.recordings.some((r) => r.id === id && r.status === 'ready'), recording, { timeout: 300_000 });
+    const models = (await (await api('/api/v1/models')).json()).items;
+    await page.selectOption('#eval-recording', recording);
+    await page.selectOption('#eval-model', models[0].id);
+    await page.selectOption('#eval-sample', 'every_m');
+    await page.fill('#eval-sample-value', '2');
+    const previous = await page.evaluate(() => document.getElementById('eval-message')?.dataset.evaluation);
+    await page.click('#eval-start');
+    const id = await (await page.waitForFunction((previous) => {
+      const id = document.getElementById('eval-message')?.dataset.evaluation;
+      return id && id !== previous ? id : undefined;
+    }, previous)).jsonValue();
+    await page.waitForFunction((id) => document.querySelector(`li[data-evaluation="${id}"]`)?.dataset.status === 'succeeded', id, { timeout: 300_000 });
+    const e = await (await api(`/api/v1/evaluations/${id}`)).json();
+    assert(e.recording_id === recording, `the evaluation is of the stop drive (${e.recording_id})`);
+    assert(e.params.sample?.every_m === 2, `params.sample is ${JSON.stringify(e.params.sample)}`);
+    const s = e.summary.sampling;
+    assert(s.rule === 'every_m' && s.value === 2, `summary.sampling is ${JSON.stringify(s)}`);
+    const rows = (await (await api(`/api/v1/evaluations/${id}/frames?limit=500`)).json()).items;
+    assert(rows.length === s.frames_kept && rows.length > 2, `${rows.length} rows for ${s.frames_kept} kept frames`);
+    // Each row on the lane: its drive time and the exact distance travelled by then.
+    const t = rows.map((r) => (r.stamp_ns - truth.start_unix_ns) / 1e9).sort((a, b) => a - b);
+    const arc = (ts) => truth.arc_m[Math.min(truth.arc_m.length - 1, Math.max(0, Math.round(ts / truth.arc_step_s)))];
+    const inStop = t.filter((ts) => ts >= truth.stop_from_s && ts <= truth.stop_to_s);
+    assert(inStop.length === 1, `one frame during the stop (${truth.stop_from_s.toFixed(2)}–${truth.stop_to_s.toFixed(2)} s): ${inStop.length} (${inStop.map((x) => x.toFixed(2)).join(', ')})`);
+    const moving = t.filter((ts) => ts < truth.stop_from_s || ts > truth.stop_to_s).map(arc);
+    const distance = arc(t[t.length - 1]) - arc(t[0]);
+    const intervals = moving.length - 1;
+    const expected = distance / 2;
+    assert(Math.abs(intervals - expected) <= 0.1 * expected, `${intervals} intervals between moving frames over ${distance.toFixed(1)} m (expected ${expected.toFixed(1)} ± 10 %)`);
+    const spacing = distance / intervals;
+    assert(Math.abs(spacing - 2) <= 0.2, `mean spacing ${spacing.toFixed(3)} m`);
+    return `${rows.length} of ${s.frames_seen} frames over ${distance.toFixed(1)} m (exact), mean ${spacing.toFixed(2)} m apart, 1 in the ${(truth.stop_to_s - truth.stop_from_s).toFixed(1)} s stop at ${inStop[0].toFixed(2)} s`;
+  }, { needs: ['/api/v1/uploads', 'POST /api/v1/evaluations', '/api/v1/evaluations/{id}/frames'] });
+}
+
 // ------------------------------------------------------------------ performance (a figure, not a test)
 
 await step('performance: the map at city zoom', async () => {
