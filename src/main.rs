@@ -20,6 +20,13 @@ fn main() -> std::process::ExitCode {
         }
     };
     init_logging(cli.log_json);
+    match &cli.command {
+        Command::Serve(_) | Command::Demo(_) => large_buffers_from_mmap(SERVER_MMAP_THRESHOLD),
+        Command::Eval(_) | Command::Labels(_) | Command::Work(_) => {
+            large_buffers_from_mmap(DRIVE_MMAP_THRESHOLD);
+        }
+        _ => {}
+    }
     let result = match cli.command {
         Command::Inspect(args) => commands::inspect::run(&args),
         Command::Simulate(args) => commands::simulate::run(&args),
@@ -28,14 +35,8 @@ fn main() -> std::process::ExitCode {
         Command::Labels(args) => commands::labels::run(&args),
         Command::Migrate(args) => commands::migrate::run(&args),
         Command::Work(args) => commands::work::run(&args),
-        Command::Serve(args) => {
-            large_buffers_from_mmap();
-            commands::serve::run(&args)
-        }
-        Command::Demo(args) => {
-            large_buffers_from_mmap();
-            commands::demo::run(&args)
-        }
+        Command::Serve(args) => commands::serve::run(&args),
+        Command::Demo(args) => commands::demo::run(&args),
         Command::Add(args) => commands::add::run(&args),
         Command::Token(args) => commands::token::run(&args),
     };
@@ -64,24 +65,32 @@ fn init_logging(json: bool) {
     }
 }
 
-/// For the HTTP server (`serve`, `demo`): uploads and object-store parts are buffers of
-/// megabytes. glibc serves those
-/// from `mmap` at first, but its dynamic threshold then rises to the size of the first one
-/// freed, and later ones come from the per-thread heaps, which keep freed memory: a 2 GiB
-/// upload took the server from 22 MB to 208 MB resident. A fixed threshold of 1 MiB keeps every
-/// large buffer in its own mapping, returned when it is dropped. (Not for `eval` and `work`,
-/// whose per-frame image buffers would then each cost a fresh mapping; not measured.)
+/// The server's threshold (`serve`, `demo`): uploads and object-store parts are buffers of
+/// megabytes; a 2 GiB upload took the server from 22 MB to 208 MB resident before it.
+const SERVER_MMAP_THRESHOLD: i32 = 1 << 20;
+
+/// The drive's threshold (`eval`, `labels`, `work`): the lidar scans (1.8 MB each on KITTI,
+/// ~40 held for the 4 s path look-ahead), the still-encoded images waiting for their truth
+/// (~0.7 MB KITTI PNGs), decoded images and model tensors. `labels` on a 108-frame KITTI drive
+/// peaked at 282 MiB with glibc's dynamic threshold, 198 MiB at 1 MiB, 188 MiB at 256 KiB
+/// (`eval` with ESPNet: BENCHMARKS.md).
+const DRIVE_MMAP_THRESHOLD: i32 = 256 << 10;
+
+/// Large buffers each in their own mapping, returned to the system when dropped. glibc serves
+/// allocations above `M_MMAP_THRESHOLD` from `mmap` at first, but its dynamic threshold then
+/// rises to the size of the first one freed, and later ones come from the per-thread heaps,
+/// which keep freed memory; a fixed threshold stops that.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
-fn large_buffers_from_mmap() {
+fn large_buffers_from_mmap(threshold: i32) {
     #[allow(
         unsafe_code,
-        reason = "mallopt has no preconditions; it runs before the server starts any thread"
+        reason = "mallopt has no preconditions; it runs before the program starts any thread"
     )]
-    // SAFETY: a plain C call with constant arguments, before the program starts any thread.
+    // SAFETY: a plain C call with an integer argument, before the program starts any thread.
     unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
+        libc::mallopt(libc::M_MMAP_THRESHOLD, threshold);
     }
 }
 
 #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
-fn large_buffers_from_mmap() {}
+fn large_buffers_from_mmap(_threshold: i32) {}
