@@ -135,7 +135,11 @@ open(sys.argv[2], "w").write(f"""
 wrk.method = "POST"
 wrk.headers["Content-Type"] = "application/json"
 wrk.headers["Authorization"] = "Bearer {spec['token']}"
-math.randomseed(7)
+-- A seed per wrk thread (setup numbers them): threads seeded alike would ask for the same
+-- polygons, and the second asking of each would be served from the statistics cache.
+local threads = 0
+setup = function(thread) thread:set("tid", threads); threads = threads + 1 end
+init = function(args) math.randomseed(7 * 100 + tid) end
 request = function()
   local dx = (math.random() - 0.5) * {jitter_lon!r}
   local dy = (math.random() - 0.5) * {jitter_lat!r}

@@ -62,7 +62,11 @@ ring = spec["stats_body"]["polygon"]["coordinates"][0]
 lons = [p[0] for p in ring]; lats = [p[1] for p in ring]
 w, e, s, n = min(lons), max(lons), min(lats), max(lats)
 ev = json.dumps(spec["stats_body"]["evaluations"])
-open(sys.argv[3], "w").write(head + f"""math.randomseed(7)
+# A seed per wrk thread and per run (WRK_SEED, set by the loop below): threads or rounds
+# seeded alike would ask for polygons asked before, served from the statistics cache.
+open(sys.argv[3], "w").write(head + f"""local threads = 0
+setup = function(thread) thread:set("tid", threads); threads = threads + 1 end
+init = function(args) math.randomseed(tonumber(os.getenv("WRK_SEED") or "7") * 100 + tid) end
 request = function()
   local dx = (math.random() - 0.5) * {(e - w) / 5.0!r}
   local dy = (math.random() - 0.5) * {(n - s) / 5.0!r}
@@ -90,7 +94,7 @@ for round in $(seq 1 "$ROUNDS"); do
     for kind in moving kept; do
         for name in before after; do
             out="$DATA/wrk-$round-$kind-$name.txt"
-            wrk -t"$THREADS" -c"$CONNECTIONS" -d"$DURATION" --latency -s "$DATA/$kind-$name.lua" \
+            WRK_SEED=$round wrk -t"$THREADS" -c"$CONNECTIONS" -d"$DURATION" --latency -s "$DATA/$kind-$name.lua" \
                 "$(base "$name")/api/v1/regions/stats" > "$out"
             rps=$(awk '/Requests\/sec/ {print $2}' "$out")
             p50=$(awk '$1 == "50%" {print $2}' "$out")
