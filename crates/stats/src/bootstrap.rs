@@ -174,32 +174,34 @@ impl Resampled {
         let l = block_len.clamp(1, n);
         let starts = n - l + 1;
         let blocks = n.div_ceil(l);
-        let block_means: Vec<Vec<f64>> = series
-            .iter()
-            .map(|s| {
-                let mut sum: f64 = s[..l].iter().sum();
-                let mut means = Vec::with_capacity(starts);
-                means.push(sum / l as f64);
-                for i in 1..starts {
-                    sum += s[i + l - 1] - s[i - 1];
-                    means.push(sum / l as f64);
+        // Every block's mean per series, laid out by block start (`block_means[start * k + j]`
+        // is series j's block at `start`), so a drawn block adds one contiguous row of k means.
+        let k = series.len();
+        let mut block_means = vec![0.0; starts * k];
+        let mut centres = Vec::with_capacity(k);
+        for (j, s) in series.iter().enumerate() {
+            let mut sum: f64 = s[..l].iter().sum();
+            let mut total = 0.0;
+            for start in 0..starts {
+                if start > 0 {
+                    sum += s[start + l - 1] - s[start - 1];
                 }
-                means
-            })
-            .collect();
-        let centres = block_means
-            .iter()
-            .map(|m| m.iter().sum::<f64>() / m.len() as f64)
-            .collect();
+                let mean = sum / l as f64;
+                block_means[start * k + j] = mean;
+                total += mean;
+            }
+            centres.push(total / starts as f64);
+        }
         let mut rng = Pcg64::seed_from_u64(params.seed);
-        let mut replicates = vec![Vec::with_capacity(params.replicates); series.len()];
-        let mut sums = vec![0.0; series.len()];
+        let mut replicates = vec![Vec::with_capacity(params.replicates); k];
+        let mut sums = vec![0.0; k];
         for _ in 0..params.replicates {
             sums.fill(0.0);
             for _ in 0..blocks {
                 let start = rng.random_range(0..starts);
-                for (sum, means) in sums.iter_mut().zip(&block_means) {
-                    *sum += means[start];
+                let row = &block_means[start * k..(start + 1) * k];
+                for (sum, mean) in sums.iter_mut().zip(row) {
+                    *sum += mean;
                 }
             }
             for (r, sum) in replicates.iter_mut().zip(&sums) {

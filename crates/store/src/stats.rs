@@ -67,8 +67,10 @@ struct TimeOrdered {
     pcts: Vec<f64>,
     /// Band − 1 (0–3) per frame; anything else counts in no band.
     bands: Vec<usize>,
-    /// `suggested_condition=…` and `shadow_class=…` of each frame.
-    classes: Vec<[Option<String>; 2]>,
+    /// The condition classes present (`suggested_condition=…`, `shadow_class=…`), sorted, and
+    /// beside each which frames are in it.
+    classes: Vec<String>,
+    groups: Vec<Vec<bool>>,
 }
 
 impl TimeOrdered {
@@ -78,6 +80,18 @@ impl TimeOrdered {
         let bands: Vec<Option<i16>> = row.try_get("bands")?;
         let suggested: Vec<Option<String>> = row.try_get("suggested")?;
         let shadows: Vec<Option<String>> = row.try_get("shadows")?;
+        Self::of_columns(&idx, &pcts, &bands, &suggested, &shadows)
+    }
+
+    /// The statement's aligned arrays (frame index, score, band, suggested condition, shadow
+    /// class per scored frame) put in time order.
+    fn of_columns(
+        idx: &[i64],
+        pcts: &[f64],
+        bands: &[Option<i16>],
+        suggested: &[Option<String>],
+        shadows: &[Option<String>],
+    ) -> Result<Self> {
         let n = idx.len();
         if [pcts.len(), bands.len(), suggested.len(), shadows.len()] != [n; 4] {
             return Err(StoreError::Invalid(
@@ -86,6 +100,30 @@ impl TimeOrdered {
         }
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_unstable_by_key(|&i| idx[i]);
+        // Each field's distinct values (a handful) become a class once; its frames are marked
+        // in one pass, with no per-frame name.
+        let mut named: Vec<(String, Vec<bool>)> = Vec::new();
+        for (field, values) in [
+            ("suggested_condition", suggested),
+            ("shadow_class", shadows),
+        ] {
+            let mut seen: Vec<(&str, usize)> = Vec::new();
+            for (t, &i) in order.iter().enumerate() {
+                let Some(value) = values[i].as_deref() else {
+                    continue;
+                };
+                let class = if let Some(&(_, c)) = seen.iter().find(|(v, _)| *v == value) {
+                    c
+                } else {
+                    named.push((format!("{field}={value}"), vec![false; n]));
+                    seen.push((value, named.len() - 1));
+                    named.len() - 1
+                };
+                named[class].1[t] = true;
+            }
+        }
+        named.sort_unstable_by(|a, b| a.0.cmp(&b.0));
+        let (classes, groups) = named.into_iter().unzip();
         Ok(Self {
             pcts: order.iter().map(|&i| pcts[i]).collect(),
             bands: order
@@ -96,17 +134,8 @@ impl TimeOrdered {
                         .unwrap_or(usize::MAX)
                 })
                 .collect(),
-            classes: order
-                .iter()
-                .map(|&i| {
-                    [
-                        suggested[i]
-                            .as_ref()
-                            .map(|v| format!("suggested_condition={v}")),
-                        shadows[i].as_ref().map(|v| format!("shadow_class={v}")),
-                    ]
-                })
-                .collect(),
+            classes,
+            groups,
         })
     }
 
@@ -118,28 +147,9 @@ impl TimeOrdered {
         BTreeMap<String, BandShare>,
         BTreeMap<String, ClassStats>,
     ) {
-        // The classes present, and which frames are in each.
-        let mut names: Vec<&str> = self
-            .classes
-            .iter()
-            .flatten()
-            .flatten()
-            .map(String::as_str)
-            .collect();
-        names.sort_unstable();
-        names.dedup();
-        let groups: Vec<Vec<bool>> = names
-            .iter()
-            .map(|name| {
-                self.classes
-                    .iter()
-                    .map(|c| c.iter().flatten().any(|x| x.as_str() == *name))
-                    .collect()
-            })
-            .collect();
         let params = roadtruth_stats::Params::default();
         let Some(b) =
-            roadtruth_stats::estimate_breakdown(&self.pcts, &self.bands, 4, &groups, &params)
+            roadtruth_stats::estimate_breakdown(&self.pcts, &self.bands, 4, &self.groups, &params)
         else {
             return (None, BTreeMap::new(), BTreeMap::new());
         };
@@ -157,13 +167,14 @@ impl TimeOrdered {
                 )
             })
             .collect();
-        let by_condition = names
+        let by_condition = self
+            .classes
             .iter()
             .zip(b.groups)
             .filter_map(|(name, e)| {
                 let e = e?;
                 Some((
-                    (*name).to_owned(),
+                    name.clone(),
                     ClassStats {
                         frames: e.n,
                         mean_validation_pct: e.mean,
@@ -487,6 +498,46 @@ mod tests {
         assert_eq!(four.quantile(0.1), Some(13.0));
         assert_eq!(four.mean(), Some(25.0));
         assert_eq!(four.count(), 4);
+    }
+
+    #[test]
+    fn frames_come_in_time_order_with_each_condition_class_marking_its_own_frames() {
+        let text = |v: &[Option<&str>]| -> Vec<Option<String>> {
+            v.iter().map(|x| x.map(str::to_owned)).collect()
+        };
+        // Frames 3, 1, 2, 0 as the scan may give them.
+        let t = TimeOrdered::of_columns(
+            &[3, 1, 2, 0],
+            &[93.0, 91.0, 92.0, 90.0],
+            &[Some(2), Some(1), None, Some(4)],
+            &text(&[None, Some("dusk"), None, Some("dusk")]),
+            &text(&[Some("none"), Some("strong"), Some("none"), None]),
+        )
+        .expect("aligned arrays");
+        assert_eq!(t.pcts, vec![90.0, 91.0, 92.0, 93.0]);
+        assert_eq!(t.bands, vec![3, 0, usize::MAX, 1]);
+        assert_eq!(
+            t.classes,
+            vec![
+                "shadow_class=none",
+                "shadow_class=strong",
+                "suggested_condition=dusk"
+            ]
+        );
+        assert_eq!(
+            t.groups,
+            vec![
+                vec![false, false, true, true],
+                vec![false, true, false, false],
+                vec![true, true, false, false],
+            ]
+        );
+        let short = TimeOrdered::of_columns(&[0, 1], &[90.0], &[None, None], &[], &[]);
+        assert!(
+            matches!(&short, Err(StoreError::Invalid(m)) if m.contains("different lengths")),
+            "{:?}",
+            short.err()
+        );
     }
 
     #[test]
