@@ -91,9 +91,12 @@ fn every_frame_of_the_drive_stopped_in_traffic_is_scored_from_its_own_ground() {
             r.unscored
         );
         // The road between the car ahead and the truck beside, up to the cars further ahead:
-        // over a thousand pixels of it (the nearer road is hidden under the car ahead).
+        // over a thousand pixels of it (the nearer road is hidden under the car ahead). The
+        // last frame's own sweep is cut short and gives no truth (see the next test): its road
+        // comes from the sweeps before it, part of it hidden behind the cut sweep's returns.
+        let floor = if r.index == 7 { 500 } else { 1000 };
         assert!(
-            r.quality.lidar_road_pixels >= 1000,
+            r.quality.lidar_road_pixels >= floor,
             "frame {}: {} lidar road pixels",
             r.index,
             r.quality.lidar_road_pixels
@@ -107,6 +110,39 @@ fn every_frame_of_the_drive_stopped_in_traffic_is_scored_from_its_own_ground() {
         );
         assert_eq!(r.quality.forward_source, Some(ForwardSource::BaseLink));
     }
+}
+
+#[test]
+fn no_road_point_stands_above_the_road_not_even_in_the_cut_last_sweep() {
+    let Some(drive) = skip::shared_data(STOPPED) else {
+        return;
+    };
+    // Each frame from its own sweep (no odometry): the excerpt's last sweep is cut short
+    // (69,719 points, its lowest lasers missing), it has no ground plane, and a walk on the
+    // lowest surface the path met labelled the car ahead's boot lid, 1 m up, road.
+    let frames = frames_of(&drive, &Params::default(), |p| match p {
+        Payload::Odometry(_) => None,
+        other => Some(other),
+    });
+    assert_eq!(frames.len(), 8);
+    let mut road = 0;
+    for frame in &frames {
+        let points = frame.points.as_ref().expect("points kept");
+        for (p, c) in points.reference.xyz.iter().zip(&points.reference.class) {
+            if *c != PointClass::Road {
+                continue;
+            }
+            road += 1;
+            // The HDL-64E is 1.73 m over the street: road returns lie at z ≈ −1.73 m.
+            assert!(
+                p[2] < -1.2,
+                "frame {}: a road point at {p:?}, {:.2} m over the street",
+                frame.index,
+                p[2] + 1.73
+            );
+        }
+    }
+    assert!(road > 4000, "{road} road points in the 8 sweeps");
 }
 
 #[test]

@@ -217,15 +217,30 @@ pub fn process_mounted(
         ground_rings: profile.ground_rings,
         heights: heights.as_deref(),
     };
-    let walk = walk::walk_sweep(
-        &sweep,
-        &planned.path,
-        &params.walk,
-        &mut labels,
-        &mut beyond_curb,
-    );
+    // No ground plane, no truth: a sweep whose low rings are missing (a recording's last,
+    // truncated message: KITTI's stopped excerpt ends on 69,719 of ~111,700 points) or that
+    // sees only the cars around it gives the walk nothing to tell the road by, and a walk on
+    // the lowest surface the path meets ran along the boot lid of the car ahead.
+    let walked = heights.is_some();
+    let walk = if walked {
+        walk::walk_sweep(
+            &sweep,
+            &planned.path,
+            &params.walk,
+            &mut labels,
+            &mut beyond_curb,
+        )
+    } else {
+        walk::WalkSummary::default()
+    };
+    // Without a walk no seed was used: the path as far as the walk would have needed it.
+    let farthest_seed_m = if walked {
+        walk.farthest_seed_m
+    } else {
+        f64::INFINITY
+    };
     let path_source = match planned.recorded_reach_m {
-        Some(reach) if walk.farthest_seed_m <= reach => PathSource::Recorded,
+        Some(reach) if farthest_seed_m <= reach => PathSource::Recorded,
         _ if planned.moving => PathSource::Extended,
         _ => PathSource::Heading,
     };
