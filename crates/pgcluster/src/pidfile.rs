@@ -139,6 +139,8 @@ mod tests {
         let err = check_postmaster(std::process::id(), std::path::Path::new("/"))
             .expect_err("the test binary is not postgres");
         assert!(err.contains("not postgres"), "{err}");
-        assert!(check_postmaster(u32::MAX, std::path::Path::new("/")).is_err());
+        let gone =
+            check_postmaster(u32::MAX, std::path::Path::new("/")).expect_err("no such process");
+        assert!(gone.contains("no longer exists"), "{gone}");
     }
 }

@@ -256,6 +256,12 @@ mod tests {
             .to_string();
         assert!(msg.contains("mono8 or mono16"), "{msg}");
         let short = mono(PixelEncoding::Mono8, 3, vec![0; 5], false);
-        assert!(label_image_to_mask(&short, &LabelRule::default()).is_err());
+        let msg = label_image_to_mask(&short, &LabelRule::default())
+            .expect_err("short")
+            .to_string();
+        assert!(
+            msg.contains("5 data bytes with step 3 cannot hold 3×2 pixels"),
+            "{msg}"
+        );
     }
 }

@@ -245,9 +245,17 @@ mod tests {
             parse_iso8601("2003-10-17T12:30:30.5-07:00").expect("valid") % NS_PER_S,
             500_000_000
         );
-        assert!(parse_iso8601("2026-02-30T10:00:00Z").is_err());
-        assert!(parse_iso8601("2026-06-15T10:00:00").is_err());
-        assert!(parse_iso8601("tomorrow").is_err());
+        for (bad, why) in [
+            ("2026-02-30T10:00:00Z", "no such day"),
+            (
+                "2026-06-15T10:00:00",
+                "the time needs a zone: `Z` or an offset like `+10:00`",
+            ),
+            ("tomorrow", "expected a date, `T` and a time"),
+        ] {
+            let message = parse_iso8601(bad).expect_err(bad).to_string();
+            assert!(message.contains(why), "{bad}: {message}");
+        }
     }
 
     /// The worked example of the SPA paper (Reda & Andreas 2004, table A5.1).
