@@ -212,12 +212,12 @@ mod tests {
         )
         .expect("valid");
         assert!(fish.project([0.3, 0.0, 1.0]).is_some());
-        assert!(
+        assert!(matches!(
             CameraModel::from_info(
                 &info(DistortionModel::Other("x".into()), vec![1.0]),
                 Intrinsics::Raw
-            )
-            .is_err()
-        );
+            ),
+            Err(CameraError::Model(name)) if name == "x"
+        ));
     }
 }
