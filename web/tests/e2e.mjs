@@ -784,9 +784,10 @@ if (!viewerToken) {
   }, { needs: ['/api/v1/session'] });
 }
 
-await step('the start form samples frames every 2 m: rows are the kept frames, one per 2 m travelled', async () => {
+// Starts an evaluation of `recording` with the first model from the start form, every 2 m, and
+// waits until its card says succeeded: its id.
+async function startEvery2m(recording, timeout) {
   const models = (await (await api('/api/v1/models')).json()).items;
-  const recording = uploaded ?? evaluations[0].recording_id;
   await page.selectOption('#eval-recording', recording);
   await page.selectOption('#eval-model', models[0].id);
   await page.selectOption('#eval-sample', 'every_m');
@@ -797,7 +798,13 @@ await step('the start form samples frames every 2 m: rows are the kept frames, o
     const id = document.getElementById('eval-message')?.dataset.evaluation;
     return id && id !== before ? id : undefined;
   }, before)).jsonValue();
-  await page.waitForFunction((id) => document.querySelector(`li[data-evaluation="${id}"]`)?.dataset.status === 'succeeded', id, { timeout: 180_000 });
+  await page.waitForFunction((id) => document.querySelector(`li[data-evaluation="${id}"]`)?.dataset.status === 'succeeded', id, { timeout });
+  return id;
+}
+
+await step('the start form samples frames every 2 m: rows are the kept frames, one per 2 m travelled', async () => {
+  const recording = uploaded ?? evaluations[0].recording_id;
+  const id = await startEvery2m(recording, 180_000);
   const e = await (await api(`/api/v1/evaluations/${id}`)).json();
   assert(e.params.sample?.every_m === 2, `params.sample is ${JSON.stringify(e.params.sample)}`);
   const s = e.summary.sampling;
@@ -892,18 +899,7 @@ if (!stopDrive || !stopTruthFile) {
       return el.textContent.includes('uploaded') && id && id !== before ? id : undefined;
     }, before, { timeout: 300_000 })).jsonValue();
     await page.waitForFunction((id) => window.__roadtruth.state.recordings.some((r) => r.id === id && r.status === 'ready'), recording, { timeout: 300_000 });
-    const models = (await (await api('/api/v1/models')).json()).items;
-    await page.selectOption('#eval-recording', recording);
-    await page.selectOption('#eval-model', models[0].id);
-    await page.selectOption('#eval-sample', 'every_m');
-    await page.fill('#eval-sample-value', '2');
-    const previous = await page.evaluate(() => document.getElementById('eval-message')?.dataset.evaluation);
-    await page.click('#eval-start');
-    const id = await (await page.waitForFunction((previous) => {
-      const id = document.getElementById('eval-message')?.dataset.evaluation;
-      return id && id !== previous ? id : undefined;
-    }, previous)).jsonValue();
-    await page.waitForFunction((id) => document.querySelector(`li[data-evaluation="${id}"]`)?.dataset.status === 'succeeded', id, { timeout: 300_000 });
+    const id = await startEvery2m(recording, 300_000);
     const e = await (await api(`/api/v1/evaluations/${id}`)).json();
     assert(e.recording_id === recording, `the evaluation is of the stop drive (${e.recording_id})`);
     assert(e.params.sample?.every_m === 2, `params.sample is ${JSON.stringify(e.params.sample)}`);
