@@ -3,7 +3,8 @@
 //! each scored by 4 models) unless it holds them already, then serves the API on loopback and
 //! writes what to request into `BENCH_TARGETS` (a JSON file) for the load tool.
 //! `BENCH_DB_CONNECTIONS` sets the pool (8, as `serve`); `BENCH_NO_CACHE=1` keeps no tiles and
-//! no statistics in memory, so every answer is made afresh.
+//! no statistics answers in memory, so every answer is made afresh; `BENCH_NO_FRAME_CACHE=1`
+//! keeps no evaluation's frames, so every region statistic not kept is the statement's.
 //!
 //! Not a test: nothing is asserted; the figures come from wrk.
 
@@ -14,6 +15,7 @@ use std::time::Instant;
 
 use roadtruth_objects::Objects;
 use roadtruth_server::geo::answer_cache::AnswerCache;
+use roadtruth_server::geo::frame_cache::FrameCache;
 use roadtruth_server::{AppState, serve};
 use roadtruth_store::Store;
 use roadtruth_store::tokens::Role;
@@ -86,6 +88,9 @@ async fn main() -> Result<(), Box<dyn Error>> {
     if std::env::var("BENCH_NO_CACHE").is_ok_and(|v| v == "1") {
         state.tiles = AnswerCache::new(0);
         state.stats = AnswerCache::new(0);
+    }
+    if std::env::var("BENCH_NO_FRAME_CACHE").is_ok_and(|v| v == "1") {
+        state.frames = FrameCache::new(0);
     }
     serve(listener, state, async {
         let _ = tokio::signal::ctrl_c().await;

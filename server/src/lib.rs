@@ -67,6 +67,9 @@ pub struct AppState {
     pub tiles: geo::answer_cache::AnswerCache,
     /// Region statistics over finished evaluations (JSON answers), in memory.
     pub stats: geo::answer_cache::AnswerCache,
+    /// Finished evaluations' frames, in memory, for region statistics of areas not asked
+    /// before.
+    pub frames: geo::frame_cache::FrameCache,
 }
 
 impl AppState {
@@ -90,6 +93,7 @@ impl AppState {
             stats: geo::answer_cache::AnswerCache::new(
                 geo::answer_cache::DEFAULT_STATS_CACHE_BYTES,
             ),
+            frames: geo::frame_cache::FrameCache::default(),
         }
     }
 }

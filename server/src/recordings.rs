@@ -229,6 +229,7 @@ pub(crate) async fn finish_deletion(
             }
             state.tiles.clear();
             state.stats.clear();
+            state.frames.clear();
             Ok(axum::http::StatusCode::NO_CONTENT)
         }
         Deletion::Busy(why) => Err(ApiError::Conflict(why)),

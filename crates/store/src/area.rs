@@ -78,6 +78,8 @@ impl std::str::FromStr for Bbox {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Shape {
     geojson: String,
+    /// The values the text was written from: polygons, each its rings of [lon, lat].
+    polygons: Vec<Vec<Vec<[f64; 2]>>>,
 }
 
 impl Shape {
@@ -85,6 +87,13 @@ impl Shape {
     #[must_use]
     pub fn geojson(&self) -> &str {
         &self.geojson
+    }
+
+    /// The polygons' rings as the text holds them. The text is each value's shortest form that
+    /// reads back as it, so PostGIS, reading the text, holds exactly these values.
+    #[must_use]
+    pub fn polygons(&self) -> &[Vec<Vec<[f64; 2]>>] {
+        &self.polygons
     }
 }
 
@@ -170,8 +179,8 @@ fn check_position(lon: f64, lat: f64) -> std::result::Result<(), String> {
 
 /// The structure of a GeoJSON Polygon or MultiPolygon geometry: closed rings of at least four
 /// positions, WGS 84 ranges, at most [`MAX_VERTICES`]. Returns the canonical text (only `type`
-/// and `coordinates`, positions in 2D).
-pub(crate) fn polygon_geojson(geometry: &Value) -> Result<String> {
+/// and `coordinates`, positions in 2D) and the values it was written from.
+pub(crate) fn polygon_geojson(geometry: &Value) -> Result<(String, Vec<Vec<Vec<[f64; 2]>>>)> {
     let invalid = |m: String| StoreError::Invalid(format!("polygon: {m}"));
     let object = geometry
         .as_object()
@@ -250,14 +259,14 @@ pub(crate) fn polygon_geojson(geometry: &Value) -> Result<String> {
     } else {
         serde_json::json!({"type": "MultiPolygon", "coordinates": out})
     };
-    Ok(canonical.to_string())
+    Ok((canonical.to_string(), out))
 }
 
 impl Store {
     /// A GeoJSON Polygon or MultiPolygon as a [`Shape`], refused (with the reason PostGIS
     /// gives, e.g. "Self-intersection[…]") when it is malformed, out of range or not valid.
     pub async fn shape(&self, geometry: &Value) -> Result<Shape> {
-        let geojson = polygon_geojson(geometry)?;
+        let (geojson, polygons) = polygon_geojson(geometry)?;
         // The reason only for an invalid polygon: it is a second validity check.
         let reason: Option<String> = sqlx::query_scalar(
             "SELECT CASE WHEN ST_IsValid(g) THEN NULL ELSE ST_IsValidReason(g) END
@@ -271,7 +280,7 @@ impl Store {
                 "polygon is not valid: {reason}"
             )));
         }
-        Ok(Shape { geojson })
+        Ok(Shape { geojson, polygons })
     }
 
     /// Refuses an area naming a region that does not exist.
@@ -338,7 +347,7 @@ mod tests {
     fn polygons_need_closed_rings_in_range_and_a_polygon_type() {
         let square = json!({"type": "Polygon", "coordinates": [[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]]]});
         let canonical: Value =
-            serde_json::from_str(&polygon_geojson(&square).expect("square")).expect("JSON");
+            serde_json::from_str(&polygon_geojson(&square).expect("square").0).expect("JSON");
         assert_eq!(canonical, square);
         let open = json!({"type": "Polygon", "coordinates": [[[0, 0], [1, 0], [1, 1], [0, 1]]]});
         let far = json!({"type": "Polygon", "coordinates": [[[0, 0], [200, 0], [1, 1], [0, 0]]]});

@@ -76,6 +76,7 @@ macro_rules! columns {
          frames_scored, warnings, error, created_at, started_at, finished_at"
     };
 }
+pub(crate) use columns;
 
 impl Store {
     /// Creates an evaluation and queues its job; asking again for the same recording, model

@@ -12,6 +12,7 @@ pub mod area;
 pub mod error;
 pub mod evaluations;
 pub mod frames;
+pub mod kept_frames;
 pub mod lifecycle;
 pub mod models;
 pub mod queue;

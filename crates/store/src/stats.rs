@@ -74,23 +74,14 @@ struct TimeOrdered {
 }
 
 impl TimeOrdered {
-    fn of(row: &sqlx::postgres::PgRow) -> Result<Self> {
-        let idx: Vec<i64> = row.try_get("idx")?;
-        let pcts: Vec<f64> = row.try_get("pcts")?;
-        let bands: Vec<Option<i16>> = row.try_get("bands")?;
-        let suggested: Vec<Option<String>> = row.try_get("suggested")?;
-        let shadows: Vec<Option<String>> = row.try_get("shadows")?;
-        Self::of_columns(&idx, &pcts, &bands, &suggested, &shadows)
-    }
-
     /// The statement's aligned arrays (frame index, score, band, suggested condition, shadow
     /// class per scored frame) put in time order.
     fn of_columns(
         idx: &[i64],
         pcts: &[f64],
         bands: &[Option<i16>],
-        suggested: &[Option<String>],
-        shadows: &[Option<String>],
+        suggested: &[Option<&str>],
+        shadows: &[Option<&str>],
     ) -> Result<Self> {
         let n = idx.len();
         if [pcts.len(), bands.len(), suggested.len(), shadows.len()] != [n; 4] {
@@ -109,7 +100,7 @@ impl TimeOrdered {
         ] {
             let mut seen: Vec<(&str, usize)> = Vec::new();
             for (t, &i) in order.iter().enumerate() {
-                let Some(value) = values[i].as_deref() else {
+                let Some(value) = values[i] else {
                     continue;
                 };
                 let class = if let Some(&(_, c)) = seen.iter().find(|(v, _)| *v == value) {
@@ -186,6 +177,62 @@ impl TimeOrdered {
             .collect();
         let mean = Some(b.mean);
         (mean, shares, by_condition)
+    }
+}
+
+/// The frames of one evaluation inside an area as `roadtruth_area_stats` gives them (the
+/// frames counted, then the scored frames' aligned columns in no particular order, then the
+/// unscored frames' reasons): what the statement's row holds, or what
+/// [`crate::kept_frames::KeptFrames`] picks in memory. One [`AreaColumns::into_stats`] makes
+/// both answers, so they are the same bytes.
+#[derive(Debug, Default)]
+pub(crate) struct AreaColumns<'a> {
+    /// Frames inside the area, scored or not.
+    pub total: i64,
+    /// Frames inside per band 1–4 (`count(*) FILTER (WHERE band = b)`).
+    pub band_counts: [i64; 4],
+    pub idx: Vec<i64>,
+    pub pcts: Vec<f64>,
+    pub bands: Vec<Option<i16>>,
+    pub suggested: Vec<Option<&'a str>>,
+    pub shadows: Vec<Option<&'a str>>,
+    pub reasons: Vec<&'a str>,
+}
+
+impl AreaColumns<'_> {
+    /// The statistics of these frames.
+    pub(crate) fn into_stats(self, evaluation: Uuid) -> Result<AreaStats> {
+        let band_counts = (1..=4)
+            .map(|b| (b.to_string(), self.band_counts[b - 1]))
+            .collect();
+        let mut unscored_by_reason = BTreeMap::new();
+        for reason in self.reasons {
+            *unscored_by_reason.entry(reason.to_owned()).or_insert(0) += 1;
+        }
+        let ordered = TimeOrdered::of_columns(
+            &self.idx,
+            &self.pcts,
+            &self.bands,
+            &self.suggested,
+            &self.shadows,
+        )?;
+        let (estimate, band_shares, by_condition) = ordered.intervals();
+        let scores = Scores::of(ordered.pcts);
+        Ok(AreaStats {
+            evaluation,
+            frames_total: self.total,
+            frames_scored: scores.count(),
+            band_counts,
+            mean_validation_pct: scores.mean(),
+            mean_validation_pct_ci: estimate.and_then(|e| e.interval),
+            effective_frames: estimate.map(|e| e.effective_n),
+            band_shares,
+            by_condition,
+            median_validation_pct: scores.quantile(0.5),
+            p10_validation_pct: scores.quantile(0.1),
+            histogram: scores.histogram(),
+            unscored_by_reason,
+        })
     }
 }
 
@@ -318,36 +365,24 @@ impl Store {
                     id: evaluation.to_string(),
                 });
             }
-            let band_counts = (1..=4)
-                .map(|b| {
-                    Ok((
-                        b.to_string(),
-                        row.try_get::<i64, _>(format!("b{b}").as_str())?,
-                    ))
-                })
-                .collect::<Result<_>>()?;
-            let mut unscored_by_reason = BTreeMap::new();
-            for reason in row.try_get::<Vec<String>, _>("reasons")? {
-                *unscored_by_reason.entry(reason).or_insert(0) += 1;
+            let mut band_counts = [0; 4];
+            for (b, count) in band_counts.iter_mut().enumerate() {
+                *count = row.try_get::<i64, _>(["b1", "b2", "b3", "b4"][b])?;
             }
-            let ordered = TimeOrdered::of(&row)?;
-            let (estimate, band_shares, by_condition) = ordered.intervals();
-            let scores = Scores::of(ordered.pcts);
-            out.push(AreaStats {
-                evaluation,
-                frames_total: row.try_get("total")?,
-                frames_scored: scores.count(),
+            let suggested: Vec<Option<String>> = row.try_get("suggested")?;
+            let shadows: Vec<Option<String>> = row.try_get("shadows")?;
+            let reasons: Vec<String> = row.try_get("reasons")?;
+            let columns = AreaColumns {
+                total: row.try_get("total")?,
                 band_counts,
-                mean_validation_pct: scores.mean(),
-                mean_validation_pct_ci: estimate.and_then(|e| e.interval),
-                effective_frames: estimate.map(|e| e.effective_n),
-                band_shares,
-                by_condition,
-                median_validation_pct: scores.quantile(0.5),
-                p10_validation_pct: scores.quantile(0.1),
-                histogram: scores.histogram(),
-                unscored_by_reason,
-            });
+                idx: row.try_get("idx")?,
+                pcts: row.try_get("pcts")?,
+                bands: row.try_get("bands")?,
+                suggested: suggested.iter().map(Option::as_deref).collect(),
+                shadows: shadows.iter().map(Option::as_deref).collect(),
+                reasons: reasons.iter().map(String::as_str).collect(),
+            };
+            out.push(columns.into_stats(evaluation)?);
         }
         Ok(out)
     }
@@ -502,9 +537,7 @@ mod tests {
 
     #[test]
     fn frames_come_in_time_order_with_each_condition_class_marking_its_own_frames() {
-        let text = |v: &[Option<&str>]| -> Vec<Option<String>> {
-            v.iter().map(|x| x.map(str::to_owned)).collect()
-        };
+        let text = |v: &[Option<&'static str>]| -> Vec<Option<&'static str>> { v.to_vec() };
         // Frames 3, 1, 2, 0 as the scan may give them.
         let t = TimeOrdered::of_columns(
             &[3, 1, 2, 0],

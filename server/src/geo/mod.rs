@@ -8,6 +8,7 @@
 
 pub mod answer_cache;
 pub mod compare;
+pub mod frame_cache;
 pub mod frames;
 pub mod regions;
 pub mod tiles;

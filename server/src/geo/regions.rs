@@ -2,6 +2,7 @@
 //! statistics of any area (`POST /api/v1/regions/stats`).
 
 use std::fmt::Write as _;
+use std::sync::Arc;
 
 use axum::Json;
 use axum::extract::State;
@@ -9,7 +10,8 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use bytes::Bytes;
 use roadtruth_store::area::Area;
-use roadtruth_store::{AreaStats, Region};
+use roadtruth_store::kept_frames::AreaRings;
+use roadtruth_store::{AreaStats, Evaluation, Region};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use uuid::Uuid;
@@ -119,6 +121,8 @@ pub async fn delete(
     ApiPath(id): ApiPath<Uuid>,
 ) -> Result<StatusCode, ApiError> {
     if state.store.delete_region(id).await? {
+        // A kept answer for the region must not outlive it (it would be served, not a 404).
+        state.stats.clear();
         Ok(StatusCode::NO_CONTENT)
     } else {
         Err(ApiError::not_found("region", id))
@@ -192,8 +196,9 @@ pub struct StatsResponse {
 
 /// Per evaluation, the frames inside the area: totals, band counts, mean, median and 10th
 /// percentile of validation_pct (interpolated), the 1 % histogram, unscored frames by reason.
-/// Over evaluations that have all succeeded, the answer is kept in memory (`AppState::stats`)
-/// until one of them runs again.
+/// Over evaluations that have all succeeded, the answer is made from their frames kept in
+/// memory (`AppState::frames`) and kept itself (`AppState::stats`) until one of them runs
+/// again.
 #[utoipa::path(post, path = "/api/v1/regions/stats", operation_id = "region_stats", tag = "regions",
     request_body = StatsRequest,
     responses(
@@ -219,11 +224,22 @@ pub async fn stats(
     )
     .await?
     .ok_or_else(|| ApiError::BadRequest("an area is needed".into()))?;
-    let key = stats_key(&state, &request.evaluations, &area).await?;
+    let found = state.store.evaluations_by_id(&request.evaluations).await?;
+    let key = stats_key(&found, &request.evaluations, &area);
     if let Some(kept) = key.as_ref().and_then(|k| state.stats.get(k)) {
         return Ok(json_bytes(kept));
     }
-    let evaluations = state.store.area_stats(&request.evaluations, &area).await?;
+    // Over succeeded evaluations, from their frames in memory; otherwise (or when one of them
+    // ran again meanwhile) by the statement.
+    let from_memory = if key.is_some() {
+        from_kept_frames(&state, &found, &request.evaluations, &area).await?
+    } else {
+        None
+    };
+    let evaluations = match from_memory {
+        Some(evaluations) => evaluations,
+        None => state.store.area_stats(&request.evaluations, &area).await?,
+    };
     let body = Bytes::from(
         serde_json::to_vec(&StatsResponse { evaluations })
             .map_err(|e| ApiError::Internal(format!("statistics as JSON: {e}")))?,
@@ -232,6 +248,56 @@ pub async fn stats(
         state.stats.put(key, body.clone());
     }
     Ok(json_bytes(body))
+}
+
+/// The statistics of `area` over `ids`, every one of them found `succeeded` (in `found`), from
+/// their frames kept in memory ([`super::frame_cache`]), read now when not held. `None` when
+/// nothing may be kept, or when an evaluation's frames, read now, are no longer of the run
+/// state the request found (it ran again meanwhile): the caller asks the statement.
+async fn from_kept_frames(
+    state: &AppState,
+    found: &[Evaluation],
+    ids: &[Uuid],
+    area: &Area,
+) -> Result<Option<Vec<AreaStats>>, ApiError> {
+    if !state.frames.enabled() {
+        return Ok(None);
+    }
+    let mut frames = Vec::with_capacity(ids.len());
+    for id in ids {
+        let Some(e) = found.iter().find(|e| e.id == *id) else {
+            return Ok(None);
+        };
+        let run = super::run_state(e);
+        if let Some(kept) = state.frames.get(*id, &run) {
+            frames.push(kept);
+            continue;
+        }
+        let _reading = state.frames.reading().await;
+        if let Some(kept) = state.frames.get(*id, &run) {
+            frames.push(kept);
+            continue;
+        }
+        let Some(read) = state.store.kept_frames(*id).await? else {
+            return Ok(None);
+        };
+        if read.evaluation.status != "succeeded" || super::run_state(&read.evaluation) != run {
+            return Ok(None);
+        }
+        let read = Arc::new(read);
+        state.frames.put(*id, run, Arc::clone(&read));
+        frames.push(read);
+    }
+    let rings = match area {
+        Area::Bbox(b) => AreaRings::of_bbox(b),
+        Area::Shape(shape) => AreaRings::of_shape(shape),
+        Area::Region(id) => state.store.region_rings(*id).await?,
+    };
+    let stats = frames
+        .iter()
+        .map(|f| f.area_stats(&rings))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Some(stats))
 }
 
 fn json_bytes(body: Bytes) -> Response {
@@ -249,23 +315,17 @@ fn json_bytes(body: Bytes) -> Response {
 /// evaluations has succeeded: their frames no longer change until they run again, and a run
 /// moves the state named in the key ([`super::run_state`], as in the tiles' ETag). `None` (not
 /// kept) otherwise.
-async fn stats_key(
-    state: &AppState,
-    ids: &[Uuid],
-    area: &Area,
-) -> Result<Option<String>, ApiError> {
-    let found = state.store.evaluations_by_id(ids).await?;
+fn stats_key(found: &[Evaluation], ids: &[Uuid], area: &Area) -> Option<String> {
     let mut text = String::from("stats-v1");
     for id in ids {
-        let Some(e) = found.iter().find(|e| e.id == *id) else {
-            return Ok(None);
-        };
+        let e = found.iter().find(|e| e.id == *id)?;
         if e.status != "succeeded" {
-            return Ok(None);
+            return None;
         }
         let _ = write!(text, "|{}", super::run_state(e));
     }
-    // Saved regions never change (they are created and deleted, not edited).
+    // Saved regions never change (they are created and deleted, not edited; a deletion forgets
+    // every kept answer).
     match area {
         Area::Bbox(b) => {
             let _ = write!(text, "|bbox:{:?}", b.corners());
@@ -277,5 +337,5 @@ async fn stats_key(
             let _ = write!(text, "|region:{id}");
         }
     }
-    Ok(Some(roadtruth_store::sha256_hex(text.as_bytes())))
+    Some(roadtruth_store::sha256_hex(text.as_bytes()))
 }
