@@ -81,7 +81,9 @@ fn walk(rng: &mut Rng, n: u64) -> Vec<FrameRow> {
                 "stamp_ns".into(),
                 json!(1_000_000_000 + k as i64 * 100_000_000),
             );
-            if k % 11 != 5 {
+            if k % 11 == 5 {
+                r.insert("position_source".into(), json!("none"));
+            } else {
                 let (mut lon, mut lat) = (LON0 + i as f64 * STEP, LAT0 + j as f64 * STEP);
                 if k % 7 == 3 {
                     lon += rng.unit() * STEP;
@@ -90,8 +92,6 @@ fn walk(rng: &mut Rng, n: u64) -> Vec<FrameRow> {
                 r.insert("lon".into(), json!(lon));
                 r.insert("lat".into(), json!(lat));
                 r.insert("position_source".into(), json!("gnss"));
-            } else {
-                r.insert("position_source".into(), json!("none"));
             }
             if k % 9 == 4 {
                 let reason = rng.pick(&["no_pose", "too_few_lidar_road_pixels", "no_camera"]);
@@ -273,29 +273,27 @@ async fn kept_frames_give_the_statements_bytes_for_random_areas_edges_included(p
                 let b = Bbox::new(a, b, c, d).expect("bbox");
                 (Area::Bbox(b), AreaRings::of_bbox(&b))
             }
-            Ask::Polygon(geometry) => match store.shape(&geometry).await {
-                Ok(shape) => {
-                    let rings = AreaRings::of_shape(&shape);
-                    polygons += 1;
-                    // Every fifth valid polygon is saved and asked for as a region.
-                    if polygons % 5 == 0 {
-                        let saved = store
-                            .add_region(&format!("region {round}"), &shape)
-                            .await
-                            .expect("region saved");
-                        regions += 1;
-                        let stored_rings = store.region_rings(saved.id).await.expect("rings");
-                        assert_eq!(stored_rings, rings, "a region holds the polygon's values");
-                        (Area::Region(saved.id), stored_rings)
-                    } else {
-                        (Area::Shape(shape), rings)
-                    }
-                }
-                Err(_) => {
+            Ask::Polygon(geometry) => {
+                let Ok(shape) = store.shape(&geometry).await else {
                     invalid += 1;
                     continue;
+                };
+                let rings = AreaRings::of_shape(&shape);
+                polygons += 1;
+                // Every fifth valid polygon is saved and asked for as a region.
+                if polygons % 5 == 0 {
+                    let saved = store
+                        .add_region(&format!("region {round}"), &shape)
+                        .await
+                        .expect("region saved");
+                    regions += 1;
+                    let stored_rings = store.region_rings(saved.id).await.expect("rings");
+                    assert_eq!(stored_rings, rings, "a region holds the polygon's values");
+                    (Area::Region(saved.id), stored_rings)
+                } else {
+                    (Area::Shape(shape), rings)
                 }
-            },
+            }
         };
         let sql = store.area_stats(&ids, &area).await.expect("statement");
         let sql_text = serde_json::to_string(&sql).expect("JSON");
@@ -458,4 +456,46 @@ async fn the_api_keeps_only_succeeded_runs_frames_and_never_answers_a_rerun_from
         2,
         "the re-run's frames replaced the old run's"
     );
+}
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn a_deleted_regions_kept_statistics_are_not_served(pool: PgPool) {
+    let store = Store::from_pool(pool.clone());
+    let mut rng = Rng(9);
+    let rows = walk(&mut rng, 300);
+    let at = positions(&rows);
+    let e = stored(&store, "region gone", &rows).await;
+    set_run(&pool, e, "succeeded", "2026-12-24T05:00:00Z").await;
+    let api = Api::new(store).await;
+    let c = at[0];
+    let ring = star(&mut rng, c, 8, 8.0 * STEP, 30.0 * STEP, true);
+    let saved = api
+        .json(
+            "POST",
+            "/api/v1/regions",
+            &api.uploader,
+            &json!({"name": "gone", "geometry": {"type": "Polygon", "coordinates": [ring]}}),
+        )
+        .await;
+    assert_eq!(saved.status, StatusCode::CREATED);
+    let id = saved.json()["id"].as_str().expect("id").to_owned();
+    let body = json!({"region": id, "evaluations": [e]});
+    let kept = api
+        .json("POST", "/api/v1/regions/stats", &api.viewer, &body)
+        .await
+        .ok();
+    assert!(kept["evaluations"][0]["frames_total"].as_i64() > Some(0));
+    assert_eq!(api.state.stats.len(), 1, "the answer is kept");
+    let deleted = api
+        .send(common::request(
+            "DELETE",
+            &format!("/api/v1/regions/{id}"),
+            &api.admin,
+            None,
+        ))
+        .await;
+    assert_eq!(deleted.status, StatusCode::NO_CONTENT);
+    api.json("POST", "/api/v1/regions/stats", &api.viewer, &body)
+        .await
+        .problem(StatusCode::NOT_FOUND);
 }

@@ -74,12 +74,15 @@ impl std::str::FromStr for Bbox {
     }
 }
 
+/// A polygon's rings of `[lon, lat]` positions, its exterior first.
+pub type Polygon = Vec<Vec<[f64; 2]>>;
+
 /// A Polygon or MultiPolygon that PostGIS found valid, as GeoJSON text (WGS 84).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Shape {
     geojson: String,
     /// The values the text was written from: polygons, each its rings of [lon, lat].
-    polygons: Vec<Vec<Vec<[f64; 2]>>>,
+    polygons: Vec<Polygon>,
 }
 
 impl Shape {
@@ -92,7 +95,7 @@ impl Shape {
     /// The polygons' rings as the text holds them. The text is each value's shortest form that
     /// reads back as it, so PostGIS, reading the text, holds exactly these values.
     #[must_use]
-    pub fn polygons(&self) -> &[Vec<Vec<[f64; 2]>>] {
+    pub fn polygons(&self) -> &[Polygon] {
         &self.polygons
     }
 }
@@ -180,7 +183,7 @@ fn check_position(lon: f64, lat: f64) -> std::result::Result<(), String> {
 /// The structure of a GeoJSON Polygon or MultiPolygon geometry: closed rings of at least four
 /// positions, WGS 84 ranges, at most [`MAX_VERTICES`]. Returns the canonical text (only `type`
 /// and `coordinates`, positions in 2D) and the values it was written from.
-pub(crate) fn polygon_geojson(geometry: &Value) -> Result<(String, Vec<Vec<Vec<[f64; 2]>>>)> {
+pub(crate) fn polygon_geojson(geometry: &Value) -> Result<(String, Vec<Polygon>)> {
     let invalid = |m: String| StoreError::Invalid(format!("polygon: {m}"));
     let object = geometry
         .as_object()

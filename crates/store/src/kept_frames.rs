@@ -31,7 +31,7 @@ use std::collections::HashMap;
 
 use uuid::Uuid;
 
-use crate::area::{Bbox, Shape};
+use crate::area::{Bbox, Polygon, Shape};
 use crate::evaluations::Evaluation;
 use crate::stats::{AreaColumns, AreaStats};
 use crate::{Result, Store, StoreError};
@@ -41,7 +41,7 @@ use crate::{Result, Store, StoreError};
 #[derive(Debug, Clone, PartialEq)]
 pub struct AreaRings {
     /// Polygons, each its exterior ring then its holes.
-    polygons: Vec<Vec<Vec<[f64; 2]>>>,
+    polygons: Vec<Polygon>,
     /// The vertices' box: min x, min y, max x, max y (NaN-free: rings hold finite values).
     bounds: [f64; 4],
 }
@@ -50,7 +50,7 @@ impl AreaRings {
     /// From polygons of rings of positions (as the store's GeoJSON checks leave them, or as a
     /// saved region's geometry gives them).
     #[must_use]
-    pub fn new(polygons: Vec<Vec<Vec<[f64; 2]>>>) -> Self {
+    pub fn new(polygons: Vec<Polygon>) -> Self {
         let mut bounds = [
             f64::INFINITY,
             f64::INFINITY,
@@ -386,10 +386,10 @@ impl KeptFrames {
                 return;
             }
             columns.total += 1;
-            if let Some(b) = self.band[i].and_then(|b| usize::try_from(b - 1).ok()) {
-                if b < 4 {
-                    columns.band_counts[b] += 1;
-                }
+            if let Some(b) = self.band[i].and_then(|b| usize::try_from(b - 1).ok())
+                && b < 4
+            {
+                columns.band_counts[b] += 1;
             }
             if let Some(pct) = self.pct[i] {
                 columns.idx.push(self.index[i]);
@@ -480,7 +480,7 @@ impl Store {
                 id: region.to_string(),
             });
         }
-        let mut polygons: Vec<Vec<Vec<[f64; 2]>>> = Vec::new();
+        let mut polygons: Vec<Polygon> = Vec::new();
         let mut at = (i32::MIN, i32::MIN);
         for (p, r, x, y) in points {
             if p != at.0 {
