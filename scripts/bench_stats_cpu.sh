@@ -64,31 +64,7 @@ start before "$before"
 start after "$after"
 
 for name in before after; do
-    python3 - "$DATA/targets-$name.json" "$DATA/kept-$name.lua" "$DATA/moving-$name.lua" <<'EOF'
-import json, sys
-spec = json.load(open(sys.argv[1]))
-body = json.dumps(spec["stats_body"])
-head = ('wrk.method = "POST"\nwrk.headers["Content-Type"] = "application/json"\n'
-        f'wrk.headers["Authorization"] = "Bearer {spec["token"]}"\n')
-escaped = body.replace("\\", "\\\\").replace('"', '\\"')
-open(sys.argv[2], "w").write(head + f'wrk.body = "{escaped}"\n')
-ring = spec["stats_body"]["polygon"]["coordinates"][0]
-lons = [p[0] for p in ring]; lats = [p[1] for p in ring]
-w, e, s, n = min(lons), max(lons), min(lats), max(lats)
-ev = json.dumps(spec["stats_body"]["evaluations"])
-open(sys.argv[3], "w").write(head + f"""local threads = 0
-setup = function(thread) thread:set("tid", threads); threads = threads + 1 end
-init = function(args) math.randomseed(tonumber(os.getenv("WRK_SEED") or "7") * 100 + tid) end
-request = function()
-  local dx = (math.random() - 0.5) * {(e - w) / 5.0!r}
-  local dy = (math.random() - 0.5) * {(n - s) / 5.0!r}
-  local w, e, s, n = {w!r} + dx, {e!r} + dx, {s!r} + dy, {n!r} + dy
-  local body = string.format('{{"polygon":{{"type":"Polygon","coordinates":[[[%.9f,%.9f],[%.9f,%.9f],[%.9f,%.9f],[%.9f,%.9f],[%.9f,%.9f]]]}},"evaluations":%s}}',
-    w, s, e, s, e, n, w, n, w, s, '{ev}')
-  return wrk.format(nil, nil, nil, body)
-end
-""")
-EOF
+    scripts/bench_api_lua.py "$DATA/targets-$name.json" "$DATA/kept-$name.lua" "$DATA/moving-$name.lua"
 done
 base() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['base'])" "$DATA/targets-$1.json"; }
 

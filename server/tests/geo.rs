@@ -10,7 +10,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use axum::http::{StatusCode, header};
 use common::mvt::{self, MvtValue};
-use common::{Api, evaluation, model, recording, request};
+use common::{Api, evaluation, model, recording, request, set_run, stored};
 use roadtruth_store::frames::FRAME_FIELDS;
 use roadtruth_store::recordings::Indexed;
 use roadtruth_store::search::CSV_FIELDS;
@@ -95,15 +95,6 @@ fn str_of<'a>(row: &'a FrameRow, key: &str) -> Option<&'a str> {
 
 fn index_of(row: &FrameRow) -> u64 {
     row["frame_index"].as_u64().unwrap_or(u64::MAX)
-}
-
-/// An evaluation of a fresh recording and model with these frames.
-async fn stored(store: &Store, name: &str, rows: &[FrameRow]) -> Uuid {
-    let r = recording(store, name).await;
-    let m = model(store, &format!("/segmentation/{name}")).await;
-    let e = evaluation(store, r, m).await;
-    store.write_frames(e, rows).await.expect("frames written");
-    e
 }
 
 /// Percent-encodes a query value.
@@ -901,20 +892,6 @@ async fn kept_region_statistics_follow_their_evaluations(pool: PgPool) {
         first["frames_total"].as_i64().map(|n| n + 50)
     );
     assert_eq!(api.state.stats.len(), 2);
-}
-
-/// Sets the evaluation's status, its run started and (for any status) finished at `at`.
-async fn set_run(pool: &PgPool, e: Uuid, status: &str, at: &str) {
-    sqlx::query(
-        "UPDATE evaluations SET status = $2, started_at = $3::timestamptz, \
-         finished_at = $3::timestamptz WHERE id = $1",
-    )
-    .bind(e)
-    .bind(status)
-    .bind(at)
-    .execute(pool)
-    .await
-    .expect("status");
 }
 
 const EARTH_M: f64 = 6_378_137.0;

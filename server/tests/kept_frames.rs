@@ -12,7 +12,7 @@
 mod common;
 
 use axum::http::StatusCode;
-use common::{Api, evaluation, model, recording};
+use common::{Api, set_run, stored};
 use roadtruth_objects::Objects;
 use roadtruth_server::geo::answer_cache::AnswerCache;
 use roadtruth_server::{AppState, app};
@@ -112,29 +112,6 @@ fn walk(rng: &mut Rng, n: u64) -> Vec<FrameRow> {
             r
         })
         .collect()
-}
-
-/// An evaluation of a fresh recording and model with these frames (queued, not succeeded).
-async fn stored(store: &Store, name: &str, rows: &[FrameRow]) -> Uuid {
-    let r = recording(store, name).await;
-    let m = model(store, &format!("/segmentation/{name}")).await;
-    let e = evaluation(store, r, m).await;
-    store.write_frames(e, rows).await.expect("frames written");
-    e
-}
-
-/// Sets the evaluation's status, its run started and finished at `at`.
-async fn set_run(pool: &PgPool, e: Uuid, status: &str, at: &str) {
-    sqlx::query(
-        "UPDATE evaluations SET status = $2, started_at = $3::timestamptz, \
-         finished_at = $3::timestamptz WHERE id = $1",
-    )
-    .bind(e)
-    .bind(status)
-    .bind(at)
-    .execute(pool)
-    .await
-    .expect("status");
 }
 
 /// Positions of the frames written (the ones with a position).
@@ -338,6 +315,25 @@ async fn kept_frames_give_the_statements_bytes_for_random_areas_edges_included(p
     );
 }
 
+/// The answers of `POST /api/v1/regions/stats` to each body, all 200.
+async fn answers(router: axum::Router, token: String, areas: Vec<Value>) -> Vec<bytes::Bytes> {
+    let mut answers = Vec::new();
+    for body in areas {
+        let r = common::request("POST", "/api/v1/regions/stats", &token, Some(&body));
+        let response = tower::ServiceExt::oneshot(router.clone(), r)
+            .await
+            .expect("infallible");
+        assert_eq!(response.status(), StatusCode::OK);
+        answers.push(
+            http_body_util::BodyExt::collect(response.into_body())
+                .await
+                .expect("body")
+                .to_bytes(),
+        );
+    }
+    answers
+}
+
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn the_api_keeps_only_succeeded_runs_frames_and_never_answers_a_rerun_from_the_old(
     pool: PgPool,
@@ -358,26 +354,7 @@ async fn the_api_keeps_only_succeeded_runs_frames_and_never_answers_a_rerun_from
     );
     state.stats = AnswerCache::new(0);
     let router = app(state.clone());
-    let ask = |areas: Vec<Value>| {
-        let router = router.clone();
-        let token = api.viewer.clone();
-        async move {
-            let mut answers = Vec::new();
-            for body in areas {
-                let r = common::request("POST", "/api/v1/regions/stats", &token, Some(&body));
-                let response = tower::ServiceExt::oneshot(router.clone(), r)
-                    .await
-                    .expect("infallible");
-                assert_eq!(response.status(), StatusCode::OK);
-                let bytes = http_body_util::BodyExt::collect(response.into_body())
-                    .await
-                    .expect("body")
-                    .to_bytes();
-                answers.push(bytes);
-            }
-            answers
-        }
-    };
+    let ask = |areas: Vec<Value>| answers(router.clone(), api.viewer.clone(), areas);
     let mut areas = Vec::new();
     for _ in 0..20 {
         let body = match random_area(&mut rng, &at) {
@@ -396,26 +373,7 @@ async fn the_api_keeps_only_succeeded_runs_frames_and_never_answers_a_rerun_from
     );
     fresh.stats = AnswerCache::new(0);
     fresh.frames = roadtruth_server::geo::frame_cache::FrameCache::new(0);
-    let statement = |areas: Vec<Value>| {
-        let router = app(fresh.clone());
-        let token = api.viewer.clone();
-        async move {
-            let mut answers = Vec::new();
-            for body in areas {
-                let r = common::request("POST", "/api/v1/regions/stats", &token, Some(&body));
-                let response = tower::ServiceExt::oneshot(router.clone(), r)
-                    .await
-                    .expect("infallible");
-                answers.push(
-                    http_body_util::BodyExt::collect(response.into_body())
-                        .await
-                        .expect("body")
-                        .to_bytes(),
-                );
-            }
-            answers
-        }
-    };
+    let statement = |areas: Vec<Value>| answers(app(fresh.clone()), api.viewer.clone(), areas);
 
     // `e` is queued: nothing of it is kept, every answer is the statement's.
     assert_eq!(ask(areas.clone()).await, statement(areas.clone()).await);

@@ -197,3 +197,26 @@ pub async fn evaluation(store: &Store, recording: Uuid, model: Uuid) -> Uuid {
         .0
         .id
 }
+
+/// An evaluation of a fresh recording and model with these frames (queued).
+pub async fn stored(store: &Store, name: &str, rows: &[roadtruth_store::FrameRow]) -> Uuid {
+    let r = recording(store, name).await;
+    let m = model(store, &format!("/segmentation/{name}")).await;
+    let e = evaluation(store, r, m).await;
+    store.write_frames(e, rows).await.expect("frames written");
+    e
+}
+
+/// Sets the evaluation's status, its run started and (for any status) finished at `at`.
+pub async fn set_run(pool: &sqlx::PgPool, e: Uuid, status: &str, at: &str) {
+    sqlx::query(
+        "UPDATE evaluations SET status = $2, started_at = $3::timestamptz, \
+         finished_at = $3::timestamptz WHERE id = $1",
+    )
+    .bind(e)
+    .bind(status)
+    .bind(at)
+    .execute(pool)
+    .await
+    .expect("status");
+}
