@@ -100,9 +100,14 @@ pub struct WorkerArgs {
     #[arg(long, env = "ROADTRUTH_ORT_LIBRARY")]
     pub ort_library: Option<PathBuf>,
 
-    /// Intra-op threads of an ONNX session.
-    #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 2)]
+    /// Intra-op threads of each ONNX session (0: the cores divided among the sessions).
+    #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 0)]
     pub intra_threads: usize,
+
+    /// ONNX sessions of a model run at once, each on its own frames (0: one per core on the
+    /// CPU, at most 4; one on a GPU).
+    #[arg(long, env = "ROADTRUTH_SESSIONS", default_value_t = 0)]
+    pub sessions: usize,
 
     /// Where ONNX models run: cpu, cuda, tensorrt, openvino, or auto (the best available).
     #[arg(long, env = "ROADTRUTH_DEVICE", default_value = "cpu")]
@@ -572,9 +577,14 @@ pub struct EvalArgs {
     #[arg(long, env = "ROADTRUTH_ORT_LIBRARY")]
     pub ort_library: Option<PathBuf>,
 
-    /// Intra-op threads of an ONNX session (0: one per core).
-    #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 2)]
+    /// Intra-op threads of each ONNX session (0: the cores divided among the sessions).
+    #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 0)]
     pub threads: usize,
+
+    /// ONNX sessions of the model run at once, each on its own frames, results kept in frame
+    /// order (0: one per core on the CPU, at most 4; one on a GPU).
+    #[arg(long, env = "ROADTRUTH_SESSIONS", default_value_t = 0)]
+    pub sessions: usize,
 
     /// Where an ONNX model runs: cpu, cuda, tensorrt, openvino, or auto (the best available,
     /// said in the log). A device asked for by name that is missing is an error (exit 3).

@@ -73,6 +73,8 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
             ort_library: args.ort_library.clone(),
             device: args.device,
             batch: usize::try_from(args.batch).unwrap_or(1),
+            sessions: args.sessions,
+            intra_spinning: RuntimeOptions::spinning_from_env(),
         },
     };
     let bar = progress_bar();

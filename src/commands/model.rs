@@ -89,6 +89,8 @@ fn check(args: &ModelCheckArgs) -> Result<(), Failure> {
         ort_library: args.ort_library.clone(),
         device: args.device,
         batch: 1,
+        sessions: 1,
+        intra_spinning: RuntimeOptions::spinning_from_env(),
     };
     let started = Instant::now();
     let mut seg = OnnxSegmenter::new(&manifest, &options).map_err(seg_failure)?;

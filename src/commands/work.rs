@@ -56,6 +56,8 @@ pub fn worker(service: &Service, args: &WorkerArgs, concurrency: usize) -> Resul
         ort_library: args.ort_library.clone(),
         device: args.device,
         batch: usize::try_from(args.batch).unwrap_or(1),
+        sessions: args.sessions,
+        intra_spinning: roadtruth_evaluate::RuntimeOptions::spinning_from_env(),
     };
     Ok(Worker::new(
         service.store.clone(),

@@ -222,13 +222,19 @@ pub fn evaluate(
     let busy = model.inference_time();
     if !busy.is_zero() {
         let sent = model.frames_sent();
+        let wall = model.inference_wall_time();
         tracing::info!(
             frames = sent,
+            sessions = model.sessions(),
             inference_s = busy.as_secs_f64(),
-            "model on {}: {sent} frames in {:.2} s of inference ({:.3} frames/s for the model alone)",
+            inference_wall_s = wall.as_secs_f64(),
+            "model on {} ({} session(s)): {sent} frames in {:.2} s of inference, {:.2} s of it \
+             with some session running ({:.3} frames/s for the model alone)",
             model.device().map_or("cpu", Device::name),
+            model.sessions(),
             busy.as_secs_f64(),
-            sent as f64 / busy.as_secs_f64()
+            wall.as_secs_f64(),
+            sent as f64 / wall.as_secs_f64()
         );
     }
     if let Some(w) = writer {

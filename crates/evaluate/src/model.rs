@@ -33,8 +33,8 @@ pub enum OpenModel {
         dir: LabelDir,
         rule: LabelRule,
     },
-    /// The process's one session of the model ([`shared_segmenter`]): frames are preprocessed
-    /// on any thread, then take turns on it, `batch` at a time.
+    /// The process's sessions of the model ([`shared_segmenter`]): frames are preprocessed
+    /// on any thread, then each run takes a free session, `batch` frames at a time.
     Onnx {
         session: SharedSegmenter,
         manifest: Box<Manifest>,
@@ -46,8 +46,14 @@ pub enum OpenModel {
         tensors: Mutex<Vec<Vec<f32>>>,
         /// Frames sent to the network.
         sent: AtomicU64,
-        /// Nanoseconds the session spent running them (the lock held, waits excluded).
+        /// Nanoseconds the sessions spent running them, summed over the sessions (waits for a
+        /// free session excluded).
         busy_ns: AtomicU64,
+        /// Wall time some session was running (the sessions' runs merged where they overlap):
+        /// the calls in flight, and since when.
+        running: Mutex<(usize, Option<std::time::Instant>)>,
+        /// Nanoseconds at least one session was running.
+        running_ns: AtomicU64,
     },
 }
 
@@ -64,7 +70,7 @@ pub enum Job {
 }
 
 impl OpenModel {
-    /// Opens a source; an ONNX model takes the process's session of it (loaded here the
+    /// Opens a source; an ONNX model takes the process's sessions of it (loaded here the
     /// first time, on `runtime.device`).
     pub fn open(spec: &ModelSpec, runtime: &RuntimeOptions) -> Result<Self, SegError> {
         Ok(match spec {
@@ -81,12 +87,7 @@ impl OpenModel {
                 let manifest = Manifest::load(path)?;
                 let hash = manifest.sha256();
                 let session = shared_segmenter(&manifest, runtime)?;
-                let (device, dynamic) = {
-                    let s = session
-                        .lock()
-                        .unwrap_or_else(std::sync::PoisonError::into_inner);
-                    (s.device(), s.graph().dynamic_batch)
-                };
+                let (device, dynamic) = (session.device(), session.graph().dynamic_batch);
                 let asked = runtime.batch.max(1);
                 if asked > 1 && !dynamic {
                     tracing::warn!(
@@ -103,6 +104,8 @@ impl OpenModel {
                     tensors: Mutex::new(Vec::new()),
                     sent: AtomicU64::new(0),
                     busy_ns: AtomicU64::new(0),
+                    running: Mutex::new((0, None)),
+                    running_ns: AtomicU64::new(0),
                 }
             }
         })
@@ -161,6 +164,28 @@ impl OpenModel {
                 std::time::Duration::from_nanos(busy_ns.load(Ordering::Relaxed))
             }
             _ => std::time::Duration::ZERO,
+        }
+    }
+
+    /// Wall time at least one session was running (equal to [`Self::inference_time`] with one
+    /// session; less when several run at once): the frames sent over it are the model's own
+    /// throughput inside the evaluation.
+    #[must_use]
+    pub fn inference_wall_time(&self) -> std::time::Duration {
+        match self {
+            Self::Onnx { running_ns, .. } => {
+                std::time::Duration::from_nanos(running_ns.load(Ordering::Relaxed))
+            }
+            _ => std::time::Duration::ZERO,
+        }
+    }
+
+    /// ONNX sessions the model runs on at once (0 for label sources).
+    #[must_use]
+    pub fn sessions(&self) -> usize {
+        match self {
+            Self::Onnx { session, .. } => session.len(),
+            _ => 0,
         }
     }
 
@@ -239,6 +264,8 @@ impl OpenModel {
             tensors,
             sent,
             busy_ns,
+            running,
+            running_ns,
             ..
         } = self
         else {
@@ -247,14 +274,28 @@ impl OpenModel {
         let mut tensor = lock(tensors).pop().unwrap_or_default();
         let maps = OnnxSegmenter::fill_batch(manifest, rgbs, &mut tensor).and_then(|()| {
             sent.fetch_add(rgbs.len() as u64, Ordering::Relaxed);
-            let mut session = session
-                .lock()
-                .unwrap_or_else(std::sync::PoisonError::into_inner);
-            let started = std::time::Instant::now();
-            let maps = session.classify_prepared(&tensor, rgbs.len());
-            let ns = u64::try_from(started.elapsed().as_nanos()).unwrap_or(u64::MAX);
-            busy_ns.fetch_add(ns, Ordering::Relaxed);
-            maps
+            session.with(|session| {
+                let started = std::time::Instant::now();
+                {
+                    let mut r = lock(running);
+                    if r.0 == 0 {
+                        r.1 = Some(started);
+                    }
+                    r.0 += 1;
+                }
+                let maps = session.classify_prepared(&tensor, rgbs.len());
+                let ns = u64::try_from(started.elapsed().as_nanos()).unwrap_or(u64::MAX);
+                busy_ns.fetch_add(ns, Ordering::Relaxed);
+                let mut r = lock(running);
+                r.0 -= 1;
+                if r.0 == 0
+                    && let Some(since) = r.1.take()
+                {
+                    let ns = u64::try_from(since.elapsed().as_nanos()).unwrap_or(u64::MAX);
+                    running_ns.fetch_add(ns, Ordering::Relaxed);
+                }
+                maps
+            })
         });
         lock(tensors).push(tensor);
         let output = &manifest.output;

@@ -230,10 +230,10 @@ fn the_model_is_called_exactly_for_the_frames_that_can_be_scored() {
         summary.frames_scored as u64, scoreable,
         "the tiny model finds road"
     );
-    // The session counts its own runs: the process's one session of the model ran exactly
+    // The sessions count their own runs: the process's sessions of the model ran exactly
     // those frames.
     let manifest = roadtruth_segmentation::Manifest::load(&manifest_path).expect("manifest");
     let session = roadtruth_segmentation::shared_segmenter(&manifest, &runtime).expect("session");
-    let runs = session.lock().expect("lock").images_run();
+    let runs = session.images_run();
     assert_eq!(runs, scoreable, "images run by the session");
 }

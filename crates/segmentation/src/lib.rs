@@ -25,8 +25,8 @@ pub use error::SegError;
 pub use label::{LabelDir, LabelRule, label_image_to_mask, label_png_to_mask};
 pub use manifest::Manifest;
 pub use onnx::{
-    ClassMap, GraphInfo, OnnxSegmenter, Probe, SharedSegmenter, Timings, class_map_to_mask,
-    shared_segmenter,
+    ClassMap, GraphInfo, OnnxSegmenter, Probe, SessionPool, SharedSegmenter, Timings,
+    class_map_to_mask, shared_segmenter,
 };
 pub use roadtruth_types::RoadMask;
 pub use runtime::RuntimeOptions;

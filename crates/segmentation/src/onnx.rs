@@ -1,7 +1,7 @@
 //! An ONNX model run through ONNX Runtime as the manifest says: one session, checked against the
 //! graph when it is created, reused for every image of one worker thread.
 
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use image::RgbImage;
@@ -95,54 +95,188 @@ pub struct OnnxSegmenter {
     images_run: u64,
 }
 
-/// One session shared by every evaluation of a process ([`shared_segmenter`]).
-pub type SharedSegmenter = Arc<Mutex<OnnxSegmenter>>;
+/// The sessions of one model shared by every evaluation of a process ([`shared_segmenter`]).
+pub type SharedSegmenter = Arc<SessionPool>;
+
+/// Several sessions of one model, each run by one caller at a time: callers take whichever is
+/// free (the longest free first, so frames go round-robin) and wait when none is. On 2 cores a
+/// convolutional net runs faster as two sessions of one intra-op thread each, two frames at
+/// once, than as one session of two threads (BENCHMARKS.md, issue 24).
+#[derive(Debug)]
+pub struct SessionPool {
+    sessions: Vec<Mutex<OnnxSegmenter>>,
+    /// Indices of the sessions no caller holds, longest free first.
+    free: Mutex<std::collections::VecDeque<usize>>,
+    freed: Condvar,
+    device: Device,
+    graph: GraphInfo,
+    intra_threads: usize,
+}
+
+impl SessionPool {
+    /// `count` sessions (at least one) of `manifest`, each with `options.intra_threads`.
+    pub fn new(
+        manifest: &Manifest,
+        options: &RuntimeOptions,
+        count: usize,
+    ) -> Result<Self, SegError> {
+        let sessions = (0..count.max(1))
+            .map(|_| OnnxSegmenter::new(manifest, options))
+            .collect::<Result<Vec<_>, _>>()?;
+        let (device, graph) = (sessions[0].device(), sessions[0].graph().clone());
+        Ok(Self {
+            free: Mutex::new((0..sessions.len()).collect()),
+            sessions: sessions.into_iter().map(Mutex::new).collect(),
+            freed: Condvar::new(),
+            device,
+            graph,
+            intra_threads: options.intra_threads,
+        })
+    }
+
+    /// Sessions in the pool.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.sessions.len()
+    }
+
+    /// Never: a pool has at least one session.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.sessions.is_empty()
+    }
+
+    /// Intra-op threads of each session (0: ONNX Runtime's choice).
+    #[must_use]
+    pub fn intra_threads(&self) -> usize {
+        self.intra_threads
+    }
+
+    /// The execution provider the sessions run on.
+    #[must_use]
+    pub fn device(&self) -> Device {
+        self.device
+    }
+
+    /// The graph's declared shapes, as checked.
+    #[must_use]
+    pub fn graph(&self) -> &GraphInfo {
+        &self.graph
+    }
+
+    /// Images run through the pool's sessions since they were created.
+    #[must_use]
+    pub fn images_run(&self) -> u64 {
+        self.sessions.iter().map(|s| lock(s).images_run()).sum()
+    }
+
+    /// Images run by each session, in the order they were created.
+    #[must_use]
+    pub fn images_run_per_session(&self) -> Vec<u64> {
+        self.sessions.iter().map(|s| lock(s).images_run()).collect()
+    }
+
+    /// Runs `f` on a free session, waiting for one if every session is busy.
+    pub fn with<R>(&self, f: impl FnOnce(&mut OnnxSegmenter) -> R) -> R {
+        let index = {
+            let mut free = lock(&self.free);
+            loop {
+                if let Some(i) = free.pop_front() {
+                    break i;
+                }
+                free = self
+                    .freed
+                    .wait(free)
+                    .unwrap_or_else(PoisonError::into_inner);
+            }
+        };
+        // Given back also if `f` panics, so the other callers do not wait for it forever.
+        struct Release<'a>(&'a SessionPool, usize);
+        impl Drop for Release<'_> {
+            fn drop(&mut self) {
+                lock(&self.0.free).push_back(self.1);
+                self.0.freed.notify_one();
+            }
+        }
+        let _release = Release(self, index);
+        let mut session = lock(&self.sessions[index]);
+        f(&mut session)
+    }
+
+    /// Runs `f` on every session in turn (each taken when free), e.g. a golden check.
+    pub fn each<R>(
+        &self,
+        mut f: impl FnMut(&mut OnnxSegmenter) -> Result<R, SegError>,
+    ) -> Result<Vec<R>, SegError> {
+        self.sessions.iter().map(|s| f(&mut lock(s))).collect()
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
 
 /// Sessions kept open between evaluations, most recently used last.
 static SHARED: Mutex<Vec<(SessionKey, SharedSegmenter)>> = Mutex::new(Vec::new());
 
-/// Sessions [`shared_segmenter`] keeps open (a session of ESPNet holds ~100–300 MB).
+/// Pools [`shared_segmenter`] keeps open (a session of ESPNet holds ~100–300 MB).
 pub const SHARED_SESSIONS: usize = 2;
 
-/// What makes two sessions interchangeable.
+/// What makes two pools interchangeable.
 #[derive(Debug, Clone, PartialEq, Eq)]
 struct SessionKey {
     /// The manifest's and the weights' sha256.
     model: String,
     device: Device,
     intra_threads: usize,
+    sessions: usize,
 }
 
-/// The process's session for `manifest` on `options.device`: created (and, on a provider other
-/// than the CPU, checked against the manifest's golden values) the first time, then reused by
-/// every later evaluation, so a worker's jobs find it loaded and warm. One session per model:
-/// evaluations running at once take turns on it (each run uses every intra-op thread).
+/// The process's sessions of `manifest` on `options.device` ([`RuntimeOptions::sessions`] of
+/// them, each with [`RuntimeOptions::intra_threads`], both resolved for the core count when 0):
+/// created (and, on a provider other than the CPU, checked against the manifest's golden
+/// values) the first time, then reused by every later evaluation, so a worker's jobs find them
+/// loaded and warm. Evaluations running at once share them: each run takes a free session.
 pub fn shared_segmenter(
     manifest: &Manifest,
     options: &RuntimeOptions,
 ) -> Result<SharedSegmenter, SegError> {
+    let (sessions, intra_threads) = options.resolved();
     let key = SessionKey {
         model: manifest.sha256(),
         device: options.device,
-        intra_threads: options.intra_threads,
+        intra_threads,
+        sessions,
     };
-    let mut shared = SHARED.lock().unwrap_or_else(PoisonError::into_inner);
+    let mut shared = lock(&SHARED);
     if let Some(i) = shared.iter().position(|(k, _)| *k == key) {
         let entry = shared.remove(i);
-        let segmenter = Arc::clone(&entry.1);
+        let pool = Arc::clone(&entry.1);
         shared.push(entry);
-        return Ok(segmenter);
+        return Ok(pool);
     }
-    let mut segmenter = OnnxSegmenter::new(manifest, options)?;
-    if segmenter.device() != Device::Cpu {
-        segmenter.check_golden_on_device()?;
+    let resolved = RuntimeOptions {
+        intra_threads,
+        sessions,
+        ..options.clone()
+    };
+    let pool = SessionPool::new(manifest, &resolved, sessions)?;
+    if pool.device() != Device::Cpu {
+        pool.each(OnnxSegmenter::check_golden_on_device)?;
     }
-    let segmenter = Arc::new(Mutex::new(segmenter));
+    tracing::debug!(
+        sessions,
+        intra_threads,
+        device = pool.device().name(),
+        "ONNX sessions of {} created",
+        manifest.onnx.display()
+    );
+    let pool = Arc::new(pool);
     if shared.len() >= SHARED_SESSIONS {
         shared.remove(0);
     }
-    shared.push((key, Arc::clone(&segmenter)));
-    Ok(segmenter)
+    shared.push((key, Arc::clone(&pool)));
+    Ok(pool)
 }
 
 fn dims(shape: &[i64]) -> String {
@@ -191,9 +325,13 @@ impl OnnxSegmenter {
         // Without the memory pattern (buffers planned once and kept for the largest shape),
         // ESPNet's session peaks ~80 MiB lower (302 → 221 MiB in a Python process running it,
         // BENCHMARKS.md) at no speed seen under load.
+        // Spinning off: a thread of ONNX Runtime's pool that waits for work sleeps instead of
+        // spinning on a core the pipeline's threads or another session could use.
         builder = builder
             .with_inter_threads(1)
             .map_err(|e| SegError::ort("setting inter-op threads", e))?
+            .with_intra_op_spinning(options.intra_spinning)
+            .map_err(|e| SegError::ort("setting intra-op spinning", e))?
             .with_memory_pattern(false)
             .map_err(|e| SegError::ort("turning the memory pattern off", e))?;
         let (mut builder, device) = device::register(builder, options.device, &rt.library)?;

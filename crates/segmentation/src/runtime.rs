@@ -15,11 +15,19 @@ pub const LIBRARY_ENV: &str = "ROADTRUTH_ORT_LIBRARY";
 /// `ort`'s own variable, honoured second.
 pub const ORT_DYLIB_ENV: &str = "ORT_DYLIB_PATH";
 
+/// Environment variable turning ONNX Runtime's intra-op spinning back on (`1`); off otherwise.
+pub const SPINNING_ENV: &str = "ROADTRUTH_ORT_SPINNING";
+
 /// How to run ONNX models.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct RuntimeOptions {
-    /// Intra-op threads per session; 0 lets ONNX Runtime choose (one per core).
+    /// Intra-op threads per session; 0: the cores divided among the sessions (at least one).
     pub intra_threads: usize,
+    /// Sessions of a model run at once, each on its own frames ([`crate::SessionPool`]);
+    /// 0: [`auto_sessions`] for the device.
+    pub sessions: usize,
+    /// Let ONNX Runtime's waiting intra-op threads spin (its default) instead of sleeping.
+    pub intra_spinning: bool,
     /// The `libonnxruntime.so` to load; `None` searches (see [`resolve_library`]).
     pub ort_library: Option<PathBuf>,
     /// The execution provider (`--device`).
@@ -27,6 +35,44 @@ pub struct RuntimeOptions {
     /// Frames per inference call where the graph's batch axis is dynamic (0 or 1: one).
     pub batch: usize,
 }
+
+impl RuntimeOptions {
+    /// Sessions and intra-op threads per session, 0s resolved for this machine's cores.
+    #[must_use]
+    pub fn resolved(&self) -> (usize, usize) {
+        let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+        let sessions = if self.sessions > 0 {
+            self.sessions
+        } else {
+            auto_sessions(self.device, cores)
+        };
+        let intra = if self.intra_threads > 0 {
+            self.intra_threads
+        } else {
+            (cores / sessions).max(1)
+        };
+        (sessions, intra)
+    }
+
+    /// `intra_spinning` from [`SPINNING_ENV`] (`1`, `true`: on).
+    #[must_use]
+    pub fn spinning_from_env() -> bool {
+        std::env::var(SPINNING_ENV).is_ok_and(|v| matches!(v.trim(), "1" | "true"))
+    }
+}
+
+/// Sessions when none are asked for: one per core on the CPU (each with one intra-op thread,
+/// frames run side by side), one on an accelerator (it runs one call at a time anyway).
+#[must_use]
+pub fn auto_sessions(device: crate::Device, cores: usize) -> usize {
+    match device {
+        crate::Device::Cpu => cores.clamp(1, MAX_AUTO_SESSIONS),
+        _ => 1,
+    }
+}
+
+/// At most this many sessions by default (each holds its own activations: ~170 MiB for ESPNet).
+pub const MAX_AUTO_SESSIONS: usize = 4;
 
 /// Where a library path came from, for messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

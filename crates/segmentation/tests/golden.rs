@@ -78,3 +78,38 @@ fn a_missing_divide_by_255_is_named_by_the_golden_comparison() {
         );
     }
 }
+
+/// The session layouts `eval` runs (`--sessions N --threads T`, spinning on or off) give the
+/// same golden values: two sessions of one intra-op thread each, run at once from two threads.
+#[test]
+fn espnet_p2_q8_golden_values_hold_in_two_sessions_of_one_thread_run_at_once() {
+    let (Some(m), Some(opts)) = (support::espnet("p2_q8"), support::runtime()) else {
+        return;
+    };
+    let options = roadtruth_segmentation::RuntimeOptions {
+        intra_threads: 1,
+        sessions: 2,
+        ..opts
+    };
+    let pool = roadtruth_segmentation::SessionPool::new(&m, &options, 2).expect("sessions");
+    assert_eq!(pool.len(), 2);
+    let reports: Vec<_> = std::thread::scope(|s| {
+        let runs: Vec<_> = (0..2)
+            .map(|_| s.spawn(|| pool.with(|seg| check_golden(seg).expect("golden run"))))
+            .collect();
+        runs.into_iter()
+            .flat_map(|r| r.join().expect("a run panicked"))
+            .collect()
+    });
+    assert_eq!(reports.len(), 4);
+    for r in &reports {
+        println!("{}: max logit diff {:?}", r.case, r.max_logit_diff);
+        assert!(r.passed, "{}: {:?}", r.case, r.findings);
+        assert!(r.max_logit_diff.expect("logits compared") <= 1e-3);
+    }
+    assert!(
+        pool.images_run_per_session().iter().all(|&n| n > 0),
+        "both sessions ran: {:?}",
+        pool.images_run_per_session()
+    );
+}
