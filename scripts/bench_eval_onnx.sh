@@ -39,7 +39,7 @@ for i in $(seq "$REPEAT"); do
   for batch in 1 "$BATCH"; do
     out="$work/out-$i-$batch"
     /usr/bin/time -f '%M %e' -o "$work/time" \
-      "$BIN" --log-json eval "$drive" --model "onnx:$MANIFEST" --threads 2 --batch "$batch" \
+      "$BIN" --log-json eval "$drive" --model "onnx:$MANIFEST" --sessions 1 --threads 2 --batch "$batch" \
       --overlay-every 0 --json --out "$out" >"$work/summary.json" 2>"$work/log"
     "$PY" - "$work/summary.json" "$work/log" "$work/time" "$batch" >>"$runs" <<'PY'
 import json, sys

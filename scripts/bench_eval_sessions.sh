@@ -2,7 +2,7 @@
 # `roadtruth eval` with ESPNet p2_q8 on the shared KITTI excerpt repeated to FRAMES frames
 # (scripts/reference/kitti_repeat.py), with each session layout of CONFIGS (SESSIONSxTHREADS:
 # sessions run at once × intra-op threads each; default "1x2 2x1": one session of two threads,
-# as before issue 24's --sessions, and two sessions of one thread, the default on 2 cores),
+# the default on 2 cores, and two sessions of one thread each, `--sessions 2 --threads 1`),
 # against
 #   (a) the model alone: in the same eval run, frames ÷ the wall time some session was running
 #       (logged by eval as inference_wall_s), and, separately, the same session layout with

@@ -104,8 +104,8 @@ pub struct WorkerArgs {
     #[arg(long, env = "ROADTRUTH_INTRA_THREADS", default_value_t = 0)]
     pub intra_threads: usize,
 
-    /// ONNX sessions of a model run at once, each on its own frames (0: one per core on the
-    /// CPU, at most 4; one on a GPU).
+    /// ONNX sessions of a model run at once, each on its own frames (0: one per two cores on
+    /// the CPU, at most 4; one on a GPU).
     #[arg(long, env = "ROADTRUTH_SESSIONS", default_value_t = 0)]
     pub sessions: usize,
 
@@ -582,7 +582,8 @@ pub struct EvalArgs {
     pub threads: usize,
 
     /// ONNX sessions of the model run at once, each on its own frames, results kept in frame
-    /// order (0: one per core on the CPU, at most 4; one on a GPU).
+    /// order (0: one per two cores on the CPU, at most 4; one on a GPU). Each session holds its
+    /// own activations: on 2 cores `--sessions 2` is faster but needs ~150 MiB more for ESPNet.
     #[arg(long, env = "ROADTRUTH_SESSIONS", default_value_t = 0)]
     pub sessions: usize,
 

@@ -61,17 +61,20 @@ impl RuntimeOptions {
     }
 }
 
-/// Sessions when none are asked for: one per core on the CPU (each with one intra-op thread,
-/// frames run side by side), one on an accelerator (it runs one call at a time anyway).
+/// Sessions when none are asked for: on the CPU one per two cores (each then gets two intra-op
+/// threads), at most [`MAX_AUTO_SESSIONS`]; one on an accelerator (it runs one call at a time
+/// anyway). On 2 cores that is one session: two sessions of one thread were ~18 % faster there
+/// but peaked at ~530 MiB against ~380 MiB for ESPNet (BENCHMARKS.md, issue 24), over the
+/// 400 MB the defaults are held to; `--sessions 2` asks for them.
 #[must_use]
 pub fn auto_sessions(device: crate::Device, cores: usize) -> usize {
     match device {
-        crate::Device::Cpu => cores.clamp(1, MAX_AUTO_SESSIONS),
+        crate::Device::Cpu => (cores / 2).clamp(1, MAX_AUTO_SESSIONS),
         _ => 1,
     }
 }
 
-/// At most this many sessions by default (each holds its own activations: ~170 MiB for ESPNet).
+/// At most this many sessions by default (each holds its own activations: ~150 MiB for ESPNet).
 pub const MAX_AUTO_SESSIONS: usize = 4;
 
 /// Where a library path came from, for messages.
@@ -229,6 +232,34 @@ fn load(explicit: Option<&Path>) -> Result<Runtime, SegError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sessions_and_threads_resolve_for_the_cores() {
+        use crate::Device;
+        assert_eq!(auto_sessions(Device::Cpu, 1), 1);
+        assert_eq!(auto_sessions(Device::Cpu, 2), 1);
+        assert_eq!(auto_sessions(Device::Cpu, 8), 4);
+        assert_eq!(auto_sessions(Device::Cpu, 64), MAX_AUTO_SESSIONS);
+        assert_eq!(auto_sessions(Device::Cuda, 8), 1);
+        let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+        let asked = RuntimeOptions {
+            sessions: 2,
+            ..RuntimeOptions::default()
+        };
+        assert_eq!(asked.resolved(), (2, (cores / 2).max(1)));
+        let explicit = RuntimeOptions {
+            sessions: 3,
+            intra_threads: 5,
+            ..RuntimeOptions::default()
+        };
+        assert_eq!(explicit.resolved(), (3, 5));
+        let (s, t) = RuntimeOptions::default().resolved();
+        assert_eq!(s, auto_sessions(Device::Cpu, cores));
+        assert!(
+            s * t <= cores.max(s),
+            "{s} sessions × {t} threads on {cores} cores"
+        );
+    }
 
     #[test]
     fn a_venv_library_is_found_under_any_python3_folder() {
