@@ -191,13 +191,6 @@ impl SessionPool {
             }
         };
         // Given back also if `f` panics, so the other callers do not wait for it forever.
-        struct Release<'a>(&'a SessionPool, usize);
-        impl Drop for Release<'_> {
-            fn drop(&mut self) {
-                lock(&self.0.free).push_back(self.1);
-                self.0.freed.notify_one();
-            }
-        }
         let _release = Release(self, index);
         let mut session = lock(&self.sessions[index]);
         f(&mut session)
@@ -209,6 +202,16 @@ impl SessionPool {
         mut f: impl FnMut(&mut OnnxSegmenter) -> Result<R, SegError>,
     ) -> Result<Vec<R>, SegError> {
         self.sessions.iter().map(|s| f(&mut lock(s))).collect()
+    }
+}
+
+/// A session taken from a pool: given back (to the end of the free queue) when dropped.
+struct Release<'a>(&'a SessionPool, usize);
+
+impl Drop for Release<'_> {
+    fn drop(&mut self) {
+        lock(&self.0.free).push_back(self.1);
+        self.0.freed.notify_one();
     }
 }
 
