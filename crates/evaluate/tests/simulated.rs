@@ -9,51 +9,22 @@ use std::sync::OnceLock;
 
 use roadtruth_evaluate::{EvalOptions, EvalSummary, Event, FrameRecord, evaluate};
 use roadtruth_pipeline::{FrameTruth, Params, TruthImage};
-use roadtruth_simulator::drive::{Params as SimParams, write_drive};
-use roadtruth_simulator::output::Format;
+use roadtruth_simulator::drive::Params as SimParams;
 use roadtruth_stats::Verdict;
 use roadtruth_types::RoadMask;
 
-/// The 60 s drive, simulated once for all the tests (nextest runs each test in its own
-/// process): the first test to get here writes it into the target's temp dir, the others wait
-/// for it. `ROADTRUTH_TEST_DRIVE` names an existing drive instead.
+mod support;
+
+/// The 60 s drive, simulated once for all the tests; `ROADTRUTH_TEST_DRIVE` names an
+/// existing drive instead.
 fn drive() -> &'static Path {
     static DRIVE: OnceLock<PathBuf> = OnceLock::new();
     DRIVE.get_or_init(|| {
-        if let Some(p) = std::env::var_os("ROADTRUTH_TEST_DRIVE") {
-            return PathBuf::from(p);
-        }
-        // Keyed by the test runner's pid: one drive per `cargo nextest run`, so a changed
-        // simulator is never read from an old file.
-        let run = std::os::unix::process::parent_id();
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
-        let path = dir.join(format!("simulated-60s-{run}.mcap"));
-        let lock = dir.join(format!("simulated-60s-{run}.lock"));
-        for _ in 0..600 {
-            if path.is_file() {
-                return path;
-            }
-            if std::fs::File::create_new(&lock).is_ok() {
-                let partial = dir.join(format!(
-                    "simulated-60s-seed1.{}.partial",
-                    std::process::id()
-                ));
-                let params = SimParams {
-                    seconds: 60.0,
-                    ..SimParams::default()
-                };
-                write_drive(&params, &partial, Format::Mcap, &mut |_| {}).expect("simulated");
-                std::fs::rename(&partial, &path).expect("in place");
-                let _ = std::fs::remove_file(&lock);
-                return path;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(500));
-        }
-        panic!(
-            "timed out waiting for {} (remove {} if a run was killed)",
-            path.display(),
-            lock.display()
-        );
+        let params = SimParams {
+            seconds: 60.0,
+            ..SimParams::default()
+        };
+        support::shared_drive("simulated-60s", "ROADTRUTH_TEST_DRIVE", &params).path
     })
 }
 
