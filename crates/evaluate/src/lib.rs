@@ -605,7 +605,7 @@ fn conditions_fields(
     truth: &FrameTruth,
     params: &Params,
 ) -> Vec<(&'static str, serde_json::Value)> {
-    use roadtruth_pipeline::conditions::{CameraView, conditions};
+    use roadtruth_pipeline::conditions::{CameraView, conditions_with_shade};
     use serde_json::json;
     let road_pixels: Vec<(u32, u32)> = truth.truth.as_ref().map_or_else(Vec::new, |t| {
         t.data
@@ -626,9 +626,10 @@ fn conditions_fields(
         _ => None,
     };
     let empty = rgb.width() == 0;
-    let c = conditions(
+    let c = conditions_with_shade(
         rgb,
         &road_pixels,
+        truth.road_shade.as_deref(),
         truth.stamp,
         place,
         camera,
@@ -723,6 +724,7 @@ mod tests {
             odom_from_base: None,
             location: Geolocator::new(GeolocateParams::default()).locate(Stamp(1)),
             points: None,
+            road_shade: None,
         };
         let model = model::OpenModel::LabelTopic {
             topic: "/labels".into(),

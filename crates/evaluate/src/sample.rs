@@ -192,6 +192,7 @@ mod tests {
             }),
             location: Geolocator::new(GeolocateParams::default()).locate(stamp),
             points: None,
+            road_shade: None,
         }
     }
 

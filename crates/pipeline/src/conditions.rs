@@ -24,6 +24,22 @@
 //! variance: 2/π ≈ 0.64 for one Gaussian mode, → 1 for two separated modes) at least
 //! `strong_shadow_bimodality` = 0.80; [`ShadowClass::Moderate`] when the spread is at least
 //! `moderate_shadow_spread` = 30; [`ShadowClass::None`] otherwise.
+//!
+//! A road wholly in shade has little spread, so the spread calls it `none`. Where the frame
+//! has the sun's direction in the lidar frame (time, GNSS place and heading, a vehicle frame;
+//! the sun at least `shade_min_sun_elevation_deg` = 2° up) the lidar geometry decides it
+//! ([`crate::shade`]: up to `shade_samples` = 200 road points in the image marched towards the
+//! sun over a height map of the reference scan). With at least `min_shade_samples` = 50
+//! samples, and unless the spread says `strong`, the class is [`ShadowClass::Full`] when
+//! - at least `full_shade_share` = 80 % of the samples are in shade, or
+//! - at least `uniform_shade_share` = 50 % are, and the image shows the rest lit alike: the
+//!   median luma of the samples in sun is less than `min_sun_contrast` = 1.25 times that of
+//!   the samples in shade (at least `min_contrast_samples` = 20 on each side). What the lidar
+//!   misses (a building above its field of view or beyond its range) shades the rest.
+//!
+//! Frames without the sun's direction, with the sun too low or without a road plane keep the
+//! spread's class. The geometry cannot tell cloud from sun, nor a roof over the road from a
+//! building's shade: both are `full` where the blockers stand.
 
 use roadtruth_types::Stamp;
 use serde::{Deserialize, Serialize};
@@ -57,6 +73,35 @@ pub struct ConditionParams {
     pub strong_shadow_spread: f64,
     /// Strong shadows need at least this bimodality (Otsu ratio, 0–1). Default 0.80.
     pub strong_shadow_bimodality: f64,
+    /// A road with at least this share of its lidar shade samples in shade is wholly in shade
+    /// ([`ShadowClass::Full`]). Default 0.80.
+    pub full_shade_share: f64,
+    /// A road with at least this share in shade is wholly in shade too when the image shows
+    /// no contrast between the samples in sun and in shade (less than `min_sun_contrast`):
+    /// what the geometry puts in sun is as dark as its shade, shaded by what the lidar does
+    /// not see (above its field of view, beyond its range). Default 0.50.
+    pub uniform_shade_share: f64,
+    /// Fewer shade samples than this leave the geometry out of the shadow class. Default 50.
+    pub min_shade_samples: usize,
+    /// The road samples the geometry puts in sun are lit unlike those it puts in shade from
+    /// this median luma ratio on. Default 1.25.
+    pub min_sun_contrast: f64,
+    /// The contrast is measured only with at least this many samples on each side (else the
+    /// frame's image neither confirms nor denies direct sun). Default 20.
+    pub min_contrast_samples: usize,
+    /// Side of a height map cell (m). Default 1.
+    pub shade_cell_m: f64,
+    /// The height map reaches this far from the lidar on each axis (m). Default 80.
+    pub shade_range_m: f64,
+    /// Road points marched towards the sun per frame, at most. Default 200.
+    pub shade_samples: usize,
+    /// A cell blocks the sun when it stands this much above the sun ray (m). Default 0.3.
+    pub shade_clearance_m: f64,
+    /// Returns within this many degrees of the scan's highest elevation angle came from the
+    /// top beam: their column is taken to continue upward. Default 1°.
+    pub shade_top_beam_margin_deg: f64,
+    /// No shade geometry with the sun lower than this over the road plane. Default 2°.
+    pub shade_min_sun_elevation_deg: f64,
 }
 
 impl Default for ConditionParams {
@@ -74,6 +119,17 @@ impl Default for ConditionParams {
             moderate_shadow_spread: 30.0,
             strong_shadow_spread: 60.0,
             strong_shadow_bimodality: 0.80,
+            full_shade_share: 0.80,
+            uniform_shade_share: 0.50,
+            min_shade_samples: 50,
+            min_sun_contrast: 1.25,
+            min_contrast_samples: 20,
+            shade_cell_m: 1.0,
+            shade_range_m: 80.0,
+            shade_samples: 200,
+            shade_clearance_m: 0.3,
+            shade_top_beam_margin_deg: 1.0,
+            shade_min_sun_elevation_deg: 2.0,
         }
     }
 }
@@ -309,6 +365,62 @@ pub enum ShadowClass {
     None,
     Moderate,
     Strong,
+    /// The road (nearly) wholly in shade: little luma spread, so the spread says nothing; the
+    /// lidar geometry puts it in the shade of what stands between it and the sun.
+    Full,
+}
+
+/// What the lidar geometry says of the road's shade ([`crate::shade::road_shade`]), with the
+/// image's check that there is direct sun at all.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RoadShade {
+    /// Road samples in the image (those outside it are skipped).
+    pub samples: usize,
+    /// Share of them the geometry puts in shade, 0–1.
+    pub shaded_share: f64,
+    /// Median luma of the samples in sun over that of the samples in shade; `None` with fewer
+    /// than `min_contrast_samples` on either side.
+    pub sun_contrast: Option<f64>,
+}
+
+/// The geometry's shade of the road samples inside `rgb`, with the luma contrast between the
+/// samples it puts in sun and those it puts in shade. `None` when no sample is inside.
+#[must_use]
+pub fn road_shade(
+    rgb: &image::RgbImage,
+    samples: &[crate::shade::ShadeSample],
+    params: &ConditionParams,
+) -> Option<RoadShade> {
+    let (mut sun, mut shade) = ([0_usize; 256], [0_usize; 256]);
+    let (mut n_sun, mut n_shade) = (0_usize, 0_usize);
+    for s in samples {
+        let Some(&p) = rgb.get_pixel_checked(s.u, s.v) else {
+            continue;
+        };
+        let level = luma(p).round().clamp(0.0, 255.0) as usize;
+        if s.shaded {
+            shade[level] += 1;
+            n_shade += 1;
+        } else {
+            sun[level] += 1;
+            n_sun += 1;
+        }
+    }
+    let n = n_sun + n_shade;
+    if n == 0 {
+        return None;
+    }
+    let enough = params.min_contrast_samples.max(1);
+    let sun_contrast = (n_sun >= enough && n_shade >= enough).then(|| {
+        let lit = percentile(&sun, n_sun, 0.5);
+        let dark = percentile(&shade, n_shade, 0.5);
+        lit.max(0.5) / dark.max(0.5)
+    });
+    Some(RoadShade {
+        samples: n,
+        shaded_share: n_shade as f64 / n as f64,
+        sun_contrast,
+    })
 }
 
 /// The condition class the measures suggest (thresholds in the module docs).
@@ -389,6 +501,9 @@ pub struct Conditions {
     pub sun_azimuth_relative_deg: Option<f64>,
     /// `None` without sun or camera.
     pub sun_in_view: Option<bool>,
+    /// The lidar geometry's shade of the road; `None` without it (no sun direction, no road
+    /// plane, no sample in the image).
+    pub road_shade: Option<RoadShade>,
     /// `None` with fewer than `min_shadow_samples` lidar road pixels.
     pub shadow_class: Option<ShadowClass>,
     pub suggested: SuggestedCondition,
@@ -403,10 +518,26 @@ pub fn wrap_deg(angle: f64) -> f64 {
 
 /// All condition measures of a frame. `road_pixels` are the (u, v) of the lidar road pixels;
 /// `place` = (latitude °, longitude °, altitude m) when known; `camera` where the camera looks.
+/// Without the lidar geometry's shade: [`conditions_with_shade`] with none.
 #[must_use]
 pub fn conditions(
     rgb: &image::RgbImage,
     road_pixels: &[(u32, u32)],
+    stamp: Stamp,
+    place: Option<(f64, f64, f64)>,
+    camera: Option<CameraView>,
+    params: &ConditionParams,
+) -> Conditions {
+    conditions_with_shade(rgb, road_pixels, None, stamp, place, camera, params)
+}
+
+/// [`conditions`] with the road samples the lidar geometry put in sun or shade
+/// ([`crate::shade::road_shade`]), for a road wholly in shade ([`ShadowClass::Full`]).
+#[must_use]
+pub fn conditions_with_shade(
+    rgb: &image::RgbImage,
+    road_pixels: &[(u32, u32)],
+    shade_samples: Option<&[crate::shade::ShadeSample]>,
     stamp: Stamp,
     place: Option<(f64, f64, f64)>,
     camera: Option<CameraView>,
@@ -421,6 +552,15 @@ pub fn conditions(
     let sun_in_view = sun
         .zip(camera)
         .map(|(s, c)| c.sees(s.azimuth_deg, s.elevation_deg, params.sun_fov_margin_deg));
+    let road_shade = shade_samples.and_then(|s| road_shade(rgb, s, params));
+    // A road wholly in shade: the geometry says so, or puts at least half of it in shade and
+    // the image shows the rest as dark (lit alike: the geometry missed what shades the rest).
+    let wholly_shaded = road_shade.is_some_and(|r| {
+        r.samples >= params.min_shade_samples
+            && (r.shaded_share >= params.full_shade_share
+                || (r.shaded_share >= params.uniform_shade_share
+                    && r.sun_contrast.is_some_and(|c| c < params.min_sun_contrast)))
+    });
     let shadow_class = shadow
         .filter(|s| s.samples >= params.min_shadow_samples)
         .map(|s| {
@@ -428,6 +568,8 @@ pub fn conditions(
                 && s.bimodality >= params.strong_shadow_bimodality
             {
                 ShadowClass::Strong
+            } else if wholly_shaded {
+                ShadowClass::Full
             } else if s.spread >= params.moderate_shadow_spread {
                 ShadowClass::Moderate
             } else {
@@ -452,6 +594,7 @@ pub fn conditions(
         sun,
         sun_azimuth_relative_deg,
         sun_in_view,
+        road_shade,
         shadow_class,
         suggested,
     }

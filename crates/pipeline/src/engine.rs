@@ -16,6 +16,7 @@ use crate::params::{Intrinsics, Params};
 use crate::poses::{PoseSource, PoseTrack, StaticTransforms};
 use crate::scan::{self, Mount, ProcessedScan};
 use crate::score::Unscored;
+use crate::shade::ShadeSample;
 use crate::truth::TruthImage;
 
 /// Where the vehicle's motion comes from.
@@ -80,6 +81,10 @@ pub struct FrameTruth {
     pub location: Located,
     /// The labelled points the truth was drawn from, when [`EngineConfig::keep_points`].
     pub points: Option<Box<FramePoints>>,
+    /// Road samples in the image with their shade from the lidar geometry
+    /// ([`crate::shade::road_shade`]); `None` without the sun's direction in the lidar frame
+    /// (no place, heading or vehicle frame; the sun too low) or without a road plane.
+    pub road_shade: Option<Vec<ShadeSample>>,
 }
 
 type ScanResult = (Stamp, Result<ProcessedScan, Unscored>);
@@ -99,7 +104,12 @@ const MAX_IN_FLIGHT: usize = 8;
 const MAX_DRAWING: usize = 4;
 
 /// What drawing a frame's truth image gives.
-type Drawn = (TruthImage, Quality, Option<Box<FramePoints>>);
+type Drawn = (
+    TruthImage,
+    Quality,
+    Option<Box<FramePoints>>,
+    Option<Vec<ShadeSample>>,
+);
 
 /// A frame on its way out: every field but its truth set on the stream's thread (so nothing
 /// depends on thread timing), its truth image being drawn on the pool.
@@ -119,6 +129,8 @@ struct DrawJob {
     stamp: Stamp,
     keep_points: bool,
     largest_pose_gap_s: Option<f64>,
+    /// Unit direction to the sun in the lidar frame, for the road's shade.
+    sun_in_lidar: Option<Vector3<f64>>,
 }
 
 impl DrawJob {
@@ -138,7 +150,16 @@ impl DrawJob {
             points.as_deref_mut(),
         );
         quality.largest_pose_gap_s = self.largest_pose_gap_s;
-        (truth, quality, points)
+        let shade = self.sun_in_lidar.and_then(|sun| {
+            crate::shade::road_shade(
+                scans[self.reference],
+                sun,
+                &self.calibration.camera,
+                &self.calibration.camera_from_lidar,
+                &self.params.conditions,
+            )
+        });
+        (truth, quality, points, shade)
     }
 }
 
@@ -418,7 +439,7 @@ impl Engine {
         };
         match drawn {
             None => {}
-            Some(Some((truth, quality, points))) => {
+            Some(Some((truth, quality, points, shade))) => {
                 if quality.lidar_road_pixels < self.min_road_pixels_for(&quality) {
                     frame.unscored = Some(Unscored::TooFewLidarRoadPixels);
                 }
@@ -428,6 +449,7 @@ impl Engine {
                 };
                 frame.truth = Some(truth);
                 frame.points = points;
+                frame.road_shade = shade;
             }
             // The drawing panicked: the frame is lost, not the drive.
             Some(None) => frame.unscored = Some(Unscored::NoScan),
@@ -545,6 +567,7 @@ impl Engine {
                 .at(frame.stamp, self.config.params.deskew.max_pose_gap_s),
             location: self.geolocator.locate(frame.stamp),
             points: None,
+            road_shade: None,
         };
         result.quality.pose_source = Some(match self.config.motion {
             Motion::Odometry => PoseSource::Odometry,
@@ -635,7 +658,9 @@ impl Engine {
         } else {
             None
         };
+        let sun_in_lidar = self.sun_in_lidar(&lidar_frame, frame.stamp, &result.location);
         Ok(DrawJob {
+            sun_in_lidar,
             params: params.clone(),
             calibration,
             odom_from_lidar_at_frame,
@@ -645,6 +670,29 @@ impl Engine {
             keep_points: self.config.keep_points,
             largest_pose_gap_s,
         })
+    }
+
+    /// The unit direction to the sun in the lidar frame at `stamp`: SPA from the frame's place,
+    /// the vehicle's heading, the vehicle frame's mount of the lidar (the vehicle taken as
+    /// level). `None` when any is unknown or the sun is too low for shade geometry.
+    fn sun_in_lidar(
+        &self,
+        lidar_frame: &str,
+        stamp: Stamp,
+        location: &Located,
+    ) -> Option<Vector3<f64>> {
+        let (latitude, longitude, altitude) = location.position()?;
+        let heading = location.heading_deg?;
+        let sun = crate::conditions::sun_position(stamp, latitude, longitude, altitude)?;
+        if sun.elevation_deg < self.config.params.conditions.shade_min_sun_elevation_deg {
+            return None;
+        }
+        let base_from_lidar = self.base_from_lidar(lidar_frame)?;
+        let in_vehicle = crate::shade::enu_to_vehicle(
+            crate::shade::sun_enu(sun.azimuth_deg, sun.elevation_deg),
+            heading,
+        );
+        Some(base_from_lidar.rotation.inverse() * in_vehicle)
     }
 
     fn camera_pose(&self, camera_frame: &str, camera: &CameraModel) -> Option<CameraPose> {

@@ -23,6 +23,7 @@ pub mod poses;
 pub mod scan;
 pub mod score;
 pub mod sensor;
+pub mod shade;
 pub mod truth;
 pub mod walk;
 

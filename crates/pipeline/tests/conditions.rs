@@ -2,9 +2,10 @@
 
 use image::{Rgb, RgbImage};
 use roadtruth_pipeline::conditions::{
-    Atmosphere, CameraView, ConditionParams, ShadowClass, SuggestedCondition, conditions, exposure,
-    shadow_spread, sun_position, sun_position_with,
+    Atmosphere, CameraView, ConditionParams, ShadowClass, SuggestedCondition, conditions,
+    conditions_with_shade, exposure, shadow_spread, sun_position, sun_position_with,
 };
+use roadtruth_pipeline::shade::ShadeSample;
 use roadtruth_types::Stamp;
 
 /// Sydney (Camperdown), where the synthetic drives are placed.
@@ -223,4 +224,91 @@ fn params_round_trip_through_toml_and_reject_unknown_keys() {
         e.to_string().contains("unknown field `over_exposed`"),
         "{e}"
     );
+}
+
+/// Every `step`-th pixel of `img` as a shade sample, shaded where `shaded` says.
+fn samples(img: &RgbImage, step: usize, shaded: impl Fn(u32, u32) -> bool) -> Vec<ShadeSample> {
+    all_pixels(img)
+        .into_iter()
+        .step_by(step)
+        .map(|(u, v)| ShadeSample {
+            u,
+            v,
+            shaded: shaded(u, v),
+        })
+        .collect()
+}
+
+/// A uniform road (luma ~125 ± 8) the spread calls `none`, and what the lidar geometry adds.
+#[test]
+fn a_road_the_geometry_puts_wholly_in_shade_is_full() {
+    let (w, h) = (100, 60);
+    let mut uniform = RgbImage::new(w, h);
+    for (u, v, px) in uniform.enumerate_pixels_mut() {
+        *px = Rgb([117 + ((u * 7 + v * 13) % 17) as u8; 3]);
+    }
+    let road = all_pixels(&uniform);
+    let p = ConditionParams::default();
+    let class = |shade: Option<&[ShadeSample]>| {
+        conditions_with_shade(
+            &uniform,
+            &road,
+            shade,
+            SYDNEY_WINTER_MORNING,
+            None,
+            None,
+            &p,
+        )
+    };
+    // Without the geometry: the spread's class.
+    assert_eq!(class(None).shadow_class, Some(ShadowClass::None));
+    // 90 % of the samples in shade.
+    let most = samples(&uniform, 30, |u, _| u >= 10);
+    let c = class(Some(&most));
+    let r = c.road_shade.expect("shade measured");
+    assert_eq!(r.samples, most.len());
+    assert!((r.shaded_share - 0.9).abs() < 0.02, "{r:?}");
+    assert_eq!(c.shadow_class, Some(ShadowClass::Full));
+    // All in sun: the spread's class.
+    let lit = samples(&uniform, 30, |_, _| false);
+    assert_eq!(class(Some(&lit)).shadow_class, Some(ShadowClass::None));
+    // 60 % in shade and the rest as dark as the shade (the image's contrast ~1): the lidar
+    // missed what shades the rest.
+    let half = samples(&uniform, 30, |u, _| u >= 40);
+    let c = class(Some(&half));
+    let contrast = c.road_shade.and_then(|r| r.sun_contrast).expect("contrast");
+    assert!((contrast - 1.0).abs() < 0.1, "{contrast}");
+    assert_eq!(c.shadow_class, Some(ShadowClass::Full));
+    // Too few samples: the spread's class.
+    assert_eq!(
+        class(Some(&most[..p.min_shade_samples - 1])).shadow_class,
+        Some(ShadowClass::None)
+    );
+}
+
+/// A road 60 % in shade whose sunlit part is brighter (luma ~100 against ~70): the shade is
+/// partial, the class the spread's (`moderate`: 30 levels apart), not `full`.
+#[test]
+fn a_road_partly_in_sun_is_not_full() {
+    let (w, h) = (100, 60);
+    let mut road_img = RgbImage::new(w, h);
+    for (u, v, px) in road_img.enumerate_pixels_mut() {
+        let noise = ((u * 7 + v * 13) % 5) as u8;
+        *px = Rgb([if u >= 40 { 68 + noise } else { 98 + noise }; 3]);
+    }
+    let road = all_pixels(&road_img);
+    let half = samples(&road_img, 30, |u, _| u >= 40);
+    let c = conditions_with_shade(
+        &road_img,
+        &road,
+        Some(&half),
+        SYDNEY_WINTER_MORNING,
+        None,
+        None,
+        &ConditionParams::default(),
+    );
+    let r = c.road_shade.expect("shade measured");
+    assert!((r.shaded_share - 0.6).abs() < 0.05, "{r:?}");
+    assert!(r.sun_contrast.expect("contrast") > 1.3, "{r:?}");
+    assert_eq!(c.shadow_class, Some(ShadowClass::Moderate));
 }
