@@ -71,6 +71,9 @@ pub struct FrameStats {
     pub overexposed: f64,
     /// Fraction of road pixels in strong shadow (what `shadow_blind` misses).
     pub shadowed_road: f64,
+    /// Fraction of road pixels under the car park's roof: no direct sun, but dark rather than
+    /// in strong shadow (lit by the sky at 3 % and the lamps), so not in `shadowed_road`.
+    pub covered_road: f64,
     /// Fraction of road pixels that are saturated (what `overexposure_blind` misses).
     pub overexposed_road: f64,
     /// Fraction of pixels that are road.
@@ -97,6 +100,8 @@ struct Sample {
     radiance: [f32; 3],
     class: u8,
     strong_shadow: bool,
+    /// Under the car park's roof.
+    covered: bool,
 }
 
 const SUN_DISK_RAD: f64 = 0.0047;
@@ -243,6 +248,10 @@ pub fn render(
         .iter()
         .filter(|s| s.class == road && s.strong_shadow)
         .count();
+    let covered = samples
+        .iter()
+        .filter(|s| s.class == road && s.covered)
+        .count();
     let saturated_road = (0..w * h)
         .filter(|&p| truth[p] == road && saturated(p))
         .count();
@@ -262,6 +271,7 @@ pub fn render(
             / n,
         overexposed: (0..w * h).filter(|&p| saturated(p)).count() as f64 / n,
         shadowed_road: of_road(shadowed),
+        covered_road: of_road(covered),
         overexposed_road: of_road(saturated_road),
         road: road_px as f64 / n,
         sun_visible,
@@ -370,6 +380,7 @@ fn shade(
             radiance: c.map(|v| v as f32),
             class: Class::Sky.id(),
             strong_shadow: false,
+            covered: false,
         };
     };
     let p = ray.at(hit.t);
@@ -409,6 +420,7 @@ fn shade(
         radiance: hit.albedo.map(|a| (f64::from(a) * e) as f32),
         class: hit.class.id(),
         strong_shadow: strong_shadow && sun_elevation_ok(sun_dir),
+        covered,
     }
 }
 
