@@ -8,16 +8,16 @@ use roadtruth_simulator::output::Format;
 /// A simulated drive and the simulator's own per-frame shadow truth.
 pub struct Drive {
     pub path: PathBuf,
-    /// Per camera frame: (stamp ns, share of road pixels in strong shadow), from
-    /// `FrameStats::shadowed_road`.
+    /// Per camera frame: (stamp ns, share of road pixels in strong shadow, share of road
+    /// pixels under the car park's roof), from `FrameStats::shadowed_road` and `covered_road`.
     #[allow(dead_code, reason = "read by shade.rs, not by every test binary")]
-    pub shadowed_road: Vec<(i64, f64)>,
+    pub shadowed_road: Vec<(i64, f64, f64)>,
 }
 
 /// The drive `params` describe, simulated once for all the tests of this run (nextest runs
 /// each test in its own process): the first test to get here writes it into the target's
 /// temp dir, the others wait for it. `env` names an existing drive instead (with its
-/// `<drive>.shadowed_road.json` next to it, when `shadowed_road` is used).
+/// `<drive>.shade_truth.json` next to it, when `shadowed_road` is used).
 pub fn shared_drive(name: &str, env: &str, params: &SimParams) -> Drive {
     let read = |path: PathBuf| {
         let stats = sidecar(&path);
@@ -47,10 +47,10 @@ pub fn shared_drive(name: &str, env: &str, params: &SimParams) -> Drive {
             let partial = dir.join(format!("{name}.{}.partial", std::process::id()));
             let summary =
                 write_drive(params, &partial, Format::Mcap, &mut |_| {}).expect("simulated");
-            let shadowed: Vec<(i64, f64)> = summary
+            let shadowed: Vec<(i64, f64, f64)> = summary
                 .frame_stats
                 .iter()
-                .map(|(stamp, s)| (*stamp, s.shadowed_road))
+                .map(|(stamp, s)| (*stamp, s.shadowed_road, s.covered_road))
                 .collect();
             let json = serde_json::to_vec(&shadowed).expect("numbers");
             std::fs::write(sidecar(&path), json).expect("stats written");
@@ -69,6 +69,6 @@ pub fn shared_drive(name: &str, env: &str, params: &SimParams) -> Drive {
 
 fn sidecar(drive: &std::path::Path) -> PathBuf {
     let mut s = drive.as_os_str().to_owned();
-    s.push(".shadowed_road.json");
+    s.push(".shade_truth.json");
     PathBuf::from(s)
 }
