@@ -61,6 +61,7 @@ export const CONDITION_CLASSES: { field: keyof FrameProps; value: string; label:
   { field: 'shadow_class', value: 'none', label: 'shadow: none' },
   { field: 'shadow_class', value: 'moderate', label: 'shadow: moderate' },
   { field: 'shadow_class', value: 'strong', label: 'shadow: strong' },
+  { field: 'shadow_class', value: 'full', label: 'shadow: road wholly in shade' },
 ];
 
 /** A region drawn on the map: a bbox or a polygon ring (lon, lat). */

@@ -747,7 +747,7 @@ async function showFrame(props: Record<string, unknown>): Promise<void> {
         row('truth quality', `${pct(p.lower_half_coverage)} lower-half coverage, ${p.rings_used ?? '–'} rings, ${p.scans_accumulated ?? '–'} scans`),
         row('ego lane', `${pct(p.ego_lane_coverage)} of its ground is lidar road (seeds: ${p.path_source ?? '–'}, forward: ${p.forward_source ?? '–'})`),
         row('exposure', `luma ${fmt(p.mean_luma, 0)}, over ${fmt(p.over_exposed_fraction != null ? p.over_exposed_fraction * 100 : null, 1, ' %')}, under ${fmt(p.under_exposed_fraction != null ? p.under_exposed_fraction * 100 : null, 1, ' %')}`),
-        row('shadow', `${human(p.shadow_class)} (spread ${fmt(p.shadow_spread, 2)})`),
+        row('shadow', `${p.shadow_class === 'full' ? 'full (road wholly in shade)' : human(p.shadow_class)} (spread ${fmt(p.shadow_spread, 2)})`),
         row('sun', `elevation ${fmt(p.sun_elevation_deg, 1, '°')}, azimuth ${fmt(p.sun_azimuth_deg, 1, '°')}${p.sun_in_view ? ', in view' : ''}`),
         row('condition', human(p.suggested_condition)),
         row('time', stamp),

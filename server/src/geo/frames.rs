@@ -48,7 +48,7 @@ pub struct FramesQuery {
     /// Greatest validation_pct (inclusive).
     #[serde(default, deserialize_with = "empty_as_none")]
     pub max_pct: Option<f64>,
-    /// Computed shadow classes: `none`, `moderate`, `strong`.
+    /// Computed shadow classes: `none`, `moderate`, `strong`, `full` (the road wholly in shade).
     #[serde(default, deserialize_with = "empty_as_none")]
     pub shadow_class: Option<String>,
     /// Suggested condition classes: `good_quality`, `poor_exposure`, `direct_sunlight`.

@@ -60,7 +60,7 @@ pub(crate) fn groups() -> Vec<Group> {
 }
 
 /// The condition classes a frame can have (the pipeline's step 10), for checking filters.
-pub const SHADOW_CLASSES: &[&str] = &["none", "moderate", "strong"];
+pub const SHADOW_CLASSES: &[&str] = &["none", "moderate", "strong", "full"];
 pub const SUGGESTED_CONDITIONS: &[&str] = &["good_quality", "poor_exposure", "direct_sunlight"];
 pub const POSITION_SOURCES: &[&str] = &["gnss", "dead_reckoning", "none"];
 

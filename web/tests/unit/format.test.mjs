@@ -43,3 +43,17 @@ test('the CSV export has a header and one row per frame, quoting what needs it',
   assert.equal(col(lines[2], 'validation_pct'), '', 'no score is an empty cell');
   assert.ok(lines[2].includes('"no_truth, ""late"""'), lines[2]);
 });
+
+test('frames whose road is wholly in shade have their own condition class', async () => {
+  const { byCondition, CONDITION_CLASSES } = await import('../../src/frames.ts');
+  const full = CONDITION_CLASSES.find((c) => c.field === 'shadow_class' && c.value === 'full');
+  assert.ok(full, 'shadow_class=full is a condition class');
+  assert.match(full.label, /wholly in shade/);
+  const rows = byCondition([
+    { shadow_class: 'full', validation_pct: 20 },
+    { shadow_class: 'full', validation_pct: 40 },
+    { shadow_class: 'none', validation_pct: 90 },
+  ]);
+  const at = rows.find((r) => r.label === full.label);
+  assert.deepEqual({ frames: at.frames, mean: at.mean }, { frames: 2, mean: 30 });
+});
