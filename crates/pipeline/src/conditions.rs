@@ -358,7 +358,8 @@ fn otsu_ratio(histogram: &[usize; 256], n: usize) -> f64 {
     (best / total_var).clamp(0.0, 1.0)
 }
 
-/// Shadows across the road, as the recording's manual conditions name them.
+/// Shadows across the road, as the recording's manual conditions name them, and a road wholly
+/// in shade (which the manual conditions do not name).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ShadowClass {

@@ -250,7 +250,7 @@ mod tests {
     const PLANE: [f64; 3] = [0.0, 0.0, -1.9];
 
     /// Road points 5–25 m ahead, 3 m either side, and a wall along y = `wall_y` from the road
-    /// up to `wall_top` above it; every point in view (its index as the pixel).
+    /// up to `wall_top` above it.
     fn scene(wall_y: f64, wall_top: f64) -> (Vec<[f32; 3]>, Vec<u8>, Vec<u32>) {
         let (mut points, mut labels, mut road) = (Vec::new(), Vec::new(), Vec::new());
         for i in 0..=40 {
@@ -274,7 +274,8 @@ mod tests {
     }
 
     fn share(points: &[[f32; 3]], labels: &[u8], road: &[u32], sun: Vector3<f64>) -> f64 {
-        let index = |p: [f32; 3]| points.iter().position(|q| *q == p).map(|i| (i as u32, 0));
+        // Every point in view, at a pixel of its own.
+        let index = |p: [f32; 3]| Some(((4.0 * p[0]) as u32, (4.0 * (p[1] + 10.0)) as u32));
         let samples = shade_samples(
             points,
             labels,
