@@ -315,10 +315,14 @@ fn paired_comparisons_find_a_shifted_model_worse_itself_no_different_and_shadow_
     assert_eq!(shifted.verdict, Verdict::Worse);
     assert!(shifted.estimate.mean < -0.2, "{shifted:?}");
     assert_eq!(itself.verdict, Verdict::NoDetectableDifference);
-    // The shaded classes are flagged. (On this drive the pipeline's `shadow_class=none` frames
-    // lose as much: a road wholly in shadow has little luma spread, so the class says little
-    // about shade here; the test does not ask anything of it.)
-    for class in ["shadow_class=strong", "shadow_class=moderate"] {
+    // The shaded classes are flagged, the road wholly in shade (`full`, from the lidar
+    // geometry) among them. (The `none` frames still lose on average, with an interval that
+    // reaches 0; the test does not ask anything of them.)
+    for class in [
+        "shadow_class=strong",
+        "shadow_class=moderate",
+        "shadow_class=full",
+    ] {
         assert_eq!(shade.by_condition[class].verdict, Verdict::Worse, "{class}");
     }
 }
