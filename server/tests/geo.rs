@@ -70,8 +70,8 @@ fn frame(i: u64, shift: u64) -> FrameRow {
         r.insert("validation_pct".into(), json!(pct));
         r.insert("band".into(), json!(band(pct)));
     }
-    let classes = ["none", "moderate", "strong"];
-    r.insert("shadow_class".into(), json!(classes[(i % 3) as usize]));
+    let classes = ["none", "moderate", "strong", "full"];
+    r.insert("shadow_class".into(), json!(classes[(i % 4) as usize]));
     let suggested = ["good_quality", "poor_exposure", "direct_sunlight"];
     r.insert(
         "suggested_condition".into(),
@@ -219,6 +219,10 @@ async fn filtered_frame_pages_concatenate_to_the_frames_that_pass(pool: PgPool) 
                 !r.contains_key("unscored_reason")
                     && matches!(str_of(r, "shadow_class"), Some("strong" | "none"))
             }),
+        ),
+        (
+            "shadow_class=full".into(),
+            Box::new(|r| str_of(r, "shadow_class") == Some("full")),
         ),
         (
             "position_source=dead_reckoning,none&sun_in_view=true".into(),

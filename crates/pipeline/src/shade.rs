@@ -189,31 +189,30 @@ impl HeightMap {
             }
         };
         let kept = |i: usize| labels.get(i).is_none_or(|&l| l != label::REMOVED);
-        let top_beam = points
-            .iter()
-            .enumerate()
-            .filter(|&(i, p)| kept(i) && p.iter().all(|x| x.is_finite()))
-            .map(|(_, p)| elevation(p))
-            .fold(f64::NEG_INFINITY, f64::max);
-        if !top_beam.is_finite() {
-            return None;
-        }
-        let open_from = (top_beam.atan() - params.shade_top_beam_margin_deg.to_radians()).tan();
+        // One pass: per cell the highest return and the steepest one; the scan's top beam over
+        // every return (those beyond the map too).
         let mut top = vec![f32::NEG_INFINITY; n * n];
+        let mut steepest = vec![f32::NEG_INFINITY; n * n];
+        let mut top_beam = f64::NEG_INFINITY;
         for (i, p) in points.iter().enumerate() {
             if !kept(i) || !p.iter().all(|x| x.is_finite()) {
                 continue;
             }
+            let e = elevation(p);
+            top_beam = top_beam.max(e);
             let Some(k) = Self::index(cell, half, n, f64::from(p[0]), f64::from(p[1])) else {
                 continue;
             };
-            let h = if elevation(p) >= open_from {
-                f32::INFINITY
-            } else {
-                height(p) as f32
-            };
-            if h > top[k] {
-                top[k] = h;
+            top[k] = top[k].max(height(p) as f32);
+            steepest[k] = steepest[k].max(e as f32);
+        }
+        if !top_beam.is_finite() {
+            return None;
+        }
+        let open_from = (top_beam.atan() - params.shade_top_beam_margin_deg.to_radians()).tan();
+        for (t, &e) in top.iter_mut().zip(&steepest) {
+            if f64::from(e) >= open_from {
+                *t = f32::INFINITY;
             }
         }
         Some(Self { cell, half, n, top })
