@@ -64,12 +64,7 @@ pub fn road_shade(
     camera_from_lidar: &Isometry3<f64>,
     params: &ConditionParams,
 ) -> Option<Vec<ShadeSample>> {
-    let road: Vec<u32> = scan
-        .walked
-        .iter()
-        .copied()
-        .filter(|&i| scan.labels.get(i as usize) == Some(&label::ROAD))
-        .collect();
+    // The walked points, road or not: [`shade_samples`] keeps the road ones it samples.
     let project = |p: [f32; 3]| {
         let q = camera_from_lidar * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
         camera.project([q.x, q.y, q.z])
@@ -77,7 +72,7 @@ pub fn road_shade(
     shade_samples(
         &scan.points,
         &scan.labels,
-        &road,
+        &scan.walked,
         scan.road_plane?,
         sun,
         &project,
@@ -86,7 +81,8 @@ pub fn road_shade(
 }
 
 /// [`road_shade`] of any cloud: `points` in the lidar frame with their `labels`
-/// ([`label::REMOVED`] ones are left out), `road` the indices of its road points, `plane` the
+/// ([`label::REMOVED`] ones are left out), `road` indices of its points of which the
+/// [`label::ROAD`] ones are sampled (those without a label count as road), `plane` the
 /// road as z = a·x + b·y + c, `project` a point's pixel (`None` out of view).
 #[must_use]
 pub fn shade_samples(
@@ -110,19 +106,22 @@ pub fn shade_samples(
     let rise = sin_el / (1.0 - sin_el * sin_el).max(1e-12).sqrt();
     let height = |p: &[f32; 3]| f64::from(p[2]) - (a * f64::from(p[0]) + b * f64::from(p[1]) + c);
 
-    let map = HeightMap::new(points, labels, params, &height)?;
+    let map = HeightMap::new(points, labels, params, plane)?;
 
     // The road points the camera sees, thinned to about `shade_samples` (projected lazily:
     // every k-th road point first, more only when too few land in view).
     let wanted = params.shade_samples.max(1);
     let mut seen = Vec::with_capacity(wanted);
-    let mut step = (road.len() / (2 * wanted)).max(1);
+    let mut step = (road.len() / (4 * wanted)).max(1);
     loop {
         seen.clear();
         for &i in road.iter().step_by(step) {
             let Some(&p) = points.get(i as usize) else {
                 continue;
             };
+            if labels.get(i as usize).is_some_and(|&l| l != label::ROAD) {
+                continue;
+            }
             if let Some((u, v)) = project(p) {
                 seen.push((p, u, v));
             }
@@ -170,7 +169,7 @@ impl HeightMap {
         points: &[[f32; 3]],
         labels: &[u8],
         params: &ConditionParams,
-        height: &dyn Fn(&[f32; 3]) -> f64,
+        [a, b, c]: [f64; 3],
     ) -> Option<Self> {
         let cell = params.shade_cell_m;
         let half = params.shade_range_m;
@@ -181,7 +180,8 @@ impl HeightMap {
         // The scan's highest beam: the largest elevation angle any return came from (as its
         // tangent, which orders the same and spares an arctangent per point).
         let elevation = |p: &[f32; 3]| {
-            let r = f64::from(p[0]).hypot(f64::from(p[1]));
+            let (x, y) = (f64::from(p[0]), f64::from(p[1]));
+            let r = (x * x + y * y).sqrt();
             if r > 1e-6 {
                 f64::from(p[2]) / r
             } else {
@@ -203,7 +203,8 @@ impl HeightMap {
             let Some(k) = Self::index(cell, half, n, f64::from(p[0]), f64::from(p[1])) else {
                 continue;
             };
-            top[k] = top[k].max(height(p) as f32);
+            let height = f64::from(p[2]) - (a * f64::from(p[0]) + b * f64::from(p[1]) + c);
+            top[k] = top[k].max(height as f32);
             steepest[k] = steepest[k].max(e as f32);
         }
         if !top_beam.is_finite() {
