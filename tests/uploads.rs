@@ -54,6 +54,22 @@ fn succeed(c: &mut Command) -> String {
     String::from_utf8(out.stdout).expect("utf8")
 }
 
+/// [`succeed`], with the tail of the server's log in the message when the command fails (the
+/// client only learns a status; the log says why).
+fn succeed_or_show(log: &Path, c: &mut Command) -> String {
+    let out = c.output().expect("runs");
+    if !out.status.success() {
+        let text = std::fs::read_to_string(log).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().collect();
+        panic!(
+            "{c:?}: {}\nthe server's log, last lines:\n{}",
+            String::from_utf8_lossy(&out.stderr),
+            lines[lines.len().saturating_sub(40)..].join("\n")
+        );
+    }
+    String::from_utf8(out.stdout).expect("utf8")
+}
+
 /// A simulated 2 s drive rewritten with a large attachment of pseudo-random bytes: a valid
 /// MCAP the index job reads (it skips attachments), of `padding` bytes more. Written through
 /// the mcap crate's streaming attachment, so nothing large is held in memory.
@@ -113,6 +129,21 @@ fn big_mcap(dir: &Path, padding: u64) -> PathBuf {
     writer.finish().expect("finish");
     drop(writer);
     big
+}
+
+/// Bytes an unprivileged writer may still use on the file system holding `path` (`df`, as
+/// the workspace forbids the unsafe `statvfs` call).
+fn free_bytes(path: &Path) -> u64 {
+    let out = Command::new("df")
+        .args(["-B1", "--output=avail"])
+        .arg(path)
+        .output()
+        .expect("df runs");
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.lines()
+        .nth(1)
+        .and_then(|l| l.trim().parse().ok())
+        .unwrap_or_else(|| panic!("df -B1 --output=avail {}: {text}", path.display()))
 }
 
 fn free_port() -> u16 {
@@ -209,6 +240,21 @@ fn a_2_gib_recording_uploaded_with_tuspy_survives_two_cut_connections_and_is_sto
     };
     let tmp = tempfile::tempdir().expect("tempdir");
     let data = tmp.path().join("data");
+    // At the peak the file, its stored parts and the recording composed from them lie side by
+    // side: three times the file. Said up front, so a full disk is not a puzzling 507 later.
+    let free = free_bytes(tmp.path());
+    let needed = 3 * PADDING_BYTES + (256 << 20);
+    eprintln!(
+        "uploads: {:.1} GiB free in {}",
+        free as f64 / f64::from(1u32 << 30),
+        tmp.path().display()
+    );
+    assert!(
+        free >= needed,
+        "this test needs {needed} bytes free in {} (the file, its parts and the recording); \
+         {free} are free",
+        tmp.path().display()
+    );
     let t = Instant::now();
     let file = big_mcap(tmp.path(), PADDING_BYTES);
     let length = std::fs::metadata(&file).expect("size").len();
@@ -258,7 +304,9 @@ fn a_2_gib_recording_uploaded_with_tuspy_survives_two_cut_connections_and_is_sto
     let idle_kb = rss_kb(server.id()).unwrap_or(0);
     let sampler = RssSampler::start(server.id());
     let t = Instant::now();
-    let out = succeed(
+    let log = tmp.path().join("serve.log");
+    let out = succeed_or_show(
+        &log,
         Command::new(&python)
             .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/tus_resume.py"))
             .args([

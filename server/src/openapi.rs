@@ -101,7 +101,7 @@ fn mark_operation(operation: &mut Operation, role: Option<Role>) {
         ("500", "A failure of the server; quote the request id"),
         (
             "503",
-            "The database is unavailable; retry after the Retry-After seconds",
+            "The database or the object store is unavailable; retry after the Retry-After seconds",
         ),
         ("default", "Any other error, as a problem"),
     ];

@@ -49,6 +49,9 @@ pub enum ProblemKind {
     Timeout,
     /// A dependency (the database) is unavailable for now; try again.
     Unavailable,
+    /// The server's storage has no room left (RFC 4918's 507): not worth a retry until an
+    /// operator frees space.
+    InsufficientStorage,
     /// A failure of the server; details are in its log.
     Internal,
     /// A status without a kind of its own.
@@ -71,6 +74,7 @@ impl ProblemKind {
             StatusCode::UNPROCESSABLE_ENTITY => Self::Unprocessable,
             StatusCode::GATEWAY_TIMEOUT | StatusCode::REQUEST_TIMEOUT => Self::Timeout,
             StatusCode::SERVICE_UNAVAILABLE => Self::Unavailable,
+            StatusCode::INSUFFICIENT_STORAGE => Self::InsufficientStorage,
             StatusCode::INTERNAL_SERVER_ERROR => Self::Internal,
             other => Self::Other(other),
         }
@@ -91,6 +95,7 @@ impl ProblemKind {
             Self::Unprocessable => StatusCode::UNPROCESSABLE_ENTITY,
             Self::Timeout => StatusCode::GATEWAY_TIMEOUT,
             Self::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
+            Self::InsufficientStorage => StatusCode::INSUFFICIENT_STORAGE,
             Self::Internal => StatusCode::INTERNAL_SERVER_ERROR,
             Self::Other(status) => status,
         }
@@ -111,6 +116,7 @@ impl ProblemKind {
             Self::Unprocessable => "unprocessable",
             Self::Timeout => "timeout",
             Self::Unavailable => "unavailable",
+            Self::InsufficientStorage => "insufficient-storage",
             Self::Internal => "internal",
             Self::Other(_) => return "about:blank".to_owned(),
         };
@@ -132,6 +138,7 @@ impl ProblemKind {
             Self::Unprocessable => "Request not acceptable as sent",
             Self::Timeout => "Request timed out",
             Self::Unavailable => "Service unavailable",
+            Self::InsufficientStorage => "Insufficient storage",
             Self::Internal => "Internal error",
             Self::Other(status) => status.canonical_reason().unwrap_or("Error"),
         }
@@ -239,9 +246,16 @@ pub enum ApiError {
     /// A body (or one part of it) over its cap.
     #[error("{0}")]
     PayloadTooLarge(String),
-    /// The database is unreachable or restarting: worth a retry.
-    #[error("the database is unavailable; try again shortly")]
-    Unavailable,
+    /// The database or the object store is unreachable or restarting: worth a retry. Names
+    /// which.
+    #[error("the {0} is unavailable; try again shortly")]
+    Unavailable(&'static str),
+    /// The object store has no room left (a full disk under a local directory).
+    #[error(
+        "the server's storage is full (no space left on its disk): nothing more can be stored \
+         until its operator frees space"
+    )]
+    StorageFull,
     /// Something the server needs besides its database is missing (e.g. ONNX Runtime for
     /// checking a model); the message says what, and how to get it.
     #[error("{0}")]
@@ -264,7 +278,8 @@ impl ApiError {
             Self::UnsupportedMediaType(_) => ProblemKind::UnsupportedMediaType,
             Self::Unprocessable(_) => ProblemKind::Unprocessable,
             Self::PayloadTooLarge(_) => ProblemKind::PayloadTooLarge,
-            Self::Unavailable | Self::Dependency(_) => ProblemKind::Unavailable,
+            Self::Unavailable(_) | Self::Dependency(_) => ProblemKind::Unavailable,
+            Self::StorageFull => ProblemKind::InsufficientStorage,
             Self::Internal(_) => ProblemKind::Internal,
         }
     }
@@ -284,7 +299,7 @@ impl From<StoreError> for ApiError {
             // Logged here because the client learns nothing of the cause; not an internal
             // error (nothing is broken in the server), so it is a warning.
             tracing::warn!(error = %e, "database unavailable");
-            return Self::Unavailable;
+            return Self::Unavailable("database");
         }
         match e {
             StoreError::NotFound { what, id } => Self::NotFound { what, id },
@@ -297,9 +312,13 @@ impl From<StoreError> for ApiError {
 
 impl From<roadtruth_objects::ObjectsError> for ApiError {
     fn from(e: roadtruth_objects::ObjectsError) -> Self {
+        if e.is_storage_full() {
+            tracing::error!(error = %e, "object store full");
+            return Self::StorageFull;
+        }
         if e.is_transient() {
             tracing::warn!(error = %e, "object store unavailable");
-            return Self::Unavailable;
+            return Self::Unavailable("object store");
         }
         Self::Internal(format!("object store: {e}"))
     }

@@ -614,6 +614,53 @@ async fn the_same_bytes_by_plain_post_and_by_tus_are_one_recording_with_no_orpha
 }
 
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
+async fn a_second_tus_upload_of_stored_bytes_finishes_as_that_recording_without_a_copy(
+    pool: PgPool,
+) {
+    let f = fixture(pool, Uploads::default()).await;
+    let bytes = recording_bytes(2 * UPLOAD_PART_BYTES + 99, 11);
+    let first = f.create(bytes.len(), "drive.mcap").await;
+    let a = f.patch(&first, 0, Body::from(bytes.clone()), None).await;
+    assert_eq!(a.status, StatusCode::NO_CONTENT, "{:?}", a.body);
+    let recording = a
+        .header("roadtruth-recording")
+        .expect("a recording")
+        .to_owned();
+
+    // The same bytes again, in two requests; before the last one, a stored part of the second
+    // upload disappears. Composing the parts again could not succeed; finishing as the stored
+    // recording (the SHA-256 of what arrived is known) needs no part.
+    let second = f.create(bytes.len(), "again.mcap").await;
+    let cut = UPLOAD_PART_BYTES + 5;
+    let b = f
+        .patch(&second, 0, Body::from(bytes[..cut].to_vec()), None)
+        .await;
+    assert_eq!(b.status, StatusCode::NO_CONTENT, "{:?}", b.body);
+    assert_eq!(b.offset(), cut as u64);
+    let parts = f
+        .objects_under(&format!("uploads/{}", upload_id(&second)))
+        .await;
+    assert!(!parts.is_empty(), "the first request stored parts");
+    for part in &parts {
+        f.objects
+            .delete(&ObjectKey::new(part.as_str()).expect("key"))
+            .await
+            .expect("delete");
+    }
+    let c = f
+        .patch(&second, cut as u64, Body::from(bytes[cut..].to_vec()), None)
+        .await;
+    assert_eq!(c.status, StatusCode::NO_CONTENT, "{:?}", c.body);
+    assert_eq!(c.header("roadtruth-recording"), Some(recording.as_str()));
+    assert_eq!(f.count("SELECT count(*) FROM recordings").await, 1);
+    assert_eq!(f.objects_under("recordings").await.len(), 1);
+    assert!(
+        f.objects_under("uploads").await.is_empty(),
+        "no orphan parts"
+    );
+}
+
+#[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn a_client_file_name_is_only_a_display_name_never_a_path(pool: PgPool) {
     let store = Store::from_pool(pool);
     let dir = tempfile::tempdir().expect("tempdir");

@@ -156,6 +156,9 @@ impl ObjectsError {
     /// attempts.
     #[must_use]
     pub fn is_transient(&self) -> bool {
+        if self.is_storage_full() {
+            return false;
+        }
         match self {
             Self::Store { source, .. } => matches!(
                 source,
@@ -175,9 +178,67 @@ impl ObjectsError {
         }
     }
 
+    /// Whether the store (a local directory's file system) has no room left: `ENOSPC` or
+    /// `EDQUOT` anywhere in the error's chain. Not transient: it lasts until someone frees
+    /// space, so a caller says so instead of asking for a retry.
+    #[must_use]
+    pub fn is_storage_full(&self) -> bool {
+        let mut next: Option<&(dyn std::error::Error + 'static)> = Some(self);
+        while let Some(e) = next {
+            if let Some(io) = e.downcast_ref::<std::io::Error>()
+                && is_full(io)
+            {
+                return true;
+            }
+            next = e.source();
+        }
+        false
+    }
+
     /// Whether this is [`ObjectsError::NotFound`].
     #[must_use]
     pub fn is_not_found(&self) -> bool {
         matches!(self, Self::NotFound { .. })
+    }
+}
+
+/// `ENOSPC` (no space left on device) or `EDQUOT` (disk quota exceeded).
+fn is_full(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn store_error(source: object_store::Error) -> ObjectsError {
+        ObjectsError::Store {
+            op: "put",
+            key: ObjectKey::new("recordings/a.mcap").expect("key"),
+            store: "file:///data".to_owned(),
+            source,
+        }
+    }
+
+    #[test]
+    fn a_full_disk_under_a_generic_error_is_storage_full_and_not_transient() {
+        let io = std::io::Error::from(std::io::ErrorKind::StorageFull);
+        let e = store_error(object_store::Error::Generic {
+            store: "LocalFileSystem",
+            source: Box::new(io),
+        });
+        assert!(e.is_storage_full(), "{e}");
+        assert!(!e.is_transient(), "{e}");
+
+        let refused = std::io::Error::from(std::io::ErrorKind::ConnectionRefused);
+        let e = store_error(object_store::Error::Generic {
+            store: "S3",
+            source: Box::new(refused),
+        });
+        assert!(!e.is_storage_full(), "{e}");
+        assert!(e.is_transient(), "{e}");
     }
 }

@@ -119,7 +119,8 @@ impl Store {
         .await?)
     }
 
-    async fn recording_by_sha256(&self, sha256: &str) -> Result<Option<Recording>> {
+    /// The recording whose bytes hash to `sha256` (lower-case hex), if one is stored.
+    pub async fn recording_by_sha256(&self, sha256: &str) -> Result<Option<Recording>> {
         Ok(sqlx::query_as::<_, Recording>(concat!(
             "SELECT ",
             columns!(),

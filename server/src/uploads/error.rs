@@ -66,11 +66,7 @@ impl From<StoreError> for UploadError {
 
 impl From<ObjectsError> for UploadError {
     fn from(e: ObjectsError) -> Self {
-        if e.is_transient() {
-            tracing::warn!(error = %e, "object store unavailable");
-            return Self::Api(ApiError::Unavailable);
-        }
-        Self::Api(ApiError::Internal(e.to_string()))
+        Self::Api(e.into())
     }
 }
 

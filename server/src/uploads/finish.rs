@@ -1,7 +1,9 @@
 //! The end of a tus upload: its parts streamed in order into one object (a multipart put), the
 //! object's SHA-256 checked against the hash of the bytes as they arrived, the recording
 //! registered as `roadtruth add` registers one (`roadtruth_ingest::register`: stored once per
-//! sha256, its `index` job queued), then the upload `finished` and its parts deleted.
+//! sha256, its `index` job queued), then the upload `finished` and its parts deleted. Bytes
+//! whose SHA-256 a stored recording already has are not composed again: the upload finishes
+//! as that recording.
 //!
 //! The last part is recorded only together with the recording: if anything fails on the way
 //! (the server dies, the store is down), the upload stays one part short of complete and the
@@ -85,6 +87,15 @@ async fn compose_and_register(
     sha256: &str,
     owner: &str,
 ) -> Result<Recording, UploadError> {
+    // The same bytes are stored already (a second upload of one file): the recording is that
+    // one, and composing a copy only to delete it would need the whole file's size in free
+    // space once more.
+    if let Some(existing) = state.store.recording_by_sha256(sha256).await?
+        && existing.size_bytes == upload.length_bytes
+    {
+        tracing::info!(upload = %upload.id, recording = %existing.id, "upload of a stored recording's bytes");
+        return Ok(existing);
+    }
     let key = roadtruth_ingest::recording_key(&upload.filename)?;
     let mut writer = state.objects.writer(&key);
     if let Err(e) = compose(&state.objects, &parts, &mut writer).await {

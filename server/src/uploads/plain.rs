@@ -45,6 +45,7 @@ pub struct UploadQuery {
         (status = 413, description = "Over the server's upload cap", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not application/octet-stream, or no recording's first bytes", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "Every upload slot is taken; retry after Retry-After seconds", body = Problem, content_type = "application/problem+json"),
+        (status = 507, description = "The server's storage is full; nothing of the body is kept", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn create(
     State(state): State<AppState>,

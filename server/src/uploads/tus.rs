@@ -297,6 +297,7 @@ pub async fn head(
         (status = 422, description = "The complete file is not a recording (the upload is deleted)", body = Problem, content_type = "application/problem+json"),
         (status = 460, description = "The body's sha256 is not the Upload-Checksum; nothing of it was stored", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "Every upload slot is taken; retry after Retry-After seconds", body = Problem, content_type = "application/problem+json"),
+        (status = 507, description = "The server's storage is full; what was stored before stays (HEAD says how much)", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn patch(
     State(state): State<AppState>,
