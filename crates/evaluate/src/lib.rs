@@ -613,14 +613,10 @@ fn conditions_fields(
 ) -> Vec<(&'static str, serde_json::Value)> {
     use roadtruth_pipeline::conditions::{CameraView, conditions_with_shade};
     use serde_json::json;
-    let road_pixels: Vec<(u32, u32)> = truth.truth.as_ref().map_or_else(Vec::new, |t| {
-        t.data
-            .iter()
-            .enumerate()
-            .filter(|(_, b)| **b == roadtruth_pipeline::TruthImage::ROAD)
-            .map(|(i, _)| (i as u32 % t.width, i as u32 / t.width))
-            .collect()
-    });
+    let road_pixels: Vec<(u32, u32)> = truth
+        .truth
+        .as_ref()
+        .map_or_else(Vec::new, roadtruth_pipeline::TruthImage::road_pixels);
     let place = truth.location.position();
     let camera = match (truth.camera, truth.location.heading_deg) {
         (Some(c), Some(heading)) => Some(CameraView {

@@ -226,8 +226,24 @@ pub fn sun_position_with(
 #[must_use]
 pub fn luma(p: image::Rgb<u8>) -> f64 {
     let [r, g, b] = p.0;
-    0.299 * f64::from(r) + 0.587 * f64::from(g) + 0.114 * f64::from(b)
+    // `0.299 r + 0.587 g + 0.114 b`, each product looked up: the same sums, bit for bit.
+    LUMA_R[usize::from(r)] + LUMA_G[usize::from(g)] + LUMA_B[usize::from(b)]
 }
+
+/// `weight · v` for every byte value `v`.
+const fn luma_table(weight: f64) -> [f64; 256] {
+    let mut table = [0.0; 256];
+    let mut v = 0;
+    while v < 256 {
+        table[v] = weight * v as f64;
+        v += 1;
+    }
+    table
+}
+
+const LUMA_R: [f64; 256] = luma_table(0.299);
+const LUMA_G: [f64; 256] = luma_table(0.587);
+const LUMA_B: [f64; 256] = luma_table(0.114);
 
 /// How bright the whole image is, and how much of it is clipped.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -246,13 +262,19 @@ pub fn exposure(rgb: &image::RgbImage, params: &ConditionParams) -> Exposure {
     // Every second row and column: a quarter of the pixels give the same statistics to well
     // under a percent and cost a quarter of the time, every frame.
     let (mut sum, mut over, mut under, mut n) = (0.0, 0_usize, 0_usize, 0_usize);
-    for v in (0..rgb.height()).step_by(2) {
-        for u in (0..rgb.width()).step_by(2) {
-            let y = luma(*rgb.get_pixel(u, v));
-            sum += y;
-            over += usize::from(y >= params.over_exposed_luma);
-            under += usize::from(y <= params.under_exposed_luma);
-            n += 1;
+    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+    if let Some(raw) = rgb.as_raw().get(..w * h * 3)
+        && w > 0
+    {
+        // Row slices, and the first of each pair of pixels: no per-pixel bounds arithmetic.
+        for row in raw.chunks_exact(w * 3).step_by(2) {
+            for pair in row.chunks(6) {
+                let y = luma(image::Rgb([pair[0], pair[1], pair[2]]));
+                sum += y;
+                over += usize::from(y >= params.over_exposed_luma);
+                under += usize::from(y <= params.under_exposed_luma);
+                n += 1;
+            }
         }
     }
     if n == 0 {
@@ -604,6 +626,54 @@ pub fn conditions_with_shade(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn luma_is_the_rec601_sum_bit_for_bit() {
+        for r in (0..=255u8).step_by(3) {
+            for g in (0..=255u8).step_by(5) {
+                for b in [0, 1, 77, 128, 254, 255] {
+                    let direct = 0.299 * f64::from(r) + 0.587 * f64::from(g) + 0.114 * f64::from(b);
+                    assert_eq!(luma(image::Rgb([r, g, b])).to_bits(), direct.to_bits());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn exposure_measures_every_second_pixel_of_every_second_row() {
+        let params = ConditionParams::default();
+        for (w, h) in [(7, 5), (8, 6), (1, 1), (0, 3)] {
+            let mut x = 5u32;
+            let rgb = image::RgbImage::from_fn(w, h, |_, _| {
+                x = x.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                let b = (x >> 16).to_le_bytes();
+                image::Rgb([b[0], b[1], b[0] ^ b[1]])
+            });
+            let (mut sum, mut over, mut under, mut n) = (0.0, 0, 0, 0);
+            for v in (0..h).step_by(2) {
+                for u in (0..w).step_by(2) {
+                    let y = luma(*rgb.get_pixel(u, v));
+                    sum += y;
+                    over += usize::from(y >= params.over_exposed_luma);
+                    under += usize::from(y <= params.under_exposed_luma);
+                    n += 1;
+                }
+            }
+            let e = exposure(&rgb, &params);
+            let n = n.max(1) as f64;
+            assert_eq!(e.mean_luma.to_bits(), (sum / n).to_bits(), "{w}×{h}");
+            assert_eq!(
+                e.over_exposed_fraction.to_bits(),
+                (over as f64 / n).to_bits(),
+                "{w}×{h}"
+            );
+            assert_eq!(
+                e.under_exposed_fraction.to_bits(),
+                (under as f64 / n).to_bits(),
+                "{w}×{h}"
+            );
+        }
+    }
 
     #[test]
     fn angles_wrap_into_the_half_open_interval() {

@@ -102,10 +102,12 @@ pub fn score(
         _ => tn += 1,
     };
     if same {
-        // Pixel for pixel: one walk over both, no index arithmetic.
-        for (&t, &p) in truth.data.iter().zip(&prediction.data).take(tw * th) {
-            tally(t, p);
-        }
+        // Pixel for pixel, the lidar's pixels only (most of the image is unknown).
+        truth.for_each_known(|k, t| {
+            if let Some(&p) = prediction.data.get(k) {
+                tally(t, p);
+            }
+        });
     } else {
         for v in 0..th {
             let mv = v * mh / th;
