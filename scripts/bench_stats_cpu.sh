@@ -21,6 +21,9 @@
 # the requests wrk counted; PostgreSQL's is the postmaster's own and reaped children's time plus
 # every live backend's. Unlike the latencies it does not depend on how long a process waited
 # for a core, so it is the figure to compare on a shared machine.
+# `busy share` = mean latency × requests / (connections × duration): at most 1 in a closed
+# loop, so a row above it has mis-measured latencies. LATENCY_CHECK=1 follows every wrk run with
+# the same load timed per request on the monotonic clock (scripts/bench_latency.py).
 set -euo pipefail
 SELF="$(cd "$(dirname "$0")" && pwd)/$(basename "$0")"
 cd "$(dirname "$0")/.."
@@ -104,13 +107,20 @@ run() { # label name lua connections seed: one wrk run, one table line
     s1=$(ticks "${pid[$name]}"); p1=$(pg_ticks); l1=$(cut -d' ' -f1 /proc/loadavg)
     echo "$out" > "$DATA/wrk-$(echo "$label" | tr ' ,()' '____')-$c.txt"
     echo "$out" | awk -v label="$label" -v c="$c" -v l0="$l0" -v l1="$l1" -v ds=$((s1 - s0)) -v dp=$((p1 - p0)) -v T="$T" '
-        /requests in/ {n = $1} /Requests\/sec/ {rps = $2} $1 == "50%" {p50 = $2} $1 == "99%" {p99 = $2} /Non-2xx/ {bad = $NF}
-        END { printf "| %s | %d | %s–%s | %s | %s | %s | %.2f | %.2f | %d |\n", label, c, l0, l1, rps, p50, p99, ds * 1000 / T / n, dp * 1000 / T / n, bad }'
+        function ms(v) { if (v ~ /us$/) return v / 1000; if (v ~ /ms$/) return v + 0; if (v ~ /s$/) return v * 1000; return v }
+        /requests in/ {n = $1; d = $4 + 0} /Requests\/sec/ {rps = $2} $1 == "50%" {p50 = $2} $1 == "99%" {p99 = $2} /Non-2xx/ {bad = $NF}
+        $1 == "Latency" && avg == "" {avg = ms($2)}
+        END { printf "| %s | %d | %s–%s | %s | %s | %s | %.2f | %.2f | %d | %.2f |\n", label, c, l0, l1, rps, p50, p99, ds * 1000 / T / n, dp * 1000 / T / n, bad, avg * n / 1000 / (c * d) }'
+    if [[ "${LATENCY_CHECK:-0}" == 1 ]]; then
+        # The same load timed per request on the monotonic clock (scripts/bench_latency.py).
+        python3 scripts/bench_latency.py "$DATA/targets-$name.json" --connections "$c" \
+            --duration "${DURATION%s}" --seed "$((seed + 1000))" --row "$label"
+    fi
 }
 
 {
-    echo "| binary | connections | load (start–end) | requests/s | p50 | p99 | server CPU ms/req | PostgreSQL CPU ms/req | non-2xx |"
-    echo "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |"
+    echo "| binary | connections | load (start–end) | requests/s | p50 | p99 | server CPU ms/req | PostgreSQL CPU ms/req | non-2xx | busy share |"
+    echo "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
 } | tee "$DATA/results.md"
 for c in $COUNTS; do
     for r in $(seq 1 "$ROUNDS"); do

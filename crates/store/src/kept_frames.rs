@@ -459,7 +459,7 @@ impl Store {
         .fetch_all(&mut *tx)
         .await?;
         tx.commit().await?;
-        Ok(Some(KeptFrames::build(row, rows)?))
+        Ok(Some(crate::cpu::heavy(|| KeptFrames::build(row, rows))?))
     }
 
     /// A saved region's rings as stored (every vertex's double, in ring order); `NotFound`

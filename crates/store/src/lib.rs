@@ -9,6 +9,7 @@
 //! Not here: what a job does (`roadtruth-worker`) and HTTP (`roadtruth-server`).
 
 pub mod area;
+pub mod cpu;
 pub mod error;
 pub mod evaluations;
 pub mod frames;

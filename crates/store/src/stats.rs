@@ -356,35 +356,7 @@ impl Store {
             Area::Region(id) => sqlx::query(AREA_STATS_REGION).bind(evaluations).bind(*id),
         };
         let rows = query.fetch_all(&self.pool).await?;
-        let mut out = Vec::with_capacity(rows.len());
-        for row in rows {
-            let evaluation: Uuid = row.try_get("id")?;
-            if !row.try_get::<bool, _>("found")? {
-                return Err(StoreError::NotFound {
-                    what: "evaluation",
-                    id: evaluation.to_string(),
-                });
-            }
-            let mut band_counts = [0; 4];
-            for (b, count) in band_counts.iter_mut().enumerate() {
-                *count = row.try_get::<i64, _>(["b1", "b2", "b3", "b4"][b])?;
-            }
-            let suggested: Vec<Option<String>> = row.try_get("suggested")?;
-            let shadows: Vec<Option<String>> = row.try_get("shadows")?;
-            let reasons: Vec<String> = row.try_get("reasons")?;
-            let columns = AreaColumns {
-                total: row.try_get("total")?,
-                band_counts,
-                idx: row.try_get("idx")?,
-                pcts: row.try_get("pcts")?,
-                bands: row.try_get("bands")?,
-                suggested: suggested.iter().map(Option::as_deref).collect(),
-                shadows: shadows.iter().map(Option::as_deref).collect(),
-                reasons: reasons.iter().map(String::as_str).collect(),
-            };
-            out.push(columns.into_stats(evaluation)?);
-        }
-        Ok(out)
+        crate::cpu::heavy(|| area_stats_of_rows(rows))
     }
 
     /// The cells of `cell` EPSG:3857 units inside `bbox` holding scored frames of `a` or `b`.
@@ -459,11 +431,11 @@ impl Store {
             ));
         }
         let params = roadtruth_stats::Params::default();
-        Ok(PairedComparison {
+        Ok(crate::cpu::heavy(|| PairedComparison {
             overall: roadtruth_stats::compare_paired(&overall, &params),
             by_condition: roadtruth_stats::compare_groups(&by_condition, &params),
             by_cell: roadtruth_stats::compare_groups(&by_cell, &params),
-        })
+        }))
     }
 
     /// Table II's entries: per recording (tagged `tag`, or all) and model, the latest
@@ -478,32 +450,70 @@ impl Store {
             .bind(tag)
             .fetch_all(&self.pool)
             .await?;
-        rows.iter()
-            .map(|row| {
-                let pcts: Vec<f64> = row.try_get("pcts")?;
-                let estimate =
-                    roadtruth_stats::estimate_mean(&pcts, &roadtruth_stats::Params::default());
-                Ok(TableEntry {
-                    recording_id: row.try_get("recording_id")?,
-                    name: row.try_get("name")?,
-                    start_time: row.try_get("start_time")?,
-                    tags: row.try_get("tags")?,
-                    conditions: row.try_get("conditions")?,
-                    model_id: row.try_get("model_id")?,
-                    evaluation_id: row.try_get("evaluation_id")?,
-                    mean_validation_pct: row.try_get("mean")?,
-                    mean_validation_pct_ci: estimate.and_then(|e| e.interval),
-                    effective_frames: estimate.map(|e| e.effective_n),
-                    frames_scored: row.try_get("scored")?,
-                    frames_total: row.try_get("total")?,
-                    mean_shadow_spread: row.try_get("mean_shadow_spread")?,
-                    strong_shadow_fraction: row.try_get("strong_shadow_fraction")?,
-                    mean_sun_elevation_deg: row.try_get("mean_sun_elevation_deg")?,
-                    mean_over_exposed_fraction: row.try_get("mean_over_exposed_fraction")?,
-                })
-            })
-            .collect()
+        crate::cpu::heavy(|| table_entries(&rows))
     }
+}
+
+/// Table II's entries from the rows of `COMPARISON_TABLE` (CPU-bound: an interval per entry).
+fn table_entries(rows: &[sqlx::postgres::PgRow]) -> Result<Vec<TableEntry>> {
+    rows.iter()
+        .map(|row| {
+            let pcts: Vec<f64> = row.try_get("pcts")?;
+            let estimate =
+                roadtruth_stats::estimate_mean(&pcts, &roadtruth_stats::Params::default());
+            Ok(TableEntry {
+                recording_id: row.try_get("recording_id")?,
+                name: row.try_get("name")?,
+                start_time: row.try_get("start_time")?,
+                tags: row.try_get("tags")?,
+                conditions: row.try_get("conditions")?,
+                model_id: row.try_get("model_id")?,
+                evaluation_id: row.try_get("evaluation_id")?,
+                mean_validation_pct: row.try_get("mean")?,
+                mean_validation_pct_ci: estimate.and_then(|e| e.interval),
+                effective_frames: estimate.map(|e| e.effective_n),
+                frames_scored: row.try_get("scored")?,
+                frames_total: row.try_get("total")?,
+                mean_shadow_spread: row.try_get("mean_shadow_spread")?,
+                strong_shadow_fraction: row.try_get("strong_shadow_fraction")?,
+                mean_sun_elevation_deg: row.try_get("mean_sun_elevation_deg")?,
+                mean_over_exposed_fraction: row.try_get("mean_over_exposed_fraction")?,
+            })
+        })
+        .collect()
+}
+
+/// The statistics of each row of `roadtruth_area_stats` (CPU-bound: the intervals' bootstraps).
+fn area_stats_of_rows(rows: Vec<sqlx::postgres::PgRow>) -> Result<Vec<AreaStats>> {
+    let mut out = Vec::with_capacity(rows.len());
+    for row in rows {
+        let evaluation: Uuid = row.try_get("id")?;
+        if !row.try_get::<bool, _>("found")? {
+            return Err(StoreError::NotFound {
+                what: "evaluation",
+                id: evaluation.to_string(),
+            });
+        }
+        let mut band_counts = [0; 4];
+        for (b, count) in band_counts.iter_mut().enumerate() {
+            *count = row.try_get::<i64, _>(["b1", "b2", "b3", "b4"][b])?;
+        }
+        let suggested: Vec<Option<String>> = row.try_get("suggested")?;
+        let shadows: Vec<Option<String>> = row.try_get("shadows")?;
+        let reasons: Vec<String> = row.try_get("reasons")?;
+        let columns = AreaColumns {
+            total: row.try_get("total")?,
+            band_counts,
+            idx: row.try_get("idx")?,
+            pcts: row.try_get("pcts")?,
+            bands: row.try_get("bands")?,
+            suggested: suggested.iter().map(Option::as_deref).collect(),
+            shadows: shadows.iter().map(Option::as_deref).collect(),
+            reasons: reasons.iter().map(String::as_str).collect(),
+        };
+        out.push(columns.into_stats(evaluation)?);
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

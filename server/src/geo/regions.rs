@@ -293,10 +293,12 @@ async fn from_kept_frames(
         Area::Shape(shape) => AreaRings::of_shape(shape),
         Area::Region(id) => state.store.region_rings(*id).await?,
     };
-    let stats = frames
-        .iter()
-        .map(|f| f.area_stats(&rings))
-        .collect::<Result<Vec<_>, _>>()?;
+    let stats = roadtruth_store::cpu::heavy(|| {
+        frames
+            .iter()
+            .map(|f| f.area_stats(&rings))
+            .collect::<Result<Vec<_>, _>>()
+    })?;
     Ok(Some(stats))
 }
 
