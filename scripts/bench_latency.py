@@ -9,7 +9,7 @@ and `busy_share`, the summed latencies over connections × duration. In a closed
 connection has at most one request in flight, so busy_share cannot exceed 1: a figure above it
 means the latencies were mis-measured.
 
-    scripts/bench_latency.py TARGETS_JSON [--connections 16] [--duration 10] [--seed 1] [--row LABEL]
+    scripts/bench_latency.py TARGETS_JSON [--connections 16] [--duration 10] [--seed 1] [--kept] [--row LABEL]
 """
 import argparse
 import asyncio
@@ -19,7 +19,11 @@ import time
 import urllib.parse
 
 
-def bodies(spec, rnd):
+def bodies(spec, rnd, kept):
+    if kept:
+        body = json.dumps(spec["stats_body"]).encode()
+        while True:
+            yield body
     ring = spec["stats_body"]["polygon"]["coordinates"][0]
     lons = [p[0] for p in ring]
     lats = [p[1] for p in ring]
@@ -76,12 +80,14 @@ async def main():
     parser.add_argument("--connections", type=int, default=16)
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--kept", action="store_true",
+                        help="the same polygon every request (the kept answer), not a moving one")
     parser.add_argument("--row", metavar="LABEL",
                         help="print a row of scripts/bench_stats_cpu.sh's table instead of JSON")
     args = parser.parse_args()
     spec = json.load(open(args.targets))
     url = urllib.parse.urlsplit(spec["base"] + "/api/v1/regions/stats")
-    gen = bodies(spec, random.Random(args.seed))
+    gen = bodies(spec, random.Random(args.seed), args.kept)
     latencies, statuses = [], {}
     started = time.perf_counter()
     deadline = started + args.duration

@@ -114,7 +114,8 @@ run() { # label name lua connections seed: one wrk run, one table line
     if [[ "${LATENCY_CHECK:-0}" == 1 ]]; then
         # The same load timed per request on the monotonic clock (scripts/bench_latency.py).
         python3 scripts/bench_latency.py "$DATA/targets-$name.json" --connections "$c" \
-            --duration "${DURATION%s}" --seed "$((seed + 1000))" --row "$label"
+            --duration "${DURATION%s}" --seed "$((seed + 1000))" --row "$label" \
+            $([[ $lua == *kept-* ]] && echo --kept)
     fi
 }
 
