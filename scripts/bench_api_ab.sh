@@ -4,7 +4,9 @@
 # one throwaway cluster (scripts/with-test-db.sh) with the same 1 M frames, then wrk takes turns
 # on them: region statistics of a 500 m polygon moved at random per request (the statistics
 # cache never holds it) and of the same polygon (kept after the first), ROUNDS times each,
-# alternating A, B, A, B … so both see the same load. p50/p99 per run from wrk --latency.
+# alternating A, B, A, B … so both see the same load. p50/p99 per run from wrk --latency;
+# LATENCY_CHECK=1 follows each wrk run with the same load timed per request on the monotonic
+# clock (scripts/bench_latency.py; its rows add a busy share, which cannot exceed 1).
 #
 #   scripts/bench_api_ab.sh BEFORE_BIN AFTER_BIN
 #
@@ -75,6 +77,12 @@ for round in $(seq 1 "$ROUNDS"); do
             p99=$(awk '$1 == "99%" {print $2}' "$out")
             bad=$(awk '/Non-2xx/ {print $NF}' "$out")
             echo "| $round | $name | $kind polygon | $rps | $p50 | $p99 | ${bad:-0} |" | tee -a "$DATA/results.md"
+            if [[ "${LATENCY_CHECK:-0}" == 1 ]]; then
+                # The same load timed per request on the monotonic clock (scripts/bench_latency.py).
+                python3 scripts/bench_latency.py "$DATA/targets-$name.json" --connections "$CONNECTIONS" \
+                    --duration "${DURATION%s}" --seed "$((round + 1000))" --row "$round | $name | $kind polygon" --ab \
+                    $([[ $kind == kept ]] && echo --kept) | tee -a "$DATA/results.md"
+            fi
         done
     done
 done

@@ -84,6 +84,8 @@ async def main():
                         help="the same polygon every request (the kept answer), not a moving one")
     parser.add_argument("--row", metavar="LABEL",
                         help="print a row of scripts/bench_stats_cpu.sh's table instead of JSON")
+    parser.add_argument("--ab", action="store_true",
+                        help="with --row: in scripts/bench_api_ab.sh's columns")
     args = parser.parse_args()
     spec = json.load(open(args.targets))
     url = urllib.parse.urlsplit(spec["base"] + "/api/v1/regions/stats")
@@ -113,6 +115,11 @@ async def main():
         print(json.dumps(result))
         return
     bad = sum(n for status, n in statuses.items() if not 200 <= status < 300)
+    if args.ab:
+        # scripts/bench_api_ab.sh's columns: round | binary | request | requests/s | p50 | p99 | non-2xx
+        print(f"| {args.row} (monotonic, busy share {result['busy_share']:.2f}) | "
+              f"{result['requests_per_s']} | {result['p50_ms']}ms | {result['p99_ms']}ms | {bad} |")
+        return
     print(f"| {args.row}, monotonic | {args.connections} | | {result['requests_per_s']} | "
           f"{result['p50_ms']}ms | {result['p99_ms']}ms | | | {bad} | {result['busy_share']:.2f} |")
 
