@@ -96,7 +96,7 @@ pub fn fit(
     up: Vector3<f64>,
 ) -> Option<GroundPlane> {
     let up = up.try_normalize(1e-9)?;
-    let candidates = candidates(points, rings, ground_rings, valid);
+    let (candidates, near) = gather(points, rings, ground_rings, valid);
     let count = candidates.len();
     if count < 12 {
         return None;
@@ -139,7 +139,6 @@ pub fn fit(
     // Refine by least squares over every ground-ring point near the plane, to a fixed point:
     // nearby RANSAC planes (another draw, the same scan turned) end on the same inliers and
     // so on the same plane.
-    let near = near_points(points, rings, ground_rings, valid);
     for threshold in [REFINE_M; 6] {
         let Some(next) = refine(&near, &plane, threshold) else {
             break;
@@ -263,13 +262,21 @@ impl Columns {
     }
 }
 
-/// The lowest return of each (ring, azimuth sector) within the candidates' range.
-fn candidates(points: &[[f32; 3]], rings: &Rings, ground_rings: usize, valid: &[bool]) -> Columns {
+/// In one pass over the ground rings (a sweep is stored in firing order, so a ring's points
+/// are gathered from all over it, and once is cheaper than twice): the candidates, the lowest
+/// return of each (ring, azimuth sector) within range; and every valid point within range,
+/// what [`refine`] fits in all its rounds.
+fn gather(
+    points: &[[f32; 3]],
+    rings: &Rings,
+    ground_rings: usize,
+    valid: &[bool],
+) -> (Columns, Columns) {
     // Sectors from the azimuth by one multiplication (a division per point costs more).
     let per_rad = SECTORS as f32 / std::f32::consts::TAU;
-    let mut out = Columns::default();
+    let (mut candidates, mut near) = (Columns::default(), Columns::default());
     for ring in rings.rings.iter().take(ground_rings) {
-        let mut lowest: [Option<(f32, u32)>; SECTORS] = [None; SECTORS];
+        let mut lowest: [Option<(f32, [f32; 3])>; SECTORS] = [None; SECTORS];
         for &i in ring {
             if !valid[i as usize] {
                 continue;
@@ -278,17 +285,18 @@ fn candidates(points: &[[f32; 3]], rings: &Rings, ground_rings: usize, valid: &[
             if !in_range(p) {
                 continue;
             }
+            near.push(p);
             let a = rings.azimuth[i as usize];
             let s = ((a + std::f32::consts::PI) * per_rad) as usize % SECTORS;
             if lowest[s].is_none_or(|(z, _)| p[2] < z) {
-                lowest[s] = Some((p[2], i));
+                lowest[s] = Some((p[2], p));
             }
         }
-        for &(_, i) in lowest.iter().flatten() {
-            out.push(points[i as usize]);
+        for &(_, p) in lowest.iter().flatten() {
+            candidates.push(p);
         }
     }
-    out.pad()
+    (candidates.pad(), near.pad())
 }
 
 /// Whether a point lies within the candidates' horizontal range (squared: no square root).
@@ -297,21 +305,8 @@ fn in_range(p: [f32; 3]) -> bool {
     (RANGE_M.0 * RANGE_M.0..=RANGE_M.1 * RANGE_M.1).contains(&rho2)
 }
 
-/// The valid ground-ring points within the candidates' range: what [`refine`] fits, gathered
-/// once for all its rounds.
-fn near_points(points: &[[f32; 3]], rings: &Rings, ground_rings: usize, valid: &[bool]) -> Columns {
-    let mut out = Columns::default();
-    for &i in rings.rings.iter().take(ground_rings).flatten() {
-        let p = points[i as usize];
-        if valid[i as usize] && in_range(p) {
-            out.push(p);
-        }
-    }
-    out.pad()
-}
-
 /// Least squares (total: the smallest eigenvector of the scatter) over the ground-ring points
-/// (`near`, from [`near_points`]) within `threshold` of `plane`. The sums are masked rather
+/// (`near`, from [`gather`]) within `threshold` of `plane`. The sums are masked rather
 /// than branched on (a point is in or out at random, as far as a branch predictor can tell).
 fn refine(near: &Columns, plane: &GroundPlane, threshold: f64) -> Option<GroundPlane> {
     let n = &plane.normal;
