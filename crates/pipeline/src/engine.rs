@@ -392,9 +392,15 @@ impl Engine {
             };
             self.dispatch_scan(cloud);
         }
-        self.collect_scans(finished);
+        // Scans come off the pool only where the stream says (a frame going out, too many in
+        // flight, the end), never because one happened to finish: what the scan window holds,
+        // and so each frame's truth, must not depend on thread timing.
+        if finished {
+            self.collect_scans(true);
+        }
         let future = self.config.params.accumulate.future_scans;
-        let wait = (lookahead + (future as f64 + 2.0) * self.sweep_period_s())
+        let period = self.sweep_period_s();
+        let wait = (lookahead + (future as f64 + 2.0) * period)
             .max(self.config.params.geolocation.max_interpolation_gap_s);
         while let Some(frame) = self.frames.front() {
             // A frame goes out at a fixed point of the stream — once the recording's clock is
@@ -406,12 +412,24 @@ impl Engine {
             if !ready {
                 break;
             }
-            // Whatever is still being processed may belong to this frame: wait for it.
-            self.collect_scans(true);
+            // Wait for the scans this frame can use (the nearest and its future scans, with
+            // half a sweep to spare), not for the newest: the pool goes on with those while
+            // this frame is drawn.
+            let through = Stamp(
+                frame
+                    .stamp
+                    .ns()
+                    .saturating_add(((future as f64 + 1.5) * period * 1e9) as i64),
+            );
+            if finished {
+                self.collect_scans(true);
+            } else {
+                self.collect_through(through);
+            }
             let Some(frame) = self.frames.pop_front() else {
                 break;
             };
-            let drawing = self.start_frame(&frame);
+            let drawing = self.start_frame(&frame, through);
             self.drawing.push_back(drawing);
             if self.drawing.len() > MAX_DRAWING {
                 self.emit_one(out, true);
@@ -531,6 +549,18 @@ impl Engine {
         }
     }
 
+    /// Moves the scans stamped up to `last` from the pool to the shared window, waiting for
+    /// them; later ones stay in flight.
+    fn collect_through(&mut self, last: Stamp) {
+        while self
+            .in_flight
+            .front()
+            .is_some_and(|(stamp, _)| *stamp <= last)
+        {
+            self.collect_one(true);
+        }
+    }
+
     fn collect_one(&mut self, block: bool) -> bool {
         let Some((_, rx)) = self.in_flight.front() else {
             return false;
@@ -554,7 +584,8 @@ impl Engine {
     }
 
     /// A frame going out: everything but its truth image now, the image on the pool.
-    fn start_frame(&self, frame: &FrameInput) -> Drawing {
+    /// `through`: the last stamp of the scans the frame may use.
+    fn start_frame(&self, frame: &FrameInput, through: Stamp) -> Drawing {
         let mut result = FrameTruth {
             index: frame.index,
             stamp: frame.stamp,
@@ -574,7 +605,7 @@ impl Engine {
             Motion::Tf { .. } => PoseSource::Tf,
             Motion::None => PoseSource::None,
         });
-        let image = match self.try_frame(frame, &mut result) {
+        let image = match self.try_frame(frame, through, &mut result) {
             Ok(job) => {
                 let (tx, rx) = std::sync::mpsc::channel();
                 rayon::spawn(move || {
@@ -593,20 +624,31 @@ impl Engine {
         }
     }
 
-    fn try_frame(&self, frame: &FrameInput, result: &mut FrameTruth) -> Result<DrawJob, Unscored> {
+    fn try_frame(
+        &self,
+        frame: &FrameInput,
+        through: Stamp,
+        result: &mut FrameTruth,
+    ) -> Result<DrawJob, Unscored> {
         let params = &self.config.params;
         let info = self.camera_info.as_ref().ok_or(Unscored::NoCameraInfo)?;
         let camera = CameraModel::from_info(info, self.config.intrinsics)
             .map_err(|_| Unscored::NoCameraInfo)?;
-        // Nearest processed scan.
-        let reference = self
+        // The scans the frame may use, whatever else the window holds by now.
+        let scans: Vec<Arc<ProcessedScan>> = self
             .scans
+            .iter()
+            .filter(|s| s.stamp <= through)
+            .cloned()
+            .collect();
+        // Nearest processed scan.
+        let reference = scans
             .iter()
             .enumerate()
             .min_by_key(|(_, s)| (s.stamp.ns() - frame.stamp.ns()).unsigned_abs())
             .map(|(i, _)| i);
         let Some(reference) = reference.filter(|&i| {
-            self.scans[i].stamp.seconds_since(frame.stamp).abs() <= params.project.max_scan_offset_s
+            scans[i].stamp.seconds_since(frame.stamp).abs() <= params.project.max_scan_offset_s
         }) else {
             return Err(match self.scan_failure {
                 Some((t, reason))
@@ -617,7 +659,7 @@ impl Engine {
                 _ => Unscored::NoScan,
             });
         };
-        let lidar_frame = self.scans[reference].frame_id.clone();
+        let lidar_frame = scans[reference].frame_id.clone();
         let camera_frame = if info.frame_id.is_empty() {
             frame.frame_id.as_str()
         } else {
@@ -664,7 +706,7 @@ impl Engine {
             params: params.clone(),
             calibration,
             odom_from_lidar_at_frame,
-            scans: self.scans.iter().cloned().collect(),
+            scans,
             reference,
             stamp: frame.stamp,
             keep_points: self.config.keep_points,
