@@ -461,8 +461,8 @@ pub struct ModelArgs {
 /// The `model` subcommands.
 #[derive(Debug, Subcommand)]
 pub enum ModelCommand {
-    /// Validate a manifest against its ONNX graph, compare the golden values, run one image and
-    /// write the road overlay; prints the road fraction and timings.
+    /// Validate a manifest against its ONNX graph, compare the golden values, run one image (and
+    /// write its road overlay with `--overlay`); prints the road fraction and timings.
     Check(ModelCheckArgs),
 }
 
@@ -476,7 +476,7 @@ pub struct ModelCheckArgs {
     #[arg(long)]
     pub image: Option<PathBuf>,
 
-    /// Where to write the road overlay PNG (default: `<manifest stem>.check.png` here).
+    /// Write the road overlay PNG here (none without it).
     #[arg(long)]
     pub overlay: Option<PathBuf>,
 

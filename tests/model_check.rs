@@ -115,6 +115,33 @@ fn model_check_reports_shapes_road_fraction_and_timings_as_json_and_writes_the_o
 }
 
 #[test]
+fn model_check_without_overlay_writes_no_file_in_the_working_folder() {
+    let Some((onnx, image)) = inputs() else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("tempdir");
+    let o = Command::new(env!("CARGO_BIN_EXE_roadtruth"))
+        .args(["model", "check", "--json", "--runs", "1"])
+        .arg(repo().join("models/espnet_p2_q8.toml"))
+        .arg("--onnx")
+        .arg(&onnx)
+        .arg("--image")
+        .arg(&image)
+        .current_dir(dir.path())
+        .output()
+        .expect("binary runs");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json report");
+    assert_eq!(j["overlay"], serde_json::Value::Null, "{j}");
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .expect("read the working folder")
+        .map(|e| e.expect("entry").file_name())
+        .collect();
+    assert!(left.is_empty(), "model check left {left:?} behind");
+}
+
+#[test]
 fn a_missing_divide_by_255_warns_about_the_near_zero_road_fraction() {
     let Some((onnx, image)) = inputs() else {
         return;

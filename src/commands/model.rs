@@ -1,6 +1,6 @@
 //! `roadtruth model check`: does the manifest feed the model the way it was trained? Validates
-//! the manifest against the graph, compares the golden values step by step, runs one image,
-//! writes the road overlay and reports the road fraction and timings.
+//! the manifest against the graph, compares the golden values step by step, runs one image
+//! (writing its road overlay only with `--overlay`) and reports the road fraction and timings.
 
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -68,7 +68,8 @@ struct Report {
     road_fraction: f64,
     road_fraction_bottom_half: f64,
     ignored_fraction: f64,
-    overlay: PathBuf,
+    /// The road overlay PNG (`--overlay`), when one was asked for.
+    overlay: Option<PathBuf>,
     ms_per_image: f64,
     timing: Timing,
     golden: Vec<GoldenReport>,
@@ -148,14 +149,10 @@ fn check(args: &ModelCheckArgs) -> Result<(), Failure> {
                 .into(),
         );
     }
-    let overlay_path = args.overlay.clone().unwrap_or_else(|| {
-        let stem = args
-            .manifest
-            .file_stem()
-            .map_or_else(|| "model".to_string(), |s| s.to_string_lossy().into_owned());
-        PathBuf::from(format!("{stem}.check.png"))
-    });
-    write_overlay(&rgb, &mask, &overlay_path).map_err(Failure::BadInput)?;
+    // The overlay is written only when asked for: a check leaves nothing behind by default.
+    if let Some(path) = &args.overlay {
+        write_overlay(&rgb, &mask, path).map_err(Failure::BadInput)?;
+    }
 
     let input = &manifest.input;
     let (h, w) = (i64::from(input.height), i64::from(input.width));
@@ -187,7 +184,7 @@ fn check(args: &ModelCheckArgs) -> Result<(), Failure> {
         road_fraction,
         road_fraction_bottom_half: bottom,
         ignored_fraction: fraction_of(&mask.data, RoadMask::IGNORED),
-        overlay: overlay_path,
+        overlay: args.overlay.clone(),
         ms_per_image: median,
         timing: Timing {
             session_ms,
@@ -321,7 +318,9 @@ fn human(r: &Report, m: &Manifest) -> String {
         "timing    {:.1} ms per image (median of {}): preprocess {:.1}, inference {:.1}, postprocess {:.1}; session {:.0} ms",
         r.ms_per_image, t.runs, t.preprocess_ms, t.inference_ms, t.postprocess_ms, t.session_ms
     );
-    let _ = writeln!(s, "overlay   {}", r.overlay.display());
+    if let Some(overlay) = &r.overlay {
+        let _ = writeln!(s, "overlay   {}", overlay.display());
+    }
     if r.golden.is_empty() {
         let _ = writeln!(s, "golden    none in the manifest");
     }
