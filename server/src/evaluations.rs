@@ -296,7 +296,7 @@ pub async fn create(
     }
     params
         .validate()
-        .map_err(|e| ApiError::Unprocessable(format!("params: {e}")))?;
+        .map_err(|e| ApiError::Unprocessable(e.to_string()))?;
     let (recording, model) = tokio::try_join!(
         state.store.recording(body.recording),
         state.store.model(body.model)

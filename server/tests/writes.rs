@@ -207,11 +207,21 @@ async fn an_evaluation_is_created_once_and_bad_requests_say_what_was_wrong(pool:
         .await
         .problem(StatusCode::UNPROCESSABLE_ENTITY, "unprocessable");
     assert!(detail.contains("median_window"), "{detail}");
+    assert_eq!(
+        detail.matches("params: ").count(),
+        1,
+        "one prefix: {detail}"
+    );
     let detail = api
         .evaluate(recording, model, Some(json!({"no_such_step": {}})))
         .await
         .problem(StatusCode::UNPROCESSABLE_ENTITY, "unprocessable");
     assert!(detail.contains("no_such_step"), "{detail}");
+    assert_eq!(
+        detail.matches("params: ").count(),
+        1,
+        "one prefix: {detail}"
+    );
     let missing = Uuid::now_v7();
     let detail = api
         .evaluate(missing, model, None)
