@@ -19,7 +19,13 @@ fn main() -> std::process::ExitCode {
             return std::process::ExitCode::from(code);
         }
     };
-    init_logging(cli.log_json);
+    // The admin commands print what was asked for; the service's progress (starting the
+    // embedded database, migrating) is no news there. `RUST_LOG` still overrides.
+    let default_level = match &cli.command {
+        Command::Token(_) => "warn",
+        _ => "info",
+    };
+    init_logging(cli.log_json, default_level);
     match &cli.command {
         Command::Serve(_) | Command::Demo(_) => large_buffers_from_mmap(SERVER_MMAP_THRESHOLD),
         Command::Eval(_) | Command::Labels(_) | Command::Work(_) => {
@@ -49,10 +55,11 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-/// Logs go to stderr, so stdout stays clean for `--json`. `RUST_LOG` overrides the level.
-fn init_logging(json: bool) {
+/// Logs go to stderr, so stdout stays clean for `--json`. `RUST_LOG` overrides `default_level`.
+fn init_logging(json: bool, default_level: &str) {
     use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default_level));
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

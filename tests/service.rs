@@ -463,8 +463,8 @@ fn workers_carry_on_when_the_database_restarts_mid_run() {
 
 #[test]
 fn the_demo_serves_two_evaluated_models_within_minutes() {
-    if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
-        skip_or_fail("PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)");
+    if let Some(why) = missing_postgis() {
+        skip_or_fail(why);
         return;
     }
     let tmp = tempfile::tempdir().expect("tempdir");
@@ -565,14 +565,96 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// Why the test cannot run here, if it cannot.
-fn missing_prerequisite() -> Option<String> {
-    if !Path::new("/usr/share/postgresql/15/extension/postgis.control").exists() {
-        return Some(
-            "PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)".into(),
-        );
+/// The lines of `stderr` that are log lines at INFO or WARN (the admin commands print none).
+fn log_lines(stderr: &[u8]) -> Vec<String> {
+    String::from_utf8_lossy(stderr)
+        .lines()
+        .filter(|l| l.contains("INFO") || l.contains("WARN"))
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn token_commands_print_their_output_and_no_log_lines() {
+    if let Some(why) = missing_postgis() {
+        skip_or_fail(why);
+        return;
     }
-    missing_browser(&root())
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let data = tmp.path().join("data");
+    // As a user runs them: no RUST_LOG, the embedded database started (and migrated) by each.
+    let token = |args: &[&str]| {
+        roadtruth()
+            .env_remove("RUST_LOG")
+            .env_remove("DATABASE_URL")
+            .arg("token")
+            .args(args)
+            .arg("--data-dir")
+            .arg(&data)
+            .output()
+            .expect("token runs")
+    };
+    let created = token(&["create", "--role", "viewer", "--name", "ci"]);
+    let stderr = String::from_utf8_lossy(&created.stderr);
+    assert!(created.status.success(), "{stderr}");
+    assert_eq!(log_lines(&created.stderr), Vec::<String>::new(), "{stderr}");
+    let stdout = String::from_utf8(created.stdout).expect("utf-8");
+    assert_eq!(stdout.lines().count(), 1, "only the token: {stdout:?}");
+    assert!(
+        !stdout.trim().is_empty() && !stdout.trim().contains(' '),
+        "{stdout:?}"
+    );
+
+    let listed = token(&["list"]);
+    let stderr = String::from_utf8_lossy(&listed.stderr);
+    assert!(listed.status.success(), "{stderr}");
+    assert_eq!(log_lines(&listed.stderr), Vec::<String>::new(), "{stderr}");
+    let stdout = String::from_utf8(listed.stdout).expect("utf-8");
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 2, "a header and the token: {stdout}");
+    assert!(
+        lines[0].starts_with("id ") && lines[1].contains("viewer"),
+        "{stdout}"
+    );
+    let id = lines[1].split_whitespace().next().expect("an id");
+
+    let revoked = token(&["revoke", id]);
+    let stderr = String::from_utf8_lossy(&revoked.stderr);
+    assert!(revoked.status.success(), "{stderr}");
+    assert_eq!(log_lines(&revoked.stderr), Vec::<String>::new(), "{stderr}");
+    assert_eq!(
+        String::from_utf8_lossy(&revoked.stdout),
+        format!("revoked {id}\n")
+    );
+
+    // Asked for, the service's log says what it did in words, without Rust's debug values or
+    // the migrations' notices.
+    let verbose = roadtruth()
+        .env("RUST_LOG", "info")
+        .env_remove("DATABASE_URL")
+        .args(["token", "list", "--data-dir"])
+        .arg(&data)
+        .output()
+        .expect("token runs");
+    let stderr = String::from_utf8_lossy(&verbose.stderr);
+    assert!(verbose.status.success(), "{stderr}");
+    assert!(stderr.contains("PostgreSQL started"), "{stderr}");
+    assert!(!stderr.contains("Some("), "{stderr}");
+    assert!(!stderr.contains("_sqlx_migrations"), "{stderr}");
+    assert!(!stderr.contains("WARN"), "{stderr}");
+}
+
+/// Why the embedded database cannot run here, if it cannot.
+fn missing_postgis() -> Option<&'static str> {
+    (!Path::new("/usr/share/postgresql/15/extension/postgis.control").exists())
+        .then_some("PostGIS is not installed (apt-get install -y postgresql-15-postgis-3)")
+}
+
+/// Why the browser test cannot run here, if it cannot.
+fn missing_prerequisite() -> Option<String> {
+    missing_postgis()
+        .map(str::to_owned)
+        .or_else(|| missing_browser(&root()))
 }
 
 #[test]
@@ -596,20 +678,18 @@ fn the_dashboard_shows_the_demo_drives_by_band_in_a_real_browser() {
     let url = format!("http://{address}");
     // A viewer token of the same server, for the steps that check what a viewer sees.
     let viewer = roadtruth()
+        .env_remove("RUST_LOG")
         .env_remove("DATABASE_URL")
         .args(["token", "create", "--role", "viewer", "--data-dir"])
         .arg(tmp.path().join("data"))
         .output()
         .expect("token create runs");
-    assert!(
-        viewer.status.success(),
-        "{}",
-        String::from_utf8_lossy(&viewer.stderr)
-    );
-    let viewer = String::from_utf8(viewer.stdout)
-        .expect("utf-8")
-        .trim()
-        .to_owned();
+    let stderr = String::from_utf8_lossy(&viewer.stderr);
+    assert!(viewer.status.success(), "{stderr}");
+    assert_eq!(log_lines(&viewer.stderr), Vec::<String>::new(), "{stderr}");
+    let viewer = String::from_utf8(viewer.stdout).expect("utf-8");
+    assert_eq!(viewer.lines().count(), 1, "only the token: {viewer:?}");
+    let viewer = viewer.trim().to_owned();
 
     let out = tmp.path().join("e2e");
     let run = Command::new("node")

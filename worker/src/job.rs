@@ -111,7 +111,12 @@ pub(crate) async fn run(
     let store = worker.store.clone();
     let config = worker.config.clone();
     let stop = Stop::new();
-    tracing::info!(job = job.id, kind = ?job.kind, attempt = job.attempt, "claimed");
+    tracing::info!(
+        job = job.id,
+        kind = job.kind.as_str(),
+        attempt = job.attempt,
+        "claimed"
+    );
 
     let beat = {
         let store = store.clone();
@@ -198,7 +203,14 @@ pub(crate) async fn run(
         Outcome::Failed { error, retrying } => {
             tracing::warn!(job = job.id, retrying, "failed: {error}");
         }
-        other => tracing::info!(job = job.id, "ended: {other:?}"),
+        Outcome::Succeeded => tracing::info!(job = job.id, "succeeded"),
+        Outcome::Cancelled => tracing::info!(job = job.id, "cancelled"),
+        Outcome::LeaseLost => {
+            tracing::info!(job = job.id, "another worker has it now (lease lost)");
+        }
+        Outcome::Released => {
+            tracing::info!(job = job.id, "given back to the queue (shutting down)");
+        }
     }
     outcome
 }

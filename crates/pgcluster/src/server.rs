@@ -53,7 +53,8 @@ pub(crate) fn start(
                     PidFile::Present(pid) => Some(pid.pid),
                     PidFile::Absent | PidFile::Malformed => None,
                 };
-                tracing::info!(dir = %data_dir.display(), port, ?pid, "PostgreSQL started");
+                // `pid` is left out when postmaster.pid could not be read (never `Some(..)`).
+                tracing::info!(dir = %data_dir.display(), port, pid, "PostgreSQL started");
                 return Ok((port, pid));
             }
             Err(err) => {

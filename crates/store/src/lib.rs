@@ -27,7 +27,8 @@ pub mod uploads;
 
 use std::time::Duration;
 
-use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
+use sqlx::postgres::{PgConnectOptions, PgConnection, PgPool, PgPoolOptions};
+use sqlx::{ConnectOptions as _, Connection as _};
 
 pub use error::{Result, StoreError};
 pub use evaluations::{Evaluation, EvaluationFilter, NewEvaluation};
@@ -93,7 +94,16 @@ impl Store {
 
     /// Applies every migration not yet applied (idempotent).
     pub async fn migrate(&self) -> Result<()> {
-        MIGRATOR.run(&self.pool).await?;
+        // On a connection of its own that logs no statements (a slow-statement warning would
+        // print the schema's SQL) and is sent no NOTICEs (`relation "_sqlx_migrations" already
+        // exists, skipping`, PostGIS's): a migration's chatter is no news to a user.
+        let options = (*self.pool.connect_options())
+            .clone()
+            .options([("client_min_messages", "warning")])
+            .disable_statement_logging();
+        let mut connection = PgConnection::connect_with(&options).await?;
+        MIGRATOR.run(&mut connection).await?;
+        connection.close().await?;
         Ok(())
     }
 

@@ -32,7 +32,9 @@ pub enum JobKind {
 }
 
 impl JobKind {
-    fn as_str(self) -> &'static str {
+    /// The kind as the `jobs.kind` column and the logs name it (`index`, `evaluate`).
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
         match self {
             JobKind::Index => "index",
             JobKind::Evaluate => "evaluate",
