@@ -121,6 +121,21 @@ fn inspect_of_bad_input_exits_2_naming_the_file() {
 }
 
 #[test]
+fn inspect_of_a_zip_file_shows_its_first_bytes_as_0x_hex_and_as_ascii() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = dir.path().join("drive.zip");
+    std::fs::write(&p, b"PK\x03\x04hello, a zipped rosbag2 folder").expect("write");
+    let out = roadtruth().arg("inspect").arg(&p).output().expect("runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("0x50 0x4b 0x03 0x04 0x68 0x65 0x6c 0x6c (\"PK..hell\")"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("[50, 4b"), "no Rust debug list: {stderr}");
+}
+
+#[test]
 fn usage_errors_exit_2_and_help_exits_0() {
     assert_eq!(
         roadtruth()

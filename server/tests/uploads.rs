@@ -735,6 +735,11 @@ async fn a_file_that_is_no_recording_or_the_wrong_media_type_is_415(pool: PgPool
         a.problem_type(),
         "https://roadtruth.invalid/problems/not-a-recording"
     );
+    let detail = a.json()["detail"].as_str().unwrap_or("").to_owned();
+    assert!(
+        detail.contains("0x50 0x4b 0x03 0x04 0x14 0x00 0x00 0x00 (\"PK......\")"),
+        "the first bytes as 0x hex and ASCII: {detail}"
+    );
     assert_eq!(f.head(&url).await.offset(), 0);
     let wrong_type = f
         .send(

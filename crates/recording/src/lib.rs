@@ -20,6 +20,7 @@ pub mod fixtures;
 pub mod image_decode;
 pub mod kitti;
 pub mod limits;
+pub mod magic;
 mod mapped;
 pub mod mcap_source;
 mod merge;

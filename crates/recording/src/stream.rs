@@ -14,7 +14,7 @@ use crate::source::{
     Body, Channel, Format, Source, SourceInfo, SourceMessage, Warning, WarningSink,
 };
 use crate::velodyne::Calibration;
-use crate::{kitti, mcap_source, ros1, rosbag2};
+use crate::{kitti, magic, mcap_source, ros1, rosbag2};
 
 /// A decoded message value.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -284,10 +284,6 @@ impl Recording {
     }
 }
 
-const ROS1_MAGIC: &[u8] = b"#ROSBAG V2.0\n";
-const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
-const SQLITE_MAGIC: &[u8] = b"SQLite format 3\0";
-
 /// Picks the reader from the path: folders by their layout, files by their magic bytes.
 fn open_source(path: &Path, warnings: &WarningSink) -> Result<Box<dyn Source>> {
     let meta = std::fs::metadata(path).map_err(|e| RecordingError::io(path, e))?;
@@ -314,13 +310,13 @@ fn open_source(path: &Path, warnings: &WarningSink) -> Result<Box<dyn Source>> {
             why: "the file is empty".into(),
         });
     }
-    if head.starts_with(ROS1_MAGIC) {
+    if head.starts_with(magic::ROS1) {
         return Ok(Box::new(ros1::Ros1Bag::open(path, warnings)?));
     }
-    if head.starts_with(MCAP_MAGIC) {
+    if head.starts_with(magic::MCAP) {
         return Ok(Box::new(mcap_source::McapSource::open(path, warnings)?));
     }
-    if head.starts_with(SQLITE_MAGIC) {
+    if head.starts_with(magic::SQLITE) {
         return rosbag2::open_bare_db3(path, warnings);
     }
     if head.starts_with(b"#ROSBAG V") {
@@ -335,8 +331,8 @@ fn open_source(path: &Path, warnings: &WarningSink) -> Result<Box<dyn Source>> {
     Err(RecordingError::UnknownFormat {
         path: path.to_owned(),
         why: format!(
-            "the first bytes {:02x?} match no magic (ROS1 bag `#ROSBAG V2.0`, MCAP, SQLite)",
-            &head[..n.min(8)]
+            "the first bytes {} match no magic (ROS1 bag `#ROSBAG V2.0`, MCAP, SQLite)",
+            magic::show_bytes(head)
         ),
     })
 }

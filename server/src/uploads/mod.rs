@@ -19,6 +19,9 @@ pub mod tus;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
+// The magic bytes of the formats the recording readers open by content: a file that starts
+// with none of them is refused before it is stored.
+use roadtruth_recording::magic::{MAGICS, show_bytes};
 use tokio::sync::{OwnedMutexGuard, OwnedSemaphorePermit, Semaphore, watch};
 use uuid::Uuid;
 
@@ -183,14 +186,6 @@ pub fn display_name(raw: &str, fallback: &str) -> String {
     }
 }
 
-/// The magic bytes of the formats the recording readers open by content (`roadtruth-recording`'s
-/// `open_source`): a file that starts with none of them is refused before it is stored.
-const MAGICS: [(&str, &[u8]); 3] = [
-    ("ROS1 bag", b"#ROSBAG V2.0\n"),
-    ("MCAP", b"\x89MCAP0\r\n"),
-    ("SQLite (rosbag2 .db3)", b"SQLite format 3\0"),
-];
-
 /// The longest magic: how many first bytes [`sniff`] needs to decide.
 pub const MAGIC_BYTES: usize = 16;
 
@@ -224,11 +219,11 @@ pub fn sniff(head: &[u8]) -> Sniffed {
 
 /// The refusal of a file whose first bytes are `head`.
 fn not_a_recording(head: &[u8]) -> String {
-    let shown = &head[..head.len().min(8)];
     format!(
-        "the file is not a recording: its first bytes {shown:02x?} start no ROS1 bag \
+        "the file is not a recording: its first bytes {} start no ROS1 bag \
          (`#ROSBAG V2.0`), MCAP or SQLite (.db3) file (a zipped rosbag2 folder is not read; \
-         upload its .db3 or .mcap)"
+         upload its .db3 or .mcap)",
+        show_bytes(head)
     )
 }
 
