@@ -176,7 +176,8 @@ fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
             "99",
             "--out",
         ])
-        .arg(dir.path().join("gate"))
+        // A trailing slash, as a shell's completion writes it.
+        .arg(format!("{}/", dir.path().join("gate").display()))
         .output()
         .expect("runs");
     assert_eq!(
@@ -189,6 +190,10 @@ fn eval_writes_frames_summary_geojson_and_overlays_and_gates_on_the_mean() {
     assert!(
         err.contains("below --fail-under 99.00") && err.contains("lowest frames"),
         "{err}"
+    );
+    assert!(
+        err.contains("gate/frames.csv") && !err.contains("//"),
+        "one slash between the folder and frames.csv: {err}"
     );
 
     // A threshold between the interval's lower bound and the mean of the shadow-blind model

@@ -364,5 +364,5 @@ fn below(summary: &EvalSummary, threshold: f64, ci: FailUnderCi, out: &std::path
             .collect::<Vec<_>>()
             .join(", ");
     }
-    msg + &format!(" (see {}/frames.csv)", out.display())
+    msg + &format!(" (see {})", out.join("frames.csv").display())
 }
