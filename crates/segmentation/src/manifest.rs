@@ -293,6 +293,9 @@ pub struct Manifest {
     pub name: String,
     /// The ONNX file, resolved.
     pub onnx: PathBuf,
+    /// The `onnx` key as written: a relative path is resolved against the manifest's folder.
+    #[serde(skip)]
+    pub onnx_as_written: PathBuf,
     pub input: InputSpec,
     pub output: OutputSpec,
     pub golden: Vec<GoldenCase>,
@@ -419,10 +422,11 @@ impl Manifest {
             ));
         }
         let folder = path.parent().unwrap_or_else(|| Path::new("."));
-        let onnx = if raw.onnx.is_absolute() {
-            raw.onnx
+        let onnx_as_written = raw.onnx;
+        let onnx = if onnx_as_written.is_absolute() {
+            onnx_as_written.clone()
         } else {
-            folder.join(raw.onnx)
+            folder.join(&onnx_as_written)
         };
         for (i, g) in raw.golden.iter().enumerate() {
             if let Some(bad) = g
@@ -453,6 +457,7 @@ impl Manifest {
             path: path.to_path_buf(),
             name,
             onnx,
+            onnx_as_written,
             input: InputSpec {
                 name: input_name,
                 width,
@@ -492,6 +497,32 @@ impl Manifest {
             source,
         })?;
         Ok(hex(&Sha256::digest(&bytes)))
+    }
+
+    /// The error for an `onnx` file that does not exist; for a relative path it says which
+    /// folder the path was resolved from and how to point at another file.
+    pub(crate) fn missing_onnx(&self) -> SegError {
+        let folder = self.path.parent().unwrap_or_else(|| Path::new("."));
+        let relative =
+            self.onnx_as_written.is_relative() && self.onnx == folder.join(&self.onnx_as_written);
+        let message = if relative {
+            let shown = if folder.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                folder
+            };
+            format!(
+                "{} does not exist: the relative path `{}` is resolved from the manifest's folder \
+                 {}, not the working folder (write it relative to the manifest or absolute, or \
+                 try another file with `roadtruth model check MANIFEST --onnx FILE`)",
+                self.onnx.display(),
+                self.onnx_as_written.display(),
+                shown.display()
+            )
+        } else {
+            format!("{} does not exist", self.onnx.display())
+        };
+        self.field_error("onnx", message)
     }
 
     pub(crate) fn field_error(&self, field: &str, message: impl Into<String>) -> SegError {

@@ -312,10 +312,7 @@ impl OnnxSegmenter {
     /// the graph's inputs and outputs; a mismatch is an error naming the manifest field.
     pub fn new(manifest: &Manifest, options: &RuntimeOptions) -> Result<Self, SegError> {
         if !manifest.onnx.is_file() {
-            return Err(manifest.field_error(
-                "onnx",
-                format!("{} does not exist", manifest.onnx.display()),
-            ));
+            return Err(manifest.missing_onnx());
         }
         let rt = runtime(options)?;
         let mut builder =

@@ -70,3 +70,32 @@ fn a_wrong_class_count_or_input_name_is_named() {
         "{msg}"
     );
 }
+
+#[test]
+fn a_missing_relative_onnx_says_it_is_resolved_from_the_manifests_folder_and_names_onnx_flag() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let models = dir.path().join("models");
+    std::fs::create_dir(&models).expect("mkdir");
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/espnet_p2_q8.toml"),
+    )
+    .expect("the ESPNet manifest");
+    let onnx_line = text
+        .lines()
+        .find(|l| l.starts_with("onnx = "))
+        .expect("an onnx key");
+    let path = models.join("m.toml");
+    std::fs::write(&path, text.replace(onnx_line, "onnx = \"weights/m.onnx\"")).expect("write");
+    let m = Manifest::load(&path).expect("a valid manifest");
+    let Err(e) = OnnxSegmenter::new(&m, &roadtruth_segmentation::RuntimeOptions::default()) else {
+        panic!("a missing ONNX file was accepted");
+    };
+    let msg = e.to_string();
+    assert!(msg.contains("`onnx`"), "{msg}");
+    assert!(
+        msg.contains("resolved from the manifest's folder")
+            && msg.contains(&models.display().to_string()),
+        "{msg}"
+    );
+    assert!(msg.contains("--onnx"), "{msg}");
+}
