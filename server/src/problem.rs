@@ -429,3 +429,36 @@ impl tower_http::catch_panic::ResponseForPanic for PanicAsProblem {
         ApiError::Internal(format!("handler panicked: {message}")).into_response()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_problem_type_the_server_returns_is_in_the_readmes_list() {
+        // Every kind is some status's kind; the upload routes add their own.
+        let mut slugs: Vec<String> = (100..=599)
+            .filter_map(|code| StatusCode::from_u16(code).ok())
+            .map(|status| ProblemKind::from_status(status).type_uri())
+            .filter_map(|uri| uri.strip_prefix(PROBLEM_BASE).map(str::to_owned))
+            .chain(
+                crate::uploads::error::UploadError::slugs()
+                    .into_iter()
+                    .map(str::to_owned),
+            )
+            .collect();
+        slugs.sort();
+        slugs.dedup();
+        assert!(slugs.len() >= 16, "{slugs:?}");
+        let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
+            .expect("the README");
+        let missing: Vec<&String> = slugs
+            .iter()
+            .filter(|slug| !readme.contains(&format!("| `{slug}` |")))
+            .collect();
+        assert!(
+            missing.is_empty(),
+            "README.md's problem types lack {missing:?}"
+        );
+    }
+}

@@ -160,6 +160,44 @@ impl IntoResponse for UploadError {
     }
 }
 
+impl UploadError {
+    /// The problem type slug of every upload error but [`UploadError::Api`] (one example of each
+    /// variant), for the test that the README lists them.
+    #[cfg(test)]
+    pub(crate) fn slugs() -> Vec<&'static str> {
+        let examples = [
+            Self::TusVersion { got: None },
+            Self::MediaType {
+                expected: "",
+                got: None,
+            },
+            Self::NotARecording(String::new()),
+            Self::Unprocessable(String::new()),
+            Self::OffsetMismatch { sent: 0, stored: 0 },
+            Self::TooLarge(String::new()),
+            Self::Checksum {
+                expected: String::new(),
+            },
+            Self::Busy { limit: 0 },
+        ];
+        // A new variant stops this from compiling until it has an example above.
+        for e in &examples {
+            match e {
+                Self::Api(_)
+                | Self::TusVersion { .. }
+                | Self::MediaType { .. }
+                | Self::NotARecording(_)
+                | Self::Unprocessable(_)
+                | Self::OffsetMismatch { .. }
+                | Self::TooLarge(_)
+                | Self::Checksum { .. }
+                | Self::Busy { .. } => {}
+            }
+        }
+        examples.iter().map(|e| e.parts().1).collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
