@@ -1312,6 +1312,20 @@ async fn the_comparison_table_has_a_row_per_recording_and_marks_the_best(pool: P
         assert!(row["measured"]["strong_shadow_fraction"].as_f64().is_some());
     }
     assert_eq!(rows[0]["name"], "monday");
+    // One model: nothing to compare a row's score with, so no best.
+    let alone = api
+        .get(&format!(
+            "/api/v1/comparisons/table?models={m1}&tag=week:12"
+        ))
+        .await
+        .ok();
+    let rows = alone["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 2);
+    for row in rows {
+        assert_eq!(row["best"], json!([]), "{row}");
+        assert_eq!(row["cells"][0]["best"], json!(false), "{row}");
+        assert!(row["cells"][0]["mean_validation_pct"].is_number(), "{row}");
+    }
     let none = api
         .get(&format!(
             "/api/v1/comparisons/table?models={m1}&tag=week:99"

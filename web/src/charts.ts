@@ -157,16 +157,15 @@ export function comparisonTable(t: ComparisonTable, utcOffset: string): HTMLTabl
       .filter(([, v]) => v !== false && v !== null)
       .map(([k, v]) => (v === true ? k : `${k}: ${v}`))
       .join(', ');
+    const marks = rowMarks(r.cells);
     const scored = r.cells.filter((c) => c && c.mean_validation_pct !== null).length;
     return h('tr', {},
       h('th', { scope: 'row' }, r.name),
       h('td', {}, r.date ?? '–'),
       h('td', {}, r.start_time ?? '–'),
       h('td', {}, conditions || '–'),
-      ...r.cells.map((c) => {
-        // "Best" compares models: a row with one scored model has none.
-        const best = c?.best === true && scored >= 2;
-        const worse = c?.below_best === true && scored >= 2;
+      ...r.cells.map((c, i) => {
+        const { best, worse } = marks[i];
         return c && c.mean_validation_pct !== null
           ? h('td', {
               class: best ? 'num best' : worse ? 'num worse' : 'num',
@@ -180,6 +179,16 @@ export function comparisonTable(t: ComparisonTable, utcOffset: string): HTMLTabl
       }));
   });
   return h('table', { class: 'table2' }, h('thead', {}, head), h('tbody', {}, ...rows));
+}
+
+/** How each cell of a Table II row is marked: "best" (★) and "below the best" compare models,
+ * so a row with fewer than two scored models marks none (the API marks none either). */
+export function rowMarks(cells: ComparisonTable['rows'][number]['cells']): { best: boolean; worse: boolean }[] {
+  const scored = cells.filter((c) => c && c.mean_validation_pct !== null).length;
+  return cells.map((c) => ({
+    best: c?.best === true && c.mean_validation_pct !== null && scored >= 2,
+    worse: c?.below_best === true && scored >= 2,
+  }));
 }
 
 /** The span of a row's intervals (and means), so its cells' error bars share one scale. */

@@ -230,7 +230,8 @@ pub struct TableCell {
     /// How many independent frames the scored frames are worth.
     pub effective_frames: Option<f64>,
     pub frames_scored: i64,
-    /// The highest mean of the row (ties are all best).
+    /// The highest mean of the row (ties are all best); never in a row with fewer than two
+    /// scored models.
     pub best: bool,
     /// The interval lies wholly below the best cell's interval: worse than the row's best
     /// beyond the uncertainty of both. A cell whose interval overlaps the best's is not.
@@ -265,7 +266,7 @@ pub struct TableRow {
     /// One per model, in the order of `models`; null when the model has no succeeded
     /// evaluation of this recording.
     pub cells: Vec<Option<TableCell>>,
-    /// The models with the best mean of the row.
+    /// The models with the best mean of the row; empty when fewer than two models scored it.
     pub best: Vec<Uuid>,
 }
 
@@ -359,8 +360,18 @@ pub async fn table(
 }
 
 /// Marks the cells with the row's highest mean, and those whose interval lies wholly below
-/// every best cell's interval.
+/// every best cell's interval. "Best" compares models: a row with fewer than two scored models
+/// has none.
 fn mark_best(row: &mut TableRow) {
+    let scored = row
+        .cells
+        .iter()
+        .flatten()
+        .filter(|c| c.mean_validation_pct.is_some())
+        .count();
+    if scored < 2 {
+        return;
+    }
     let best = row
         .cells
         .iter()
