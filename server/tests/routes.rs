@@ -538,3 +538,28 @@ fn the_document_names_the_intervals_of_statistics_comparisons_and_table_ii() {
         }
     }
 }
+
+#[test]
+fn the_required_query_parameters_of_compare_and_the_table_are_marked_required() {
+    let document = serde_json::to_value(openapi_document()).expect("document as JSON");
+    for (path, name, required) in [
+        ("/api/v1/compare", "evaluations", true),
+        ("/api/v1/compare", "bbox", true),
+        ("/api/v1/compare", "cell_m", false),
+        ("/api/v1/comparisons/table", "models", true),
+        ("/api/v1/comparisons/table", "tag", false),
+    ] {
+        let parameters = document["paths"][path]["get"]["parameters"]
+            .as_array()
+            .unwrap_or_else(|| panic!("{path} has no parameters"));
+        let parameter = parameters
+            .iter()
+            .find(|p| p["name"] == name && p["in"] == "query")
+            .unwrap_or_else(|| panic!("{path} has no query parameter {name}"));
+        assert_eq!(
+            parameter["required"].as_bool().unwrap_or(false),
+            required,
+            "{path} {name}: {parameter}"
+        );
+    }
+}
