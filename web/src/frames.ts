@@ -193,11 +193,11 @@ export function byCondition(frames: FrameProps[]): { label: string; frames: numb
   });
 }
 
-/** CSV of frames with every property as a column (RFC 4180 quoting). */
-export function toCsv(frames: FrameProps[]): string {
-  const columns: string[] = [];
+/** CSV of frames (RFC 4180 quoting): the columns `only`, in that order, or every property. */
+export function toCsv(frames: FrameProps[], only?: readonly string[]): string {
+  const columns: string[] = only ? [...only] : [];
   const seen = new Set<string>();
-  for (const p of frames) {
+  for (const p of only ? [] : frames) {
     for (const k of Object.keys(p)) {
       if (!seen.has(k)) {
         seen.add(k);

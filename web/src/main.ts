@@ -26,7 +26,7 @@ import {
 import { BANDS, BAND_LABELS, UNSCORED, onPaletteChange, palette, paletteName, setPalette, type PaletteName } from './bands';
 import { comparisonTable, conditionChart, histogramChart, legend } from './charts';
 import { meanWithInterval, pairedVerdict } from './intervals';
-import { bytes, byId, download, fmt, h, human, slug } from './dom';
+import { bytes, byId, download, fmt, h, human } from './dom';
 import { RegionDrawer } from './draw';
 import {
   CONDITION_CLASSES,
@@ -42,8 +42,8 @@ import {
   matches,
   regionGeometry,
   statsOf,
-  toCsv,
 } from './frames';
+import { exportName, framesCsv, selectCsvLines } from './export';
 import { DIFFERENCE_STOPS, FrameMap, ONE_SIDE_ONLY } from './map';
 import { onSignOut, signIn, signOut, token } from './session';
 import { readEvents } from './sse';
@@ -951,8 +951,7 @@ async function regionStats(): Promise<void> {
 
 function setUpExport(): void {
   const message = byId('export-message');
-  // The evaluation's name (model, drive) and the start of its id, which tells two apart.
-  const name = () => (state.current ? `${slug(label(state.current).replace(' · ', '-'))}-${state.current.slice(0, 8)}` : 'roadtruth-frames');
+  const name = () => exportName(state.current, state.current ? label(state.current) : '');
   byId('export-geojson').addEventListener('click', async () => {
     if (!state.current) return void (message.textContent = 'Show an evaluation on the map first.');
     const features = selectedFeatures();
@@ -983,20 +982,11 @@ function setUpExport(): void {
  * formats): the server's file, its lines kept for the selected frame indices; built in the page
  * only when the server's file cannot be had. */
 async function selectedCsv(evaluation: string, features: FrameFeature[]): Promise<string> {
-  const keep = new Set(features.map((f) => String(f.properties.frame_index)));
   try {
     const text = await (await call(urls.framesCsv(evaluation))).text();
-    const lines = text.split('\n');
-    const header = lines[0].split(',');
-    const at = header.indexOf('frame_index');
-    if (at < 0) throw new Error('frames.csv has no frame_index');
-    const rows = lines.slice(1).filter((l) => l !== '' && keep.has(l.split(',')[at]));
-    return `${[lines[0], ...rows].join('\n')}\n`;
+    return selectCsvLines(text, features.map((f) => f.properties.frame_index));
   } catch {
-    return toCsv(features.map((f) => {
-      const { overlay_key: _internal, ...rest } = f.properties as FrameProps & { overlay_key?: unknown };
-      return rest as FrameProps;
-    }));
+    return framesCsv(features.map((f) => f.properties));
   }
 }
 
