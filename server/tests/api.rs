@@ -408,6 +408,9 @@ async fn a_viewer_token_lists_recordings_evaluations_and_models(pool: PgPool) {
     assert_eq!(item["id"], json!(e));
     assert_eq!(item["recording_id"], json!(r));
     assert_eq!(item["model_id"], json!(m));
+    // The names, so a list shows what an evaluation is without a request per item.
+    assert_eq!(item["recording_name"], "drive");
+    assert_eq!(item["model_name"], "/segmentation/truth");
     assert_eq!(item["status"], "queued");
     assert_eq!(
         item["progress"],
