@@ -137,6 +137,29 @@ impl Api {
             .id
     }
 
+    /// An evaluation's first overlay, stored where the worker stores it.
+    async fn put_overlay(&self, evaluation: Uuid) -> ObjectKey {
+        let key =
+            ObjectKey::new(format!("evaluations/{evaluation}/overlays/000000.jpg")).expect("key");
+        self.objects
+            .put_bytes(&key, Bytes::from_static(b"\xff\xd8\xff\xd9"))
+            .await
+            .expect("overlay");
+        key
+    }
+
+    /// A deleted evaluation took its row, its frames and its overlay with it.
+    async fn assert_evaluation_gone(&self, evaluation: Uuid, overlay: &ObjectKey) {
+        let store = &self.store;
+        assert!(store.evaluation(evaluation).await.expect("get").is_none());
+        let frames = store.frames(evaluation, None, 10).await.expect("frames");
+        assert!(frames.is_empty(), "its frames go too: {frames:?}");
+        assert!(
+            !self.objects.exists(overlay).await.expect("exists"),
+            "its overlays go too"
+        );
+    }
+
     async fn model(&self, topic: &str) -> Uuid {
         self.store
             .add_model(&NewModel {
@@ -939,6 +962,31 @@ async fn bad_input_by_hand_is_a_4xx_problem_and_stores_nothing(pool: PgPool) {
     assert_eq!(listed["items"].as_array().map(Vec::len), Some(0));
 }
 
+/// Where the deletion test's frame lies (Sydney).
+const LAT: f64 = -33.888;
+const LON: f64 = 151.187;
+
+/// Marks an evaluation finished, as a worker does at its end.
+async fn succeed(pool: &PgPool, id: Uuid) {
+    sqlx::query(
+        "UPDATE evaluations SET status = 'succeeded', started_at = now(), finished_at = now() \
+         WHERE id = $1",
+    )
+    .bind(id)
+    .execute(pool)
+    .await
+    .expect("succeeded");
+}
+
+/// The zoom-16 tile holding (`LAT`, `LON`), of evaluation `id`.
+fn tile_path(id: Uuid) -> String {
+    let n = f64::from(1u32 << 16);
+    let x = ((LON + 180.0) / 360.0 * n).floor();
+    let lat = LAT.to_radians();
+    let y = ((1.0 - (lat.tan() + 1.0 / lat.cos()).ln() / std::f64::consts::PI) / 2.0 * n).floor();
+    format!("/tiles/16/{x}/{y}.mvt?evaluation={id}")
+}
+
 #[sqlx::test(migrator = "roadtruth_store::MIGRATOR")]
 async fn an_uploader_deletes_what_it_stored_an_admin_anything_and_everything_of_it_goes(
     pool: PgPool,
@@ -1000,20 +1048,17 @@ async fn an_uploader_deletes_what_it_stored_an_admin_anything_and_everything_of_
         .as_str()
         .and_then(|s| s.parse().ok())
         .expect("id");
-    let overlay =
-        ObjectKey::new(format!("evaluations/{evaluation}/overlays/000000.jpg")).expect("key");
-    api.objects
-        .put_bytes(&overlay, Bytes::from_static(b"\xff\xd8\xff\xd9"))
-        .await
-        .expect("overlay");
+    let overlay = api.put_overlay(evaluation).await;
     let mut row = FrameRow::new();
     row.insert("frame_index".into(), json!(0));
     row.insert("stamp_ns".into(), json!(0));
     row.insert("validation_pct".into(), json!(97.5));
     row.insert("band".into(), json!(1));
-    row.insert("position_source".into(), json!("none"));
+    row.insert("lat".into(), json!(LAT));
+    row.insert("lon".into(), json!(LON));
+    row.insert("position_source".into(), json!("gnss"));
     api.store
-        .write_frames(evaluation, &[row])
+        .write_frames(evaluation, std::slice::from_ref(&row))
         .await
         .expect("frame");
 
@@ -1040,6 +1085,27 @@ async fn an_uploader_deletes_what_it_stored_an_admin_anything_and_everything_of_
         .await
         .problem(StatusCode::FORBIDDEN, "forbidden");
     assert!(detail.contains("another token"), "{detail}");
+    // Finished, its tile and its region statistics are served (and kept by the server).
+    succeed(&pool, evaluation).await;
+    let tile = tile_path(evaluation);
+    let served = api.call(Method::GET, &tile, &api.uploader, None).await;
+    assert_eq!(served.status, StatusCode::OK);
+    assert!(!served.body.is_empty(), "the frame is in its tile");
+    let stats = |id: Uuid| {
+        let api = &api;
+        async move {
+            api.call(
+                Method::POST,
+                "/api/v1/regions/stats",
+                &api.uploader,
+                Some(json!({"evaluations": [id], "bbox": [LON - 0.01, LAT - 0.01, LON + 0.01, LAT + 0.01]})),
+            )
+            .await
+        }
+    };
+    let before = stats(evaluation).await;
+    assert_eq!(before.status, StatusCode::OK, "{:?}", before.body);
+    assert_eq!(before.json()["evaluations"][0]["frames_total"], json!(1));
     // While the evaluation exists its model cannot go.
     delete(api.admin.clone(), format!("/api/v1/models/{model}"))
         .await
@@ -1051,23 +1117,18 @@ async fn an_uploader_deletes_what_it_stored_an_admin_anything_and_everything_of_
     delete(api.uploader.clone(), eval_path.clone())
         .await
         .problem(StatusCode::NOT_FOUND, "not-found");
+    api.assert_evaluation_gone(evaluation, &overlay).await;
+    // Nothing the server kept serves it any more.
+    api.call(Method::GET, &tile, &api.uploader, None)
+        .await
+        .problem(StatusCode::NOT_FOUND, "not-found");
+    let after = stats(evaluation).await;
     assert!(
-        api.store
-            .evaluation(evaluation)
-            .await
-            .expect("get")
-            .is_none()
-    );
-    assert!(
-        api.store
-            .frames(evaluation, None, 10)
-            .await
-            .expect("frames")
-            .is_empty()
-    );
-    assert!(
-        !api.objects.exists(&overlay).await.expect("exists"),
-        "overlays go too"
+        after.status == StatusCode::NOT_FOUND
+            || after.json()["evaluations"][0]["frames_total"] == json!(0),
+        "the statistics of a deleted evaluation: {} {:?}",
+        after.status,
+        after.body
     );
     assert_eq!(
         delete(api.admin.clone(), format!("/api/v1/models/{model}"))
@@ -1076,6 +1137,18 @@ async fn an_uploader_deletes_what_it_stored_an_admin_anything_and_everything_of_
         StatusCode::NO_CONTENT,
         "its model can be deleted once its evaluations are gone"
     );
+
+    // A finished evaluation the recording still has, with its frame and overlay.
+    let model = api.model("/seg/y").await;
+    let kept = api.evaluate(recording, model, None).await;
+    assert_eq!(kept.status, StatusCode::ACCEPTED);
+    let kept: Uuid = kept.json()["id"]
+        .as_str()
+        .and_then(|s| s.parse().ok())
+        .expect("id");
+    api.store.write_frames(kept, &[row]).await.expect("frame");
+    succeed(&pool, kept).await;
+    let kept_overlay = api.put_overlay(kept).await;
 
     // The recording: not by another uploader; by its own, with its file.
     let rec_path = format!("/api/v1/recordings/{recording}");
@@ -1087,6 +1160,16 @@ async fn an_uploader_deletes_what_it_stored_an_admin_anything_and_everything_of_
         StatusCode::NO_CONTENT
     );
     assert!(api.store.recording(recording).await.expect("get").is_none());
+    // Its finished evaluation went with it: the row, the frames, the overlay.
+    api.assert_evaluation_gone(kept, &kept_overlay).await;
+    api.call(
+        Method::GET,
+        &format!("/api/v1/evaluations/{kept}"),
+        &api.uploader,
+        None,
+    )
+    .await
+    .problem(StatusCode::NOT_FOUND, "not-found");
     assert!(
         !api.objects
             .exists(&ObjectKey::new(object).expect("key"))
