@@ -559,6 +559,8 @@ const ROUTE_STEPS: &[&str] = &[
     "the start form samples frames every 2 m: rows are the kept frames, one per 2 m travelled",
     "the UTC/local toggle shifts the frame panel's time by the recording's offset and is kept",
     "every 2 m from the start form on a drive with a 10 s stop: frames 2 m apart, one in the stop",
+    "bad compare input clears the old cells and says why",
+    "after a reload, Compare defaults to two evaluations of one drive",
 ];
 
 fn root() -> PathBuf {
