@@ -1122,14 +1122,9 @@ async fn an_uploader_deletes_what_it_stored_an_admin_anything_and_everything_of_
     api.call(Method::GET, &tile, &api.uploader, None)
         .await
         .problem(StatusCode::NOT_FOUND, "not-found");
-    let after = stats(evaluation).await;
-    assert!(
-        after.status == StatusCode::NOT_FOUND
-            || after.json()["evaluations"][0]["frames_total"] == json!(0),
-        "the statistics of a deleted evaluation: {} {:?}",
-        after.status,
-        after.body
-    );
+    stats(evaluation)
+        .await
+        .problem(StatusCode::NOT_FOUND, "not-found");
     assert_eq!(
         delete(api.admin.clone(), format!("/api/v1/models/{model}"))
             .await
