@@ -2,7 +2,8 @@
 //! on the rayon pool, and what a frame is built from (which scans, where it goes out in the
 //! stream) is fixed by the stream alone. A pool of two threads (one of them the reading
 //! thread, so the jobs run one at a time) and a pool of six finish the same jobs in very
-//! different orders; their frames must be the same to the last pixel.
+//! different orders; their frames must be the same to the last pixel, and each built from all
+//! the scans it can use.
 
 use std::collections::hash_map::DefaultHasher;
 use std::hash::{Hash, Hasher};
@@ -12,9 +13,12 @@ use roadtruth_evaluate::{EvalOptions, Event, evaluate};
 use roadtruth_simulator::drive::{Params as SimParams, StopParams, write_drive};
 use roadtruth_simulator::output::Format;
 
-/// frames.csv and, per frame, a hash of its truth image and whether it was scored, evaluated
-/// on a pool of `threads`.
-fn run(drive: &Path, out: &Path, threads: usize) -> (String, Vec<(u64, u64, bool)>) {
+/// Per frame: its index, a hash of its truth image, whether it was scored, and how many scans
+/// its truth was accumulated from.
+type Frames = Vec<(u64, u64, bool, usize)>;
+
+/// frames.csv and [`Frames`], evaluated on a pool of `threads`.
+fn run(drive: &Path, out: &Path, threads: usize) -> (String, Frames) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -30,7 +34,12 @@ fn run(drive: &Path, out: &Path, threads: usize) -> (String, Vec<(u64, u64, bool
             if let Event::Frame { truth, record, .. } = e {
                 let mut h = DefaultHasher::new();
                 truth.truth.as_ref().map(|t| &t.data).hash(&mut h);
-                truths.push((truth.index, h.finish(), record.scores.is_some()));
+                truths.push((
+                    truth.index,
+                    h.finish(),
+                    record.scores.is_some(),
+                    truth.quality.scans_accumulated,
+                ));
             }
         })
     })
@@ -40,7 +49,7 @@ fn run(drive: &Path, out: &Path, threads: usize) -> (String, Vec<(u64, u64, bool
 }
 
 #[test]
-fn the_truth_is_the_same_on_a_pool_of_two_threads_and_of_six() {
+fn the_truth_is_the_same_on_pools_of_two_and_six_threads_and_has_all_its_scans() {
     let dir = tempfile::tempdir().expect("tempdir");
     // A stop in the middle: scans bunch up in flight differently while the vehicle stands.
     let sim = SimParams {
@@ -65,5 +74,18 @@ fn the_truth_is_the_same_on_a_pool_of_two_threads_and_of_six() {
         truths_two.len()
     );
     assert_eq!(truths_two, truths_six, "truth images, pool of 2 against 6");
+    // A frame waits for the scans it can use, not for every scan in flight: one well inside
+    // the drive has all its past and future scans (20 + its own + 5 by default), whichever
+    // frame of the stream it went out beside.
+    let accumulated: Vec<(u64, usize)> = truths_six
+        .iter()
+        .filter(|t| (12..=44).contains(&t.0))
+        .map(|t| (t.0, t.3))
+        .collect();
+    println!("scans accumulated per frame: {accumulated:?}");
+    assert!(
+        accumulated.iter().all(|&(_, n)| n == 26),
+        "frames 12-44 accumulate 26 scans: {accumulated:?}"
+    );
     assert_eq!(two, six, "frames.csv, pool of 2 against 6");
 }
