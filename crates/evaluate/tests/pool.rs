@@ -82,7 +82,6 @@ fn the_truth_is_the_same_on_pools_of_two_and_six_threads_and_has_all_its_scans()
         .filter(|t| (12..=44).contains(&t.0))
         .map(|t| (t.0, t.3))
         .collect();
-    println!("scans accumulated per frame: {accumulated:?}");
     assert!(
         accumulated.iter().all(|&(_, n)| n == 26),
         "frames 12-44 accumulate 26 scans: {accumulated:?}"
