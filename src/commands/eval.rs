@@ -75,6 +75,7 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
             batch: usize::try_from(args.batch).unwrap_or(1),
             sessions: args.sessions,
             intra_spinning: RuntimeOptions::spinning_from_env(),
+            ort_kernels_only: RuntimeOptions::ort_kernels_only_from_env(),
         },
     };
     let bar = progress_bar();

@@ -92,6 +92,7 @@ fn check(args: &ModelCheckArgs) -> Result<(), Failure> {
         batch: 1,
         sessions: 1,
         intra_spinning: RuntimeOptions::spinning_from_env(),
+        ort_kernels_only: RuntimeOptions::ort_kernels_only_from_env(),
     };
     let started = Instant::now();
     let mut seg = OnnxSegmenter::new(&manifest, &options).map_err(seg_failure)?;

@@ -58,6 +58,7 @@ pub fn worker(service: &Service, args: &WorkerArgs, concurrency: usize) -> Resul
         batch: usize::try_from(args.batch).unwrap_or(1),
         sessions: args.sessions,
         intra_spinning: roadtruth_evaluate::RuntimeOptions::spinning_from_env(),
+        ort_kernels_only: roadtruth_evaluate::RuntimeOptions::ort_kernels_only_from_env(),
     };
     Ok(Worker::new(
         service.store.clone(),

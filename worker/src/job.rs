@@ -155,7 +155,7 @@ pub(crate) async fn run(
         tokio::spawn(async move {
             match job.kind {
                 JobKind::Index => crate::index::run(&worker, &job, &stop).await,
-                JobKind::Evaluate => crate::evaluate::run(&worker, &job, &stop).await,
+                JobKind::Evaluate => Box::pin(crate::evaluate::run(&worker, &job, &stop)).await,
             }
         })
     };

@@ -49,6 +49,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             intra_threads: threads,
             sessions,
             intra_spinning: RuntimeOptions::spinning_from_env(),
+            ort_kernels_only: RuntimeOptions::ort_kernels_only_from_env(),
             ..RuntimeOptions::default()
         },
         sessions,

@@ -10,6 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::SegError;
+use crate::proto::{bytes_field, varint_field};
 
 /// The tiny model's input width and height.
 pub const TINY_WIDTH: u32 = 32;
@@ -77,9 +78,62 @@ logit_tolerance = 0.01
 /// The ONNX bytes of the tiny model.
 #[must_use]
 pub fn tiny_onnx() -> Vec<u8> {
+    tiny_graph([0.5, 0.0], None)
+}
+
+/// The per-class slopes of the tiny PRelu model: one positive, one negative.
+pub const TINY_PRELU_SLOPES: [f32; 2] = [0.25, -1.5];
+
+/// The tiny PRelu model's logits for a constant colour: `PRelu([R/255 − 0.25, (G + B)/255 −
+/// 0.75], TINY_PRELU_SLOPES)`, so both signs occur over the colours.
+#[must_use]
+pub fn tiny_prelu_logits(rgb: [u8; 3]) -> [f32; 2] {
+    let pre = tiny_prelu_inputs(rgb);
+    [0, 1].map(|k| {
+        let v = pre[k];
+        if v > 0.0 { v } else { v * TINY_PRELU_SLOPES[k] }
+    })
+}
+
+/// What the tiny PRelu model's `PRelu` receives for a constant colour: `[R/255 − 0.25,
+/// (G + B)/255 − 0.75]`.
+#[must_use]
+pub fn tiny_prelu_inputs(rgb: [u8; 3]) -> [f32; 2] {
+    let [r, g, b] = rgb.map(|v| f32::from(v) / 255.0);
+    [r - 0.25, g + b - 0.75]
+}
+
+/// The ONNX bytes of the tiny model with a `PRelu` after its convolution (bias −0.25, −0.75),
+/// its slope an initializer of shape `slope_dims` (`[2, 1, 1]`: one per class, as PyTorch
+/// exports `nn.PReLU(2)`).
+#[must_use]
+pub fn tiny_prelu_onnx(slope_dims: &[i64]) -> Vec<u8> {
+    tiny_graph([-0.25, -0.75], Some(slope_dims))
+}
+
+/// Writes `tiny_prelu.onnx` (slope `[2, 1, 1]`) and `tiny_prelu.toml` (the tiny manifest
+/// without golden cases) into `dir`; returns the manifest's path.
+pub fn write_tiny_prelu_model(dir: &Path) -> Result<PathBuf, SegError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| SegError::Io { path, source }
+    };
+    let onnx = dir.join("tiny_prelu.onnx");
+    std::fs::write(&onnx, tiny_prelu_onnx(&[2, 1, 1])).map_err(io(&onnx))?;
+    let tiny = write_tiny_model(dir)?;
+    let text = std::fs::read_to_string(&tiny).map_err(io(&tiny))?;
+    let cut = text.find("[[golden]]").unwrap_or(text.len());
+    let manifest = text[..cut]
+        .replace("name = \"tiny\"", "name = \"tiny_prelu\"")
+        .replace("onnx = \"tiny.onnx\"", "onnx = \"tiny_prelu.onnx\"");
+    let path = dir.join("tiny_prelu.toml");
+    std::fs::write(&path, manifest).map_err(io(&path))?;
+    Ok(path)
+}
+
+fn tiny_graph(bias: [f32; 2], prelu: Option<&[i64]>) -> Vec<u8> {
     // Conv weights [2, 3, 1, 1] and bias [2].
     let weights: [f32; 6] = [1.0, 0.0, 0.0, 0.0, 1.0, 1.0];
-    let bias: [f32; 2] = [0.5, 0.0];
     let tensor = |name: &str, dims: &[i64], values: &[f32]| {
         let mut t = Vec::new();
         for &d in dims {
@@ -117,18 +171,36 @@ pub fn tiny_onnx() -> Vec<u8> {
         bytes_field(&mut vi, 2, &type_proto);
         vi
     };
-    let mut node = Vec::new();
-    for input in ["input", "W", "B"] {
-        bytes_field(&mut node, 1, input.as_bytes());
-    }
-    bytes_field(&mut node, 2, b"logits");
-    bytes_field(&mut node, 3, b"conv");
-    bytes_field(&mut node, 4, b"Conv");
+    let node = |inputs: &[&str], output: &str, name: &str, op: &str| {
+        let mut node = Vec::new();
+        for input in inputs {
+            bytes_field(&mut node, 1, input.as_bytes());
+        }
+        bytes_field(&mut node, 2, output.as_bytes());
+        bytes_field(&mut node, 3, name.as_bytes());
+        bytes_field(&mut node, 4, op.as_bytes());
+        node
+    };
     let mut graph = Vec::new();
-    bytes_field(&mut graph, 1, &node);
+    let conv_out = if prelu.is_some() { "pre" } else { "logits" };
+    bytes_field(
+        &mut graph,
+        1,
+        &node(&["input", "W", "B"], conv_out, "conv", "Conv"),
+    );
+    if prelu.is_some() {
+        bytes_field(
+            &mut graph,
+            1,
+            &node(&["pre", "slope"], "logits", "act", "PRelu"),
+        );
+    }
     bytes_field(&mut graph, 2, b"tiny");
     bytes_field(&mut graph, 5, &tensor("W", &[2, 3, 1, 1], &weights));
     bytes_field(&mut graph, 5, &tensor("B", &[2], &bias));
+    if let Some(dims) = prelu {
+        bytes_field(&mut graph, 5, &tensor("slope", dims, &TINY_PRELU_SLOPES));
+    }
     bytes_field(&mut graph, 11, &value_info("input", 3));
     bytes_field(&mut graph, 12, &value_info("logits", 2));
     let mut opset = Vec::new();
@@ -140,23 +212,4 @@ pub fn tiny_onnx() -> Vec<u8> {
     bytes_field(&mut model, 7, &graph);
     bytes_field(&mut model, 8, &opset);
     model
-}
-
-fn varint(out: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        out.push((v as u8 & 0x7f) | 0x80);
-        v >>= 7;
-    }
-    out.push(v as u8);
-}
-
-fn varint_field(out: &mut Vec<u8>, field: u64, v: u64) {
-    varint(out, field << 3);
-    varint(out, v);
-}
-
-fn bytes_field(out: &mut Vec<u8>, field: u64, bytes: &[u8]) {
-    varint(out, (field << 3) | 2);
-    varint(out, bytes.len() as u64);
-    out.extend_from_slice(bytes);
 }

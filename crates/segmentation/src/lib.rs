@@ -13,10 +13,12 @@ pub mod device;
 mod error;
 pub mod fixtures;
 pub mod golden;
+pub mod kernels;
 mod label;
 pub mod manifest;
 mod onnx;
 pub mod preprocess;
+mod proto;
 pub mod runtime;
 mod spec;
 

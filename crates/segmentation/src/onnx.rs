@@ -93,6 +93,8 @@ pub struct OnnxSegmenter {
     device: Device,
     /// Images run through the session since it was created.
     images_run: u64,
+    /// Nodes of the graph run on roadtruth's own kernels ([`crate::kernels`]).
+    own_kernel_nodes: usize,
 }
 
 /// The sessions of one model shared by every evaluation of a process ([`shared_segmenter`]).
@@ -335,9 +337,28 @@ impl OnnxSegmenter {
             .with_memory_pattern(false)
             .map_err(|e| SegError::ort("turning the memory pattern off", e))?;
         let (mut builder, device) = device::register(builder, options.device, &rt.library)?;
-        let session = builder
-            .commit_from_file(&manifest.onnx)
-            .map_err(|e| SegError::ort(format!("loading {}", manifest.onnx.display()), e))?;
+        let loading = |e| SegError::ort(format!("loading {}", manifest.onnx.display()), e);
+        // roadtruth's own kernels for the nodes ONNX Runtime's CPU provider runs slowly
+        // (crate::kernels); the rest of the model's bytes are loaded as they are.
+        let rewritten = if !options.ort_kernels_only && device == Device::Cpu {
+            let bytes = std::fs::read(&manifest.onnx).map_err(|e| {
+                SegError::Runtime(format!("reading {}: {e}", manifest.onnx.display()))
+            })?;
+            crate::kernels::rewrite_prelu(&bytes)
+        } else {
+            None
+        };
+        let own_kernel_nodes = rewritten.as_ref().map_or(0, |(_, moved)| *moved);
+        let session = match rewritten {
+            Some((bytes, moved)) => {
+                tracing::debug!(nodes = moved, "PRelu nodes run on roadtruth's kernel");
+                builder = builder
+                    .with_operators(crate::kernels::domain().map_err(loading)?)
+                    .map_err(|e| loading(e.into()))?;
+                builder.commit_from_memory(&bytes).map_err(loading)?
+            }
+            None => builder.commit_from_file(&manifest.onnx).map_err(loading)?,
+        };
         let graph = check_graph(manifest, &session)?;
         Ok(Self {
             manifest: manifest.clone(),
@@ -348,6 +369,7 @@ impl OnnxSegmenter {
             last_output_shape: Vec::new(),
             device,
             images_run: 0,
+            own_kernel_nodes,
         })
     }
 
@@ -361,6 +383,13 @@ impl OnnxSegmenter {
     #[must_use]
     pub fn images_run(&self) -> u64 {
         self.images_run
+    }
+
+    /// Nodes of the graph that run on roadtruth's own kernels ([`crate::kernels`]) rather than
+    /// ONNX Runtime's.
+    #[must_use]
+    pub fn own_kernel_nodes(&self) -> usize {
+        self.own_kernel_nodes
     }
 
     /// Runs the manifest's golden cases on this session's provider; an error names the case,

@@ -18,6 +18,10 @@ pub const ORT_DYLIB_ENV: &str = "ORT_DYLIB_PATH";
 /// Environment variable turning ONNX Runtime's intra-op spinning back on (`1`); off otherwise.
 pub const SPINNING_ENV: &str = "ROADTRUTH_ORT_SPINNING";
 
+/// Environment variable that, set to `ort`, runs every node on ONNX Runtime's own kernels
+/// (no [`crate::kernels`]): for comparing the two.
+pub const KERNELS_ENV: &str = "ROADTRUTH_ORT_KERNELS";
+
 /// How to run ONNX models.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct RuntimeOptions {
@@ -34,6 +38,9 @@ pub struct RuntimeOptions {
     pub device: crate::Device,
     /// Frames per inference call where the graph's batch axis is dynamic (0 or 1: one).
     pub batch: usize,
+    /// Run every node on ONNX Runtime's kernels, none on roadtruth's own ([`crate::kernels`],
+    /// used on the CPU provider otherwise).
+    pub ort_kernels_only: bool,
 }
 
 impl RuntimeOptions {
@@ -58,6 +65,12 @@ impl RuntimeOptions {
     #[must_use]
     pub fn spinning_from_env() -> bool {
         std::env::var(SPINNING_ENV).is_ok_and(|v| matches!(v.trim(), "1" | "true"))
+    }
+
+    /// `ort_kernels_only` from [`KERNELS_ENV`] (`ort`: only ONNX Runtime's kernels).
+    #[must_use]
+    pub fn ort_kernels_only_from_env() -> bool {
+        std::env::var(KERNELS_ENV).is_ok_and(|v| v.trim() == "ort")
     }
 }
 
