@@ -51,6 +51,8 @@ struct Report {
     model_sha256: String,
     ort_library: PathBuf,
     intra_threads: usize,
+    /// Nodes of the graph run on roadtruth's own exact kernels instead of ONNX Runtime's.
+    own_kernel_nodes: usize,
     /// The execution provider the checks ran on (`--device`, `auto` resolved).
     device: &'static str,
     input_name: String,
@@ -171,6 +173,7 @@ fn check(args: &ModelCheckArgs) -> Result<(), Failure> {
         model_sha256: manifest.sha256(),
         ort_library,
         intra_threads: args.threads,
+        own_kernel_nodes: seg.own_kernel_nodes(),
         device: seg.device().name(),
         input_name: input.name.clone(),
         input_shape,
@@ -273,10 +276,11 @@ fn human(r: &Report, m: &Manifest) -> String {
     );
     let _ = writeln!(
         s,
-        "runtime   {} on {}, {} intra-op thread(s)",
+        "runtime   {} on {}, {} intra-op thread(s), {} node(s) on roadtruth's kernels",
         r.ort_library.display(),
         r.device,
-        r.intra_threads
+        r.intra_threads,
+        r.own_kernel_nodes
     );
     let _ = writeln!(
         s,
