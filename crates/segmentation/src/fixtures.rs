@@ -26,10 +26,6 @@ pub fn tiny_logits(rgb: [u8; 3]) -> [f32; 2] {
 /// Writes `tiny.onnx` and `tiny.toml` (its manifest, with a golden case) into `dir`; returns
 /// the manifest's path.
 pub fn write_tiny_model(dir: &Path) -> Result<PathBuf, SegError> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| SegError::Io { path, source }
-    };
     let onnx = dir.join("tiny.onnx");
     std::fs::write(&onnx, tiny_onnx()).map_err(io(&onnx))?;
     let fill = [10u8, 20, 30];
@@ -75,6 +71,12 @@ logit_tolerance = 0.01
     Ok(path)
 }
 
+/// An I/O error on `path`, for `map_err`.
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SegError {
+    let path = path.to_path_buf();
+    move |source| SegError::Io { path, source }
+}
+
 /// The ONNX bytes of the tiny model.
 #[must_use]
 pub fn tiny_onnx() -> Vec<u8> {
@@ -114,10 +116,6 @@ pub fn tiny_prelu_onnx(slope_dims: &[i64]) -> Vec<u8> {
 /// Writes `tiny_prelu.onnx` (slope `[2, 1, 1]`) and `tiny_prelu.toml` (the tiny manifest
 /// without golden cases) into `dir`; returns the manifest's path.
 pub fn write_tiny_prelu_model(dir: &Path) -> Result<PathBuf, SegError> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| SegError::Io { path, source }
-    };
     let onnx = dir.join("tiny_prelu.onnx");
     std::fs::write(&onnx, tiny_prelu_onnx(&[2, 1, 1])).map_err(io(&onnx))?;
     let tiny = write_tiny_model(dir)?;

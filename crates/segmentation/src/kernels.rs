@@ -145,13 +145,24 @@ fn channels_of(x: &[i64], slope: &[i64], slope_len: usize) -> Option<usize> {
 
 /// Moves every top-level `PRelu` node whose slope is an initializer of one value per channel
 /// (shape `[C, 1, 1]`, `[1]` or a scalar) into [`DOMAIN`], and imports the domain. Returns
-/// `None` when the model has no such node (or is not a protobuf this walk understands), so the
-/// caller loads the file unchanged.
+/// `None` when the model has no such node, keeps weights in external files, or is not a
+/// protobuf this walk understands, so the caller loads the file unchanged.
 #[must_use]
 pub fn rewrite_prelu(model: &[u8]) -> Option<(Vec<u8>, usize)> {
     let fields = parse(model)?;
     let graph_at = fields.iter().position(|f| f.number == 7 && f.is_len())?;
     let graph = parse(fields[graph_at].bytes)?;
+    // Weights in external files are found relative to the model's path, which a model loaded
+    // from memory does not have: such a model is loaded from its file, unchanged.
+    let external = graph
+        .iter()
+        .filter(|f| f.number == 5 && f.is_len())
+        .any(|f| {
+            parse(f.bytes).is_none_or(|t| t.iter().any(|g| g.number == 14 && g.varint == Some(1)))
+        });
+    if external {
+        return None;
+    }
     let slopes: Vec<&[u8]> = graph
         .iter()
         .filter(|f| f.number == 5 && f.is_len())
@@ -312,6 +323,33 @@ mod tests {
         let model = tiny_prelu_onnx(&[2, 1, 1]);
         assert!(rewrite_prelu(&model[..model.len() - 3]).is_none());
         assert!(rewrite_prelu(b"\xff\xff\xff").is_none());
+        // Weights in an external file (TensorProto.data_location = EXTERNAL): loaded from the
+        // file, where ONNX Runtime finds them.
+        let mut tensor = Vec::new();
+        for d in [2u64, 1, 1] {
+            varint_field(&mut tensor, 1, d);
+        }
+        varint_field(&mut tensor, 2, 1);
+        bytes_field(&mut tensor, 8, b"slope");
+        varint_field(&mut tensor, 14, 1);
+        let mut node = Vec::new();
+        for f in [(1, &b"x"[..]), (1, b"slope"), (2, b"y"), (4, b"PRelu")] {
+            bytes_field(&mut node, f.0, f.1);
+        }
+        let mut graph = Vec::new();
+        bytes_field(&mut graph, 1, &node);
+        bytes_field(&mut graph, 5, &tensor);
+        let mut model = Vec::new();
+        bytes_field(&mut model, 7, &graph);
+        assert!(rewrite_prelu(&model).is_none(), "external weights");
+        // The same tensor in the file: moved.
+        let inline = tensor[..tensor.len() - 2].to_vec();
+        let mut graph = Vec::new();
+        bytes_field(&mut graph, 1, &node);
+        bytes_field(&mut graph, 5, &inline);
+        let mut model = Vec::new();
+        bytes_field(&mut model, 7, &graph);
+        assert_eq!(rewrite_prelu(&model).map(|r| r.1), Some(1));
     }
 
     #[test]

@@ -341,8 +341,9 @@ impl OnnxSegmenter {
         // roadtruth's own kernels for the nodes ONNX Runtime's CPU provider runs slowly
         // (crate::kernels); the rest of the model's bytes are loaded as they are.
         let rewritten = if !options.ort_kernels_only && device == Device::Cpu {
-            let bytes = std::fs::read(&manifest.onnx).map_err(|e| {
-                SegError::Runtime(format!("reading {}: {e}", manifest.onnx.display()))
+            let bytes = std::fs::read(&manifest.onnx).map_err(|source| SegError::Io {
+                path: manifest.onnx.clone(),
+                source,
             })?;
             crate::kernels::rewrite_prelu(&bytes)
         } else {
