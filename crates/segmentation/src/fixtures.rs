@@ -116,15 +116,21 @@ pub fn tiny_prelu_onnx(slope_dims: &[i64]) -> Vec<u8> {
 /// Writes `tiny_prelu.onnx` (slope `[2, 1, 1]`) and `tiny_prelu.toml` (the tiny manifest
 /// without golden cases) into `dir`; returns the manifest's path.
 pub fn write_tiny_prelu_model(dir: &Path) -> Result<PathBuf, SegError> {
-    let onnx = dir.join("tiny_prelu.onnx");
-    std::fs::write(&onnx, tiny_prelu_onnx(&[2, 1, 1])).map_err(io(&onnx))?;
+    write_variant(dir, "tiny_prelu", &tiny_prelu_onnx(&[2, 1, 1]))
+}
+
+/// Writes `NAME.onnx` and `NAME.toml`, the tiny model's manifest without its golden cases, for
+/// a variant of the tiny model with the same input and classes.
+fn write_variant(dir: &Path, name: &str, onnx_bytes: &[u8]) -> Result<PathBuf, SegError> {
+    let onnx = dir.join(format!("{name}.onnx"));
+    std::fs::write(&onnx, onnx_bytes).map_err(io(&onnx))?;
     let tiny = write_tiny_model(dir)?;
     let text = std::fs::read_to_string(&tiny).map_err(io(&tiny))?;
     let cut = text.find("[[golden]]").unwrap_or(text.len());
     let manifest = text[..cut]
-        .replace("name = \"tiny\"", "name = \"tiny_prelu\"")
-        .replace("onnx = \"tiny.onnx\"", "onnx = \"tiny_prelu.onnx\"");
-    let path = dir.join("tiny_prelu.toml");
+        .replace("name = \"tiny\"", &format!("name = \"{name}\""))
+        .replace("onnx = \"tiny.onnx\"", &format!("onnx = \"{name}.onnx\""));
+    let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, manifest).map_err(io(&path))?;
     Ok(path)
 }
@@ -132,53 +138,10 @@ pub fn write_tiny_prelu_model(dir: &Path) -> Result<PathBuf, SegError> {
 fn tiny_graph(bias: [f32; 2], prelu: Option<&[i64]>) -> Vec<u8> {
     // Conv weights [2, 3, 1, 1] and bias [2].
     let weights: [f32; 6] = [1.0, 0.0, 0.0, 0.0, 1.0, 1.0];
-    let tensor = |name: &str, dims: &[i64], values: &[f32]| {
-        let mut t = Vec::new();
-        for &d in dims {
-            varint_field(&mut t, 1, d as u64);
-        }
-        varint_field(&mut t, 2, 1); // FLOAT
-        bytes_field(&mut t, 8, name.as_bytes());
-        let raw: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
-        bytes_field(&mut t, 9, &raw);
-        t
-    };
-    let value_info = |name: &str, channels: i64| {
-        let mut shape = Vec::new();
-        let dim_param = |p: &str| {
-            let mut d = Vec::new();
-            bytes_field(&mut d, 2, p.as_bytes());
-            d
-        };
-        let dim_value = |v: i64| {
-            let mut d = Vec::new();
-            varint_field(&mut d, 1, v as u64);
-            d
-        };
-        bytes_field(&mut shape, 1, &dim_param("batch"));
-        for v in [channels, i64::from(TINY_HEIGHT), i64::from(TINY_WIDTH)] {
-            bytes_field(&mut shape, 1, &dim_value(v));
-        }
-        let mut tensor_type = Vec::new();
-        varint_field(&mut tensor_type, 1, 1); // FLOAT
-        bytes_field(&mut tensor_type, 2, &shape);
-        let mut type_proto = Vec::new();
-        bytes_field(&mut type_proto, 1, &tensor_type);
-        let mut vi = Vec::new();
-        bytes_field(&mut vi, 1, name.as_bytes());
-        bytes_field(&mut vi, 2, &type_proto);
-        vi
-    };
-    let node = |inputs: &[&str], output: &str, name: &str, op: &str| {
-        let mut node = Vec::new();
-        for input in inputs {
-            bytes_field(&mut node, 1, input.as_bytes());
-        }
-        bytes_field(&mut node, 2, output.as_bytes());
-        bytes_field(&mut node, 3, name.as_bytes());
-        bytes_field(&mut node, 4, op.as_bytes());
-        node
-    };
+    let (h, w) = (i64::from(TINY_HEIGHT), i64::from(TINY_WIDTH));
+    let value_info = |name: &str, channels: i64| value_info(name, [channels, h, w]);
+    let node =
+        |inputs: &[&str], output: &str, name: &str, op: &str| node(inputs, output, name, op, &[]);
     let mut graph = Vec::new();
     let conv_out = if prelu.is_some() { "pre" } else { "logits" };
     bytes_field(
@@ -201,13 +164,159 @@ fn tiny_graph(bias: [f32; 2], prelu: Option<&[i64]>) -> Vec<u8> {
     }
     bytes_field(&mut graph, 11, &value_info("input", 3));
     bytes_field(&mut graph, 12, &value_info("logits", 2));
+    model(&graph)
+}
+
+/// A model of `graph` (IR version 8, opset 13).
+fn model(graph: &[u8]) -> Vec<u8> {
     let mut opset = Vec::new();
     bytes_field(&mut opset, 1, b"");
     varint_field(&mut opset, 2, 13);
     let mut model = Vec::new();
     varint_field(&mut model, 1, 8); // ir_version
     bytes_field(&mut model, 2, b"roadtruth");
-    bytes_field(&mut model, 7, &graph);
+    bytes_field(&mut model, 7, graph);
     bytes_field(&mut model, 8, &opset);
     model
+}
+
+/// A float `TensorProto` (dims, data_type FLOAT, name, raw_data).
+fn tensor(name: &str, dims: &[i64], values: &[f32]) -> Vec<u8> {
+    let mut t = Vec::new();
+    for &d in dims {
+        varint_field(&mut t, 1, d as u64);
+    }
+    varint_field(&mut t, 2, 1); // FLOAT
+    bytes_field(&mut t, 8, name.as_bytes());
+    let raw: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    bytes_field(&mut t, 9, &raw);
+    t
+}
+
+/// A float tensor's `ValueInfoProto` of shape `[batch, dims…]` (`batch` a dim_param).
+fn value_info(name: &str, dims: [i64; 3]) -> Vec<u8> {
+    let mut shape = Vec::new();
+    let mut batch = Vec::new();
+    bytes_field(&mut batch, 2, b"batch");
+    bytes_field(&mut shape, 1, &batch);
+    for v in dims {
+        let mut d = Vec::new();
+        varint_field(&mut d, 1, v as u64);
+        bytes_field(&mut shape, 1, &d);
+    }
+    let mut tensor_type = Vec::new();
+    varint_field(&mut tensor_type, 1, 1); // FLOAT
+    bytes_field(&mut tensor_type, 2, &shape);
+    let mut type_proto = Vec::new();
+    bytes_field(&mut type_proto, 1, &tensor_type);
+    let mut vi = Vec::new();
+    bytes_field(&mut vi, 1, name.as_bytes());
+    bytes_field(&mut vi, 2, &type_proto);
+    vi
+}
+
+/// A `NodeProto` of the default domain with integer-list attributes.
+fn node(inputs: &[&str], output: &str, name: &str, op: &str, ints: &[(&str, &[i64])]) -> Vec<u8> {
+    let mut node = Vec::new();
+    for input in inputs {
+        bytes_field(&mut node, 1, input.as_bytes());
+    }
+    bytes_field(&mut node, 2, output.as_bytes());
+    bytes_field(&mut node, 3, name.as_bytes());
+    bytes_field(&mut node, 4, op.as_bytes());
+    for (attribute, values) in ints {
+        let mut a = Vec::new();
+        bytes_field(&mut a, 1, attribute.as_bytes());
+        for &v in *values {
+            varint_field(&mut a, 8, v as u64);
+        }
+        varint_field(&mut a, 20, 7); // INTS
+        bytes_field(&mut node, 5, &a);
+    }
+    node
+}
+
+/// Channels between the tiny upsampling model's convolution and its `ConvTranspose`.
+pub const TINY_UPSAMPLE_CHANNELS: usize = 24;
+
+/// A pseudo-random weight in (−1, 1), the same on every machine.
+fn weight(k: usize) -> f32 {
+    let v = (k as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40;
+    (v as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+}
+
+/// The ONNX bytes of the tiny upsampling model: a 1×1 convolution of the tiny model's
+/// `[N, 3, 16, 32]` input into [`TINY_UPSAMPLE_CHANNELS`] channels, then a `ConvTranspose`
+/// with a 2×2 kernel, stride 2 and a bias into two classes at `[N, 2, 32, 64]`, with
+/// `attributes` (name, values) added to the `ConvTranspose`; pseudo-random weights, so that
+/// the order of the sums shows in the last bits. `then` puts one more node after it
+/// (`BatchNormalization` with constant statistics, or `Relu`) before the logits.
+#[must_use]
+pub fn tiny_upsample_onnx(attributes: &[(&str, &[i64])], then: Option<&str>) -> Vec<u8> {
+    let c = TINY_UPSAMPLE_CHANNELS;
+    let (h, w) = (i64::from(TINY_HEIGHT), i64::from(TINY_WIDTH));
+    let conv_w: Vec<f32> = (0..c * 3).map(weight).collect();
+    let conv_b: Vec<f32> = (0..c).map(|k| weight(k + 1000) * 0.5).collect();
+    let up_w: Vec<f32> = (0..c * 2 * 4).map(|k| weight(k + 2000)).collect();
+    let up_b = [0.125f32, -0.375];
+    let mut strides: Vec<(&str, &[i64])> = vec![("strides", &[2, 2])];
+    strides.extend_from_slice(attributes);
+    let up_out = if then.is_some() { "up" } else { "logits" };
+    let mut graph = Vec::new();
+    bytes_field(
+        &mut graph,
+        1,
+        &node(&["input", "W", "B"], "mid", "conv", "Conv", &[]),
+    );
+    bytes_field(
+        &mut graph,
+        1,
+        &node(
+            &["mid", "UW", "UB"],
+            up_out,
+            "up",
+            "ConvTranspose",
+            &strides,
+        ),
+    );
+    match then {
+        Some("BatchNormalization") => bytes_field(
+            &mut graph,
+            1,
+            &node(
+                &["up", "scale", "shift", "mean", "var"],
+                "logits",
+                "bn",
+                "BatchNormalization",
+                &[],
+            ),
+        ),
+        Some(op) => bytes_field(&mut graph, 1, &node(&["up"], "logits", "then", op, &[])),
+        None => {}
+    }
+    bytes_field(&mut graph, 2, b"tiny_upsample");
+    bytes_field(&mut graph, 5, &tensor("W", &[c as i64, 3, 1, 1], &conv_w));
+    bytes_field(&mut graph, 5, &tensor("B", &[c as i64], &conv_b));
+    bytes_field(&mut graph, 5, &tensor("UW", &[c as i64, 2, 2, 2], &up_w));
+    bytes_field(&mut graph, 5, &tensor("UB", &[2], &up_b));
+    if then == Some("BatchNormalization") {
+        for (name, v) in [
+            ("scale", [1.5f32, 0.75]),
+            ("shift", [0.1, -0.2]),
+            ("mean", [0.05, 0.3]),
+            ("var", [2.0, 0.5]),
+        ] {
+            bytes_field(&mut graph, 5, &tensor(name, &[2], &v));
+        }
+    }
+    bytes_field(&mut graph, 11, &value_info("input", [3, h, w]));
+    bytes_field(&mut graph, 12, &value_info("logits", [2, 2 * h, 2 * w]));
+    model(&graph)
+}
+
+/// Writes `tiny_upsample.onnx` ([`tiny_upsample_onnx`] without extra attributes or node) and
+/// `tiny_upsample.toml` (the tiny manifest without golden cases) into `dir`; returns the
+/// manifest's path.
+pub fn write_tiny_upsample_model(dir: &Path) -> Result<PathBuf, SegError> {
+    write_variant(dir, "tiny_upsample", &tiny_upsample_onnx(&[], None))
 }

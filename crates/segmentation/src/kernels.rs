@@ -1,17 +1,23 @@
 //! roadtruth's own CPU kernels for ONNX operators that ONNX Runtime's CPU provider runs slowly,
 //! and the rewrite of a model's graph that hands those nodes to them.
 //!
-//! Only `PRelu` so far. ONNX Runtime 1.31's CPU `PRelu` goes through its generic broadcasting
-//! path: on ESPNet it takes 2.2 ns an element where its `Add` and `BatchNormalization` take
-//! 0.6–0.8, and PRelu is a fifth of the whole run (BENCHMARKS.md, issue 24). The kernel here
-//! computes the same expression, `x > 0 ? x : x * slope`, element by element in the same `f32`
-//! arithmetic (one multiply, one rounding), so its output is bit-identical, and spreads the
-//! planes over the session's intra-op threads.
+//! Two operators:
+//! - `PRelu`. ONNX Runtime 1.31's CPU `PRelu` goes through its generic broadcasting
+//!   path: on ESPNet it takes 2.2 ns an element where its `Add` and `BatchNormalization` take
+//!   0.6–0.8, and PRelu is a fifth of the whole run (BENCHMARKS.md, issue 24). The kernel here
+//!   computes the same expression, `x > 0 ? x : x * slope`, element by element in the same `f32`
+//!   arithmetic (one multiply, one rounding), so its output is bit-identical, and spreads the
+//!   planes over the session's intra-op threads.
+//! - `ConvTranspose` with stride = kernel ([`conv_transpose`]): the same values as ONNX
+//!   Runtime's, without its column buffer the size of the output (42 MB on ESPNet's last layer).
 //!
-//! The rewrite ([`rewrite_prelu`]) is a minimal walk of the model's protobuf: it moves each
-//! top-level `PRelu` node whose slope is an initializer of one value per channel (or a single
-//! value) into the domain [`DOMAIN`] and imports that domain. Every other byte of the model is
-//! copied as it is; a model without such nodes is not touched.
+//! The rewrite ([`rewrite`]) is a minimal walk of the model's protobuf: it moves each top-level
+//! node these kernels compute exactly into the domain [`DOMAIN`] and imports that domain: a
+//! `PRelu` whose slope is an initializer of one value per channel (or a single value); a 2-D
+//! `ConvTranspose` whose weight is an initializer of at most
+//! [`conv_transpose::MAX_INPUT_CHANNELS`] input channels, with strides equal to its kernel, one
+//! group, no dilation, padding or output padding. Every other byte of the model is copied as it
+//! is; a model without such nodes is not touched.
 
 use std::ops::RangeInclusive;
 use std::sync::{Mutex, PoisonError};
@@ -24,12 +30,16 @@ use ort::value::TensorElementType;
 
 use crate::proto::{Field, bytes_field, parse, read_varint, varint_field};
 
+pub mod conv_transpose;
+
 /// The operator domain of roadtruth's kernels.
 pub const DOMAIN: &str = "ai.roadtruth";
 
 /// The domain holding every kernel of this module, to register on a session builder.
 pub fn domain() -> ort::Result<OperatorDomain> {
-    OperatorDomain::new(DOMAIN)?.add(PRelu)
+    OperatorDomain::new(DOMAIN)?
+        .add(PRelu)?
+        .add(conv_transpose::ConvTranspose)
 }
 
 /// `PRelu` (ONNX opset 16 semantics) for a slope of one value per channel of an `N×C×…`
@@ -143,12 +153,12 @@ fn channels_of(x: &[i64], slope: &[i64], slope_len: usize) -> Option<usize> {
     (offset <= 1 && c as usize == slope_len).then_some(slope_len)
 }
 
-/// Moves every top-level `PRelu` node whose slope is an initializer of one value per channel
-/// (shape `[C, 1, 1]`, `[1]` or a scalar) into [`DOMAIN`], and imports the domain. Returns
-/// `None` when the model has no such node, keeps weights in external files, or is not a
-/// protobuf this walk understands, so the caller loads the file unchanged.
+/// Moves every top-level node that roadtruth's kernels compute exactly (the module's
+/// documentation says which) into [`DOMAIN`], and imports the domain. Returns the model and the
+/// number of nodes moved, or `None` when the model has no such node, keeps weights in external
+/// files, or is not a protobuf this walk understands, so the caller loads the file unchanged.
 #[must_use]
-pub fn rewrite_prelu(model: &[u8]) -> Option<(Vec<u8>, usize)> {
+pub fn rewrite(model: &[u8]) -> Option<(Vec<u8>, usize)> {
     let fields = parse(model)?;
     let graph_at = fields.iter().position(|f| f.number == 7 && f.is_len())?;
     let graph = parse(fields[graph_at].bytes)?;
@@ -163,21 +173,31 @@ pub fn rewrite_prelu(model: &[u8]) -> Option<(Vec<u8>, usize)> {
     if external {
         return None;
     }
-    let slopes: Vec<&[u8]> = graph
+    // The float initializers (TensorProto: dims 1, data_type 2 = FLOAT, name 8) and their dims.
+    let initializers: Vec<Initializer<'_>> = graph
         .iter()
         .filter(|f| f.number == 5 && f.is_len())
         .filter_map(|f| {
             let t = parse(f.bytes)?;
             let name = t.iter().find(|g| g.number == 8 && g.is_len())?.bytes;
-            per_channel_dims(&t).then_some(name)
+            let float = t
+                .iter()
+                .find(|g| g.number == 2)
+                .is_some_and(|g| g.varint == Some(1));
+            Some(Initializer {
+                name,
+                dims: varints(&t, 1)?,
+            })
+            .filter(|_| float)
         })
         .collect();
+    let fused_later = fused_inputs(&graph);
     let mut moved = 0;
     let mut new_graph = Vec::with_capacity(fields[graph_at].bytes.len() + 64);
     for f in &graph {
         if f.number == 1
             && f.is_len()
-            && let Some(node) = moved_node(f.bytes, &slopes)
+            && let Some(node) = moved_node(f.bytes, &initializers, &fused_later)
         {
             moved += 1;
             bytes_field(&mut new_graph, 1, &node);
@@ -203,16 +223,67 @@ pub fn rewrite_prelu(model: &[u8]) -> Option<(Vec<u8>, usize)> {
     Some((out, moved))
 }
 
-/// The node, moved into [`DOMAIN`], when it is a `PRelu` of the default domain whose slope
-/// (its second input) is one of `slopes`.
-fn moved_node(node: &[u8], slopes: &[&[u8]]) -> Option<Vec<u8>> {
+/// A float initializer of the graph: its name and dims.
+struct Initializer<'a> {
+    name: &'a [u8],
+    dims: Vec<u64>,
+}
+
+/// Operators that ONNX Runtime's graph optimiser folds into the convolution producing their
+/// input (`ConvBnFusion` takes `ConvTranspose` too; the others are `Conv` fusions today, kept
+/// here so that a future ONNX Runtime folding them into a `ConvTranspose` changes nothing).
+/// A `ConvTranspose` feeding one of them stays on ONNX Runtime: moved, it would compute the
+/// unfused values (BENCHMARKS.md: ESPNet's `up_l2` then differed in the last bit).
+const FUSED_INTO_PRODUCER: [&[u8]; 13] = [
+    b"BatchNormalization",
+    b"Add",
+    b"Sub",
+    b"Mul",
+    b"Div",
+    b"Sum",
+    b"Relu",
+    b"LeakyRelu",
+    b"Sigmoid",
+    b"Tanh",
+    b"Clip",
+    b"HardSigmoid",
+    b"HardSwish",
+];
+
+/// The inputs of every top-level node whose operator is in [`FUSED_INTO_PRODUCER`].
+fn fused_inputs<'a>(graph: &[Field<'a>]) -> Vec<&'a [u8]> {
+    graph
+        .iter()
+        .filter(|f| f.number == 1 && f.is_len())
+        .filter_map(|f| parse(f.bytes))
+        .filter(|node| {
+            node.iter()
+                .find(|g| g.number == 4 && g.is_len())
+                .is_some_and(|op| FUSED_INTO_PRODUCER.contains(&op.bytes))
+        })
+        .flat_map(|node| {
+            node.into_iter()
+                .filter(|g| g.number == 1 && g.is_len())
+                .map(|g| g.bytes)
+        })
+        .collect()
+}
+
+/// The node, moved into [`DOMAIN`], when it is a node of the default domain that one of
+/// roadtruth's kernels computes exactly; `fused_later` are the tensors ONNX Runtime may fold
+/// into their producer ([`fused_inputs`]).
+fn moved_node(
+    node: &[u8],
+    initializers: &[Initializer<'_>],
+    fused_later: &[&[u8]],
+) -> Option<Vec<u8>> {
     let fields = parse(node)?;
     let op = fields.iter().find(|f| f.number == 4 && f.is_len())?.bytes;
     let domain = fields
         .iter()
         .find(|f| f.number == 7 && f.is_len())
         .map_or(&b""[..], |f| f.bytes);
-    if op != b"PRelu" || !(domain.is_empty() || domain == b"ai.onnx") {
+    if !(domain.is_empty() || domain == b"ai.onnx") {
         return None;
     }
     let inputs: Vec<&[u8]> = fields
@@ -220,7 +291,21 @@ fn moved_node(node: &[u8], slopes: &[&[u8]]) -> Option<Vec<u8>> {
         .filter(|f| f.number == 1 && f.is_len())
         .map(|f| f.bytes)
         .collect();
-    if inputs.len() != 2 || !slopes.contains(&inputs[1]) {
+    let initializer = |name: &[u8]| initializers.iter().find(|i| i.name == name);
+    let ours = match op {
+        b"PRelu" => {
+            inputs.len() == 2 && initializer(inputs[1]).is_some_and(|i| per_channel_dims(&i.dims))
+        }
+        b"ConvTranspose" => {
+            let output = fields.iter().find(|f| f.number == 2 && f.is_len());
+            conv_transpose::exact_here()
+                && (2..=3).contains(&inputs.len())
+                && output.is_some_and(|o| !fused_later.contains(&o.bytes))
+                && initializer(inputs[1]).is_some_and(|w| stride_is_kernel(&fields, &w.dims))
+        }
+        _ => false,
+    };
+    if !ours {
         return None;
     }
     let mut out = Vec::with_capacity(node.len() + DOMAIN.len() + 2);
@@ -231,39 +316,84 @@ fn moved_node(node: &[u8], slopes: &[&[u8]]) -> Option<Vec<u8>> {
     Some(out)
 }
 
-/// Whether a `TensorProto`'s type is float (field 2 = 1) and its dims (field 1, packed or not)
-/// are a scalar, `[1]`, or `[C, 1, 1]` (one value per channel of an `N×C×H×W` input, as
-/// PyTorch exports `nn.PReLU(C)`).
-fn per_channel_dims(tensor: &[Field<'_>]) -> bool {
-    let float = tensor
-        .iter()
-        .find(|f| f.number == 2)
-        .is_some_and(|f| f.varint == Some(1));
-    let mut dims = Vec::new();
-    for f in tensor.iter().filter(|f| f.number == 1) {
+/// The values of a repeated integer field, packed or not; `None` where one is malformed.
+fn varints(fields: &[Field<'_>], number: u64) -> Option<Vec<u64>> {
+    let mut out = Vec::new();
+    for f in fields.iter().filter(|f| f.number == number) {
         if let Some(v) = f.varint {
-            dims.push(v);
+            out.push(v);
             continue;
         }
-        // Packed: the dims one after another in one length-delimited field.
+        // Packed: the values one after another in one length-delimited field.
         let mut at = f.bytes;
         while !at.is_empty() {
-            let Some((v, rest)) = read_varint(at) else {
-                return false;
-            };
-            dims.push(v);
+            let (v, rest) = read_varint(at)?;
+            out.push(v);
             at = rest;
         }
     }
+    Some(out)
+}
+
+/// Whether a slope's dims are a scalar, `[1]`, or `[C, 1, 1]` (one value per channel of an
+/// `N×C×H×W` input, as PyTorch exports `nn.PReLU(C)`).
+fn per_channel_dims(dims: &[u64]) -> bool {
     let single = dims.is_empty() || dims == [1];
     let per_channel = dims.len() == 3 && dims[1..].iter().all(|&d| d == 1);
-    float && (single || per_channel)
+    single || per_channel
+}
+
+/// Whether a `ConvTranspose` node (its fields) with a weight of `dims` is one the kernel
+/// computes exactly: a 2-D weight `[Cin, Cout, kH, kW]` of at most
+/// [`conv_transpose::MAX_INPUT_CHANNELS`] input channels, `strides` equal to the kernel, and
+/// every other attribute absent or at its default (one group, no dilation, no padding, no
+/// output padding, `auto_pad` NOTSET). Any other attribute (`output_shape`) keeps the node on
+/// ONNX Runtime.
+fn stride_is_kernel(node: &[Field<'_>], dims: &[u64]) -> bool {
+    let &[cin, _, kh, kw] = dims else {
+        return false;
+    };
+    if cin == 0 || cin > conv_transpose::MAX_INPUT_CHANNELS || kh == 0 || kw == 0 {
+        return false;
+    }
+    let mut strides = false;
+    for attribute in node.iter().filter(|f| f.number == 5 && f.is_len()) {
+        // AttributeProto: name 1, i 3, s 4, ints 8.
+        let Some(a) = parse(attribute.bytes) else {
+            return false;
+        };
+        let Some(name) = a.iter().find(|g| g.number == 1 && g.is_len()) else {
+            return false;
+        };
+        let ints = varints(&a, 8);
+        let int = a.iter().find(|g| g.number == 3).and_then(|g| g.varint);
+        let ok = match name.bytes {
+            b"strides" => {
+                strides = true;
+                ints.as_deref() == Some(&[kh, kw][..])
+            }
+            b"kernel_shape" => ints.as_deref() == Some(&[kh, kw][..]),
+            b"group" => int == Some(1),
+            b"dilations" => ints.is_some_and(|v| v.len() == 2 && v.iter().all(|&d| d == 1)),
+            b"pads" => ints.is_some_and(|v| v.len() == 4 && v.iter().all(|&d| d == 0)),
+            b"output_padding" => ints.is_some_and(|v| v.len() == 2 && v.iter().all(|&d| d == 0)),
+            b"auto_pad" => a
+                .iter()
+                .find(|g| g.number == 4)
+                .is_some_and(|g| g.bytes == b"NOTSET"),
+            _ => false,
+        };
+        if !ok {
+            return false;
+        }
+    }
+    strides
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::{tiny_onnx, tiny_prelu_onnx};
+    use crate::fixtures::{tiny_onnx, tiny_prelu_onnx, tiny_upsample_onnx};
 
     /// (op_type, domain) of the graph's nodes, and the model's opset imports.
     fn nodes_and_opsets(model: &[u8]) -> (Vec<(String, String)>, Vec<String>) {
@@ -295,7 +425,7 @@ mod tests {
     #[test]
     fn a_per_channel_prelu_moves_into_roadtruths_domain_and_nothing_else_changes() {
         let model = tiny_prelu_onnx(&[2, 1, 1]);
-        let (rewritten, moved) = rewrite_prelu(&model).expect("rewritten");
+        let (rewritten, moved) = rewrite(&model).expect("rewritten");
         assert_eq!(moved, 1);
         let (nodes, opsets) = nodes_and_opsets(&rewritten);
         assert_eq!(
@@ -315,14 +445,14 @@ mod tests {
 
     #[test]
     fn a_model_without_a_per_channel_prelu_is_left_alone() {
-        assert!(rewrite_prelu(&tiny_onnx()).is_none(), "no PRelu");
+        assert!(rewrite(&tiny_onnx()).is_none(), "no PRelu");
         // [2] broadcasts over the last axis (width), not the channels.
-        assert!(rewrite_prelu(&tiny_prelu_onnx(&[2])).is_none());
-        assert!(rewrite_prelu(&tiny_prelu_onnx(&[1, 2, 1, 1])).is_none());
+        assert!(rewrite(&tiny_prelu_onnx(&[2])).is_none());
+        assert!(rewrite(&tiny_prelu_onnx(&[1, 2, 1, 1])).is_none());
         // Not a protobuf: a truncated model.
         let model = tiny_prelu_onnx(&[2, 1, 1]);
-        assert!(rewrite_prelu(&model[..model.len() - 3]).is_none());
-        assert!(rewrite_prelu(b"\xff\xff\xff").is_none());
+        assert!(rewrite(&model[..model.len() - 3]).is_none());
+        assert!(rewrite(b"\xff\xff\xff").is_none());
         // Weights in an external file (TensorProto.data_location = EXTERNAL): loaded from the
         // file, where ONNX Runtime finds them.
         let mut tensor = Vec::new();
@@ -341,7 +471,7 @@ mod tests {
         bytes_field(&mut graph, 5, &tensor);
         let mut model = Vec::new();
         bytes_field(&mut model, 7, &graph);
-        assert!(rewrite_prelu(&model).is_none(), "external weights");
+        assert!(rewrite(&model).is_none(), "external weights");
         // The same tensor in the file: moved.
         let inline = tensor[..tensor.len() - 2].to_vec();
         let mut graph = Vec::new();
@@ -349,7 +479,7 @@ mod tests {
         bytes_field(&mut graph, 5, &inline);
         let mut model = Vec::new();
         bytes_field(&mut model, 7, &graph);
-        assert_eq!(rewrite_prelu(&model).map(|r| r.1), Some(1));
+        assert_eq!(rewrite(&model).map(|r| r.1), Some(1));
     }
 
     #[test]
@@ -360,5 +490,66 @@ mod tests {
         assert_eq!(channels_of(&[1, 16, 8, 8], &[16], 16), None);
         assert_eq!(channels_of(&[1, 16, 8, 8], &[8, 1, 1], 8), None);
         assert_eq!(channels_of(&[1, 16, 8, 8], &[1, 16, 1, 1], 16), Some(16));
+    }
+
+    #[test]
+    fn only_a_conv_transpose_with_stride_equal_to_kernel_and_nothing_fused_after_moves() {
+        let moved = |attributes: &[(&str, &[i64])], then| {
+            rewrite(&tiny_upsample_onnx(attributes, then)).map_or(0, |r| r.1)
+        };
+        assert_eq!(moved(&[], None), 1);
+        assert_eq!(moved(&[("kernel_shape", &[2, 2])], None), 1);
+        assert_eq!(moved(&[("dilations", &[1, 1]), ("pads", &[0; 4])], None), 1);
+        assert_eq!(moved(&[("output_padding", &[0, 0])], None), 1);
+        let (rewritten, _) = rewrite(&tiny_upsample_onnx(&[], None)).expect("rewritten");
+        let (nodes, _) = nodes_and_opsets(&rewritten);
+        assert_eq!(
+            nodes,
+            [
+                ("Conv".to_string(), String::new()),
+                ("ConvTranspose".to_string(), DOMAIN.to_string())
+            ]
+        );
+        // Windows that overlap, leave gaps, or are dilated, padded or grouped: ONNX Runtime's.
+        assert_eq!(moved(&[("kernel_shape", &[3, 3])], None), 0);
+        assert_eq!(moved(&[("dilations", &[2, 2])], None), 0);
+        assert_eq!(moved(&[("pads", &[0, 0, 1, 1])], None), 0);
+        assert_eq!(moved(&[("output_padding", &[1, 1])], None), 0);
+        assert_eq!(moved(&[("output_shape", &[32, 64])], None), 0);
+        // Folded into the ConvTranspose by ONNX Runtime's optimiser: left there.
+        assert_eq!(moved(&[], Some("BatchNormalization")), 0);
+        assert_eq!(moved(&[], Some("Relu")), 0);
+        // A consumer ONNX Runtime does not fold: moved.
+        assert_eq!(moved(&[], Some("Identity")), 1);
+    }
+
+    #[test]
+    fn strides_other_than_the_kernel_stay_on_onnx_runtime() {
+        // The fixture's strides are [2, 2]: a second `strides` attribute [1, 1] makes them
+        // disagree with the 2 × 2 kernel (the walk checks every copy).
+        let model = tiny_upsample_onnx(&[("strides", &[1, 1])], None);
+        assert!(rewrite(&model).is_none());
+        // More input channels than MLAS sums in one chain: its partial sums would be added
+        // in another order.
+        let dims = |cin| [cin, 2, 2, 2];
+        let node = parse(b"").expect("empty");
+        assert!(!stride_is_kernel(&node, &dims(24)), "no strides attribute");
+        let mut strides = Vec::new();
+        bytes_field(&mut strides, 1, b"strides");
+        varint_field(&mut strides, 8, 2);
+        varint_field(&mut strides, 8, 2);
+        let mut n = Vec::new();
+        bytes_field(&mut n, 5, &strides);
+        let node = parse(&n).expect("node");
+        assert!(stride_is_kernel(&node, &dims(24)));
+        assert!(stride_is_kernel(
+            &node,
+            &dims(conv_transpose::MAX_INPUT_CHANNELS)
+        ));
+        assert!(!stride_is_kernel(
+            &node,
+            &dims(conv_transpose::MAX_INPUT_CHANNELS + 1)
+        ));
+        assert!(!stride_is_kernel(&node, &[24, 2, 2]), "not 2-D");
     }
 }

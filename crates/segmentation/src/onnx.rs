@@ -217,6 +217,25 @@ impl Drop for Release<'_> {
     }
 }
 
+/// Opens a session that uses roadtruth's kernels; the process's first such session opens
+/// alone. ONNX Runtime adds a custom operator domain to a process-wide table when the first
+/// session using it is created, checking and adding in two steps: two first sessions at once
+/// could both find it missing, and the second then failed ("the domain is already exist"; 4
+/// runs in 40 of `tests/kernels_concurrent.rs` before this lock). Later sessions find it there.
+fn first_with_own_kernels<T>(open: impl FnOnce() -> ort::Result<T>) -> ort::Result<T> {
+    static REGISTERED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    static FIRST: Mutex<()> = Mutex::new(());
+    if REGISTERED.load(std::sync::atomic::Ordering::Acquire) {
+        return open();
+    }
+    let _alone = lock(&FIRST);
+    let opened = open();
+    if opened.is_ok() {
+        REGISTERED.store(true, std::sync::atomic::Ordering::Release);
+    }
+    opened
+}
+
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
@@ -345,18 +364,18 @@ impl OnnxSegmenter {
                 path: manifest.onnx.clone(),
                 source,
             })?;
-            crate::kernels::rewrite_prelu(&bytes)
+            crate::kernels::rewrite(&bytes)
         } else {
             None
         };
         let own_kernel_nodes = rewritten.as_ref().map_or(0, |(_, moved)| *moved);
         let session = match rewritten {
             Some((bytes, moved)) => {
-                tracing::debug!(nodes = moved, "PRelu nodes run on roadtruth's kernel");
+                tracing::debug!(nodes = moved, "nodes run on roadtruth's kernels");
                 builder = builder
                     .with_operators(crate::kernels::domain().map_err(loading)?)
                     .map_err(|e| loading(e.into()))?;
-                builder.commit_from_memory(&bytes).map_err(loading)?
+                first_with_own_kernels(|| builder.commit_from_memory(&bytes)).map_err(loading)?
             }
             None => builder.commit_from_file(&manifest.onnx).map_err(loading)?,
         };

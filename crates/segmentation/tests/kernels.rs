@@ -1,12 +1,15 @@
-//! roadtruth's own `PRelu` kernel (crate::kernels) against ONNX Runtime's: the same values,
-//! bit for bit, on the tiny PRelu model (every pixel, both signs, a negative slope) and on
-//! ESPNet with real KITTI images; and the nodes really run on it.
+//! roadtruth's own kernels (crate::kernels: `PRelu`, `ConvTranspose` with stride = kernel)
+//! against ONNX Runtime's: the same values, bit for bit, on the tiny PRelu model (every pixel,
+//! both signs, a negative slope), on the tiny upsampling model (every output pixel, 24-channel
+//! sums of pseudo-random weights) and on ESPNet with real KITTI images; and the nodes really
+//! run on them.
 
 mod support;
 
 use image::{Rgb, RgbImage};
 use roadtruth_segmentation::fixtures::{
     TINY_HEIGHT, TINY_WIDTH, tiny_prelu_inputs, tiny_prelu_logits, write_tiny_prelu_model,
+    write_tiny_upsample_model,
 };
 use roadtruth_segmentation::{Manifest, OnnxSegmenter, Probe, RuntimeOptions};
 
@@ -94,7 +97,50 @@ fn the_tiny_prelu_model_gives_onnx_runtimes_values_bit_for_bit_at_every_pixel() 
 }
 
 #[test]
-fn espnet_gives_the_same_logits_on_roadtruths_prelu_as_on_onnx_runtimes() {
+fn the_tiny_upsampling_model_gives_onnx_runtimes_values_bit_for_bit_at_every_output_pixel() {
+    let Some(options) = support::runtime() else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("tempdir");
+    let manifest =
+        Manifest::load(&write_tiny_upsample_model(dir.path()).expect("model")).expect("manifest");
+    let (mut own, mut ort) = sessions(&manifest, &options);
+    assert_eq!(
+        own.own_kernel_nodes(),
+        1,
+        "the ConvTranspose runs on roadtruth's kernel"
+    );
+    assert_eq!(ort.own_kernel_nodes(), 0);
+    let img = RgbImage::from_fn(TINY_WIDTH, TINY_HEIGHT, |x, y| {
+        Rgb([(x * 8) as u8, (y * 16) as u8, ((x * 5 + y * 3) % 256) as u8])
+    });
+    // Every pixel of the 64 × 32 output: all four kernel positions of every input pixel.
+    let pixels: Vec<(u32, u32)> = (0..2 * TINY_HEIGHT)
+        .flat_map(|r| (0..2 * TINY_WIDTH).map(move |c| (r, c)))
+        .collect();
+    let probe = Probe { pixels };
+    let (own_map, own_scores) = own.classify_probed(&img, &probe).expect("runs");
+    let (ort_map, ort_scores) = ort.classify_probed(&img, &probe).expect("runs");
+    assert_eq!(own.last_output_shape(), [1, 2, 32, 64]);
+    assert!(
+        own_scores.iter().flatten().all(|v| v.is_finite()),
+        "every output pixel was probed"
+    );
+    assert_eq!(
+        differences(&own_scores, &ort_scores),
+        (0, None),
+        "values differ"
+    );
+    assert_eq!(own_map, ort_map);
+    let road = own_map.ids.iter().filter(|&&id| id == 0).count();
+    assert!(
+        road > 0 && road < own_map.ids.len(),
+        "both classes occur: {road} road"
+    );
+}
+
+#[test]
+fn espnet_gives_the_same_logits_on_roadtruths_kernels_as_on_onnx_runtimes() {
     let (Some(manifest), Some(options), Some(images)) = (
         support::espnet("p2_q8"),
         support::runtime(),
@@ -103,16 +149,20 @@ fn espnet_gives_the_same_logits_on_roadtruths_prelu_as_on_onnx_runtimes() {
         return;
     };
     let (mut own, mut ort) = sessions(&manifest, &options);
-    assert!(
-        own.own_kernel_nodes() >= 16,
-        "ESPNet's PRelu nodes run on roadtruth's kernel: {}",
-        own.own_kernel_nodes()
+    // 20 PRelu and two of the three ConvTranspose (the third feeds a BatchNormalization,
+    // which ONNX Runtime folds into it).
+    assert_eq!(
+        own.own_kernel_nodes(),
+        22,
+        "ESPNet's PRelu and ConvTranspose nodes run on roadtruth's kernels"
     );
     assert_eq!(ort.own_kernel_nodes(), 0);
-    // A grid of output pixels over the whole 1024 × 512 map, every class at each.
+    // A grid of 2 × 2 output pixels over the whole 1024 × 512 map, every class at each: the
+    // last layer's 2 × 2 ConvTranspose gives each of the four its own weights.
     let probe = Probe {
         pixels: (0..16)
-            .flat_map(|r| (0..32).map(move |c| (r * 32 + 7, c * 32 + 11)))
+            .flat_map(|r| (0..32).map(move |c| (r * 32 + 6, c * 32 + 10)))
+            .flat_map(|(r, c)| [(r, c), (r, c + 1), (r + 1, c), (r + 1, c + 1)])
             .collect(),
     };
     for path in images.iter().take(2) {
