@@ -196,7 +196,7 @@ fn conv_transpose(ctx: &ComputeContext, strides: &[i64], fused: bool) -> ort::Re
             d,
         };
         let mut guard = planes[i].lock().unwrap_or_else(PoisonError::into_inner);
-        plane(&job, fused, &mut guard);
+        plane(job, fused, &mut guard);
     };
     if planes.len() == 1 {
         run(0);
@@ -218,7 +218,7 @@ struct Plane<'a> {
 }
 
 /// One output plane, with MLAS's arithmetic (fused or not) on this CPU.
-fn plane(p: &Plane<'_>, fused: bool, out: &mut [f32]) {
+fn plane(p: Plane<'_>, fused: bool, out: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if fused {
         // SAFETY: `fused` is true only where the CPU reports FMA and AVX2 (`fused()`), the
@@ -238,7 +238,7 @@ fn plane(p: &Plane<'_>, fused: bool, out: &mut [f32]) {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn plane_fma(p: &Plane<'_>, out: &mut [f32]) {
+fn plane_fma(p: Plane<'_>, out: &mut [f32]) {
     plane_any::<true>(p, out);
 }
 
@@ -265,12 +265,13 @@ fn step<const FUSED: bool>(acc: f32, w: f32, x: f32) -> f32 {
     reason = "inlined into `plane_fma`, it is compiled with FMA"
 )]
 #[inline(always)]
-fn plane_any<const FUSED: bool>(p: &Plane<'_>, out: &mut [f32]) {
+fn plane_any<const FUSED: bool>(p: Plane<'_>, out: &mut [f32]) {
     match p.d.kw {
-        1 => plane_kw::<FUSED, 1>(p, out),
-        2 => plane_kw::<FUSED, 2>(p, out),
-        3 => plane_kw::<FUSED, 3>(p, out),
-        4 => plane_kw::<FUSED, 4>(p, out),
+        1 => plane_kw::<FUSED, 1>(p.x, p.weights, p.bias, p.co, p.d, out),
+        2 => plane_kw::<FUSED, 2>(p.x, p.weights, p.bias, p.co, p.d, out),
+        3 => plane_kw::<FUSED, 3>(p.x, p.weights, p.bias, p.co, p.d, out),
+        4 => plane_kw::<FUSED, 4>(p.x, p.weights, p.bias, p.co, p.d, out),
+
         _ => plane_wide::<FUSED>(p, out),
     }
 }
@@ -288,28 +289,31 @@ fn finish(acc: f32, bias: f32) -> f32 {
 }
 
 /// A kernel `KW` wide: the `KW` accumulators of a block of input columns side by side, stored
-/// interleaved into the output row.
+/// interleaved into the output row. The slices are arguments, not fields of a [`Plane`]: as
+/// arguments the compiler knows `out` overlaps neither input and keeps the accumulators in
+/// vector registers; read from a struct they went through memory, 9× slower (220 against
+/// 26 ms for ESPNet's last layer on one thread).
 #[allow(
     clippy::inline_always,
     reason = "inlined into `plane_fma`, it is compiled with FMA"
 )]
 #[inline(always)]
-fn plane_kw<const FUSED: bool, const KW: usize>(p: &Plane<'_>, out: &mut [f32]) {
-    let Plane {
-        x,
-        weights,
-        bias,
-        co,
-        d:
-            Dims {
-                cin,
-                cout,
-                h,
-                w,
-                kh,
-                ..
-            },
-    } = *p;
+fn plane_kw<const FUSED: bool, const KW: usize>(
+    x: &[f32],
+    weights: &[f32],
+    bias: f32,
+    co: usize,
+    d: Dims,
+    out: &mut [f32],
+) {
+    let Dims {
+        cin,
+        cout,
+        h,
+        w,
+        kh,
+        ..
+    } = d;
     let in_plane = h * w;
     for i in 0..h {
         for ki in 0..kh {
@@ -363,7 +367,7 @@ fn plane_kw<const FUSED: bool, const KW: usize>(p: &Plane<'_>, out: &mut [f32]) 
 }
 
 /// Any kernel width, one output value at a time.
-fn plane_wide<const FUSED: bool>(p: &Plane<'_>, out: &mut [f32]) {
+fn plane_wide<const FUSED: bool>(p: Plane<'_>, out: &mut [f32]) {
     let Plane {
         x,
         weights,
@@ -378,7 +382,7 @@ fn plane_wide<const FUSED: bool>(p: &Plane<'_>, out: &mut [f32]) {
                 kh,
                 kw,
             },
-    } = *p;
+    } = p;
     for (r, row) in out.chunks_exact_mut(w * kw).enumerate() {
         let (i, ki) = (r / kh, r % kh);
         for (c, v) in row.iter_mut().enumerate() {
@@ -456,7 +460,7 @@ mod tests {
                         co,
                         d,
                     };
-                    super::plane(&job, fused, o);
+                    super::plane(job, fused, o);
                 }
                 for (k, (&got, &want)) in out.iter().zip(&want).enumerate() {
                     assert!(
@@ -492,8 +496,8 @@ mod tests {
             co: 0,
             d,
         };
-        plane(&job, true, &mut fused);
-        plane(&job, false, &mut unfused);
+        plane(job, true, &mut fused);
+        plane(job, false, &mut unfused);
         // Bit patterns: the values must be exactly these.
         let want_fused = (1.0f32 / 2048.0 + 1.0 / 16_777_216.0).to_bits();
         assert_eq!(unfused[0].to_bits(), (1.0f32 / 2048.0).to_bits());
@@ -507,7 +511,7 @@ mod tests {
             d: d5,
             ..job
         };
-        plane(&job5, true, &mut fused5);
+        plane(job5, true, &mut fused5);
         assert_eq!(fused5.map(f32::to_bits), [want_fused; 5]);
     }
 }
