@@ -108,6 +108,11 @@ pub trait Consumer {
 
 /// Streams the recording through `engine`; returns how many messages could not be decoded
 /// (each one costs its frame, not the drive).
+///
+/// With motion, the pose topics (odometry, GNSS, TF) are read by a second cursor, up to the
+/// engine's [`Engine::pose_lookahead_s`] ahead of the scans and images: a scan's future poses
+/// are then in when it comes, so it is processed at once instead of being held, raw, for the
+/// path look-ahead (~40 scans of a 10 Hz lidar), and frames wait only for their future scans.
 pub fn stream(
     source: &Source,
     engine: &mut Engine,
@@ -116,48 +121,120 @@ pub fn stream(
     consumer: &mut dyn Consumer,
 ) -> Result<usize, EvalError> {
     let roles = &source.roles;
-    let mut topics: Vec<&str> = vec![roles.lidar.as_str(), roles.camera.as_str()];
-    topics.extend(roles.camera_info.as_deref());
-    topics.extend(roles.odometry.as_deref());
-    topics.extend(roles.gnss.as_deref());
-    topics.extend(roles.tf.iter().map(String::as_str));
-    topics.extend(extra_topics.iter().copied());
-    let selected = source.recording.select(&topics);
+    let mut data: Vec<&str> = vec![roles.lidar.as_str(), roles.camera.as_str()];
+    data.extend(roles.camera_info.as_deref());
+    data.extend(extra_topics.iter().copied());
+    let mut poses: Vec<&str> = Vec::new();
+    poses.extend(roles.odometry.as_deref());
+    poses.extend(roles.gnss.as_deref());
+    poses.extend(roles.tf.iter().map(String::as_str));
+    // A topic that is data too (an extra topic) stays with the data.
+    poses.retain(|t| !data.contains(t));
+    let lookahead_s = engine.pose_lookahead_s();
+    let ahead_ns = (lookahead_s * 1e9) as i64;
+    let (main_topics, mut ahead) = if ahead_ns > 0 && !poses.is_empty() {
+        let ahead = source
+            .recording
+            .messages(&source.recording.select(&poses))
+            .peekable();
+        (data, Some(ahead))
+    } else {
+        data.extend(poses);
+        (data, None)
+    };
+    let selected = source.recording.select(&main_topics);
+    let mut poses_done = false;
 
-    // Images wait here (raw, still compressed if they came so) until their truth is out.
-    let mut images: BTreeMap<u64, Payload> = BTreeMap::new();
-    let mut next_index = 0u64;
-    let mut ready: Vec<FrameTruth> = Vec::new();
-    let mut messages_skipped = 0usize;
+    let mut state = StreamState {
+        images: BTreeMap::new(),
+        next_index: 0,
+        ready: Vec::new(),
+        messages_skipped: 0,
+    };
     for message in source.recording.messages(&selected) {
         if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
             return Err(EvalError::Cancelled);
         }
-        let message = match message {
-            Ok(m) => m,
-            // One bad message costs its frame, not the drive.
+        let Some(message) = state.take(message)? else {
+            continue;
+        };
+        if let Some(ahead) = ahead.as_mut() {
+            let horizon = message.log_time.ns().saturating_add(ahead_ns);
+            while let Some(pose) =
+                ahead.next_if(|m| m.as_ref().map_or(true, |m| m.log_time.ns() <= horizon))
+            {
+                if let Some(pose) = state.take(pose)? {
+                    state.feed(engine, roles, extra_topics, consumer, pose)?;
+                }
+            }
+            if !poses_done && ahead.peek().is_none() {
+                poses_done = true;
+                engine.poses_finished(&mut state.ready);
+            }
+        }
+        state.feed(engine, roles, extra_topics, consumer, message)?;
+    }
+    for pose in ahead.into_iter().flatten() {
+        if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
+            return Err(EvalError::Cancelled);
+        }
+        if let Some(pose) = state.take(pose)? {
+            state.feed(engine, roles, extra_topics, consumer, pose)?;
+        }
+    }
+    engine.finish(&mut state.ready);
+    consumer.frames(&mut state.ready, &mut state.images, true)?;
+    Ok(state.messages_skipped)
+}
+
+/// What [`stream`] carries from message to message.
+struct StreamState {
+    /// Images wait here (raw, still compressed if they came so) until their truth is out.
+    images: BTreeMap<u64, Payload>,
+    next_index: u64,
+    ready: Vec<FrameTruth>,
+    messages_skipped: usize,
+}
+
+impl StreamState {
+    /// The message, or `None` for one that could not be decoded (it costs its frame, not the
+    /// drive); an error where reading cannot go on.
+    fn take(
+        &mut self,
+        message: Result<Message, RecordingError>,
+    ) -> Result<Option<Message>, EvalError> {
+        match message {
+            Ok(m) => Ok(Some(m)),
             Err(e @ RecordingError::Message { .. }) => {
                 tracing::warn!("{e}");
-                messages_skipped += 1;
-                continue;
+                self.messages_skipped += 1;
+                Ok(None)
             }
-            Err(e) => return Err(e.into()),
-        };
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// One message into the engine, and the frames it let out to the consumer.
+    fn feed(
+        &mut self,
+        engine: &mut Engine,
+        roles: &Roles,
+        extra_topics: &[&str],
+        consumer: &mut dyn Consumer,
+        message: Message,
+    ) -> Result<(), EvalError> {
         feed(
             engine,
             roles,
             extra_topics,
             consumer,
             message,
-            &mut images,
-            &mut next_index,
-            &mut ready,
+            &mut self.images,
+            &mut self.next_index,
+            &mut self.ready,
         );
-        consumer.frames(&mut ready, &mut images, false)?;
+        consumer.frames(&mut self.ready, &mut self.images, false)
     }
-    engine.finish(&mut ready);
-    consumer.frames(&mut ready, &mut images, true)?;
-    Ok(messages_skipped)
 }
 
 #[allow(

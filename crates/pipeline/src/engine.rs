@@ -179,7 +179,17 @@ pub struct Engine {
     frames: VecDeque<FrameInput>,
     /// Frames going out, oldest first.
     drawing: VecDeque<Drawing>,
+    /// The newest stamp of any message.
     clock: Stamp,
+    /// The newest stamp of a scan, an image or another topic's message: how far the data
+    /// have come, when the pose topics are read ahead of them ([`Self::pose_lookahead_s`]).
+    data_clock: Stamp,
+    /// No more pose messages will come (the cursor reading them ahead is at the end): nothing
+    /// waits for the look-ahead any more.
+    poses_done: bool,
+    /// The most scans waiting raw (not yet processed) and frames waiting for their truth at
+    /// once so far: the stream's working set ([`Self::peak_waiting`]).
+    peak_waiting: (usize, usize),
     scans_processed: u64,
     geolocator: Geolocator,
 }
@@ -204,6 +214,9 @@ impl Engine {
             frames: VecDeque::new(),
             drawing: VecDeque::new(),
             clock: Stamp(i64::MIN),
+            data_clock: Stamp(i64::MIN),
+            poses_done: false,
+            peak_waiting: (0, 0),
             scans_processed: 0,
             geolocator: Geolocator::new(config.params.geolocation.clone()),
             config,
@@ -234,6 +247,15 @@ impl Engine {
         text
     }
 
+    /// The most scans that waited raw for their poses, and frames that waited for their
+    /// truth, at one time so far: what the stream holds beside the scan window. With the poses
+    /// read ahead ([`Self::pose_lookahead_s`]) both stay near zero and a few sweeps; read with
+    /// the scans, a scan waits for the look-ahead's poses (~40 of a 10 Hz lidar).
+    #[must_use]
+    pub fn peak_waiting(&self) -> (usize, usize) {
+        self.peak_waiting
+    }
+
     /// Scans and frames held right now (for memory checks).
     #[must_use]
     pub fn held(&self) -> (usize, usize, usize) {
@@ -244,8 +266,36 @@ impl Engine {
         )
     }
 
+    /// How far ahead of the scans and images the pose topics (odometry, GNSS, TF) may be
+    /// pushed: the path look-ahead a scan waits for (0 without motion). A scan then finds
+    /// its future poses already there and is processed as it comes, instead of waiting,
+    /// raw, for the stream to bring them; frames wait only for their future scans. The
+    /// truth is the same: what a scan or frame uses is bounded by its own stamp, not by how
+    /// far the stream has come.
+    #[must_use]
+    pub fn pose_lookahead_s(&self) -> f64 {
+        if self.uses_motion() {
+            self.config.params.walk.lookahead_s
+        } else {
+            0.0
+        }
+    }
+
+    /// The pose topics, read ahead, are at their end: a scan or frame waiting for poses or
+    /// fixes to come would wait for nothing, so only the data's own waits remain.
+    pub fn poses_finished(&mut self, out: &mut Vec<FrameTruth>) {
+        self.poses_done = true;
+        self.advance(out, false);
+    }
+
     fn tick(&mut self, t: Stamp) {
         self.clock = self.clock.max(t);
+    }
+
+    /// A scan, an image or another topic's message.
+    fn tick_data(&mut self, t: Stamp) {
+        self.tick(t);
+        self.data_clock = self.data_clock.max(t);
     }
 
     /// `/tf_static` transforms, or `/tf` transforms (the odometry edge goes to the pose
@@ -301,21 +351,31 @@ impl Engine {
 
     /// A lidar sweep.
     pub fn push_scan(&mut self, cloud: PointCloud, out: &mut Vec<FrameTruth>) {
-        self.tick(cloud.stamp);
+        self.tick_data(cloud.stamp);
         self.raw_scans.push_back(cloud);
         self.advance(out, false);
+        self.note_waiting();
+    }
+
+    fn note_waiting(&mut self) {
+        let (scans, frames) = self.peak_waiting;
+        self.peak_waiting = (
+            scans.max(self.raw_scans.len()),
+            frames.max(self.frames.len()),
+        );
     }
 
     /// A camera image.
     pub fn push_frame(&mut self, frame: FrameInput, out: &mut Vec<FrameTruth>) {
-        self.tick(frame.stamp);
+        self.tick_data(frame.stamp);
         self.frames.push_back(frame);
         self.advance(out, false);
+        self.note_waiting();
     }
 
     /// Advances the clock without data (e.g. other topics of the recording).
     pub fn push_clock(&mut self, t: Stamp, out: &mut Vec<FrameTruth>) {
-        self.tick(t);
+        self.tick_data(t);
         self.advance(out, false);
     }
 
@@ -372,10 +432,10 @@ impl Engine {
     }
 
     fn advance(&mut self, out: &mut Vec<FrameTruth>, finished: bool) {
-        let lookahead = if self.uses_motion() {
-            self.config.params.walk.lookahead_s
-        } else {
+        let lookahead = if self.poses_done {
             0.0
+        } else {
+            self.pose_lookahead_s()
         };
         while let Some(cloud) = self.raw_scans.front() {
             if !finished && self.clock.seconds_since(cloud.stamp) < lookahead {
@@ -400,15 +460,24 @@ impl Engine {
         }
         let future = self.config.params.accumulate.future_scans;
         let period = self.sweep_period_s();
-        let wait = (lookahead + (future as f64 + 2.0) * period)
-            .max(self.config.params.geolocation.max_interpolation_gap_s);
+        let wait = if self.poses_done {
+            0.0
+        } else {
+            (lookahead + (future as f64 + 2.0) * period)
+                .max(self.config.params.geolocation.max_interpolation_gap_s)
+        };
+        // The frame's future scans are in once the data are that far past it, however far
+        // ahead the poses are (the same point of the stream when they are not).
+        let data_wait = (future as f64 + 2.0) * period;
         while let Some(frame) = self.frames.front() {
             // A frame goes out at a fixed point of the stream — once the recording's clock is
             // `wait` past its stamp (its future scans, the path look-ahead and the GNSS
             // interpolation gap are all in by then) — never earlier because the pool happened
             // to finish its scans sooner: what the geolocator has seen at that point, and so
             // the frame's position, must not depend on thread timing.
-            let ready = finished || self.clock.seconds_since(frame.stamp) > wait;
+            let ready = finished
+                || (self.clock.seconds_since(frame.stamp) > wait
+                    && self.data_clock.seconds_since(frame.stamp) > data_wait);
             if !ready {
                 break;
             }
@@ -753,7 +822,8 @@ impl Engine {
     fn prune(&mut self) {
         let past = self.config.params.accumulate.past_scans;
         // The oldest time a frame still to come may refer to.
-        let oldest = self.frames.front().map_or(self.clock, |f| f.stamp);
+        // (The data's clock: poses read ahead are not data yet to come.)
+        let oldest = self.frames.front().map_or(self.data_clock, |f| f.stamp);
         let first_needed = self
             .scans
             .partition_point(|s| s.stamp < oldest)
