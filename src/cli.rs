@@ -105,7 +105,7 @@ pub struct WorkerArgs {
     pub intra_threads: usize,
 
     /// ONNX sessions of a model run at once, each on its own frames (0: one per two cores on
-    /// the CPU, at most 4; one on a GPU).
+    /// the CPU but two on 2 or 3 cores, at most 4; one on a GPU).
     #[arg(long, env = "ROADTRUTH_SESSIONS", default_value_t = 0)]
     pub sessions: usize,
 
@@ -582,8 +582,9 @@ pub struct EvalArgs {
     pub threads: usize,
 
     /// ONNX sessions of the model run at once, each on its own frames, results kept in frame
-    /// order (0: one per two cores on the CPU, at most 4; one on a GPU). Each session holds its
-    /// own activations: on 2 cores `--sessions 2` is faster but needs ~150 MiB more for ESPNet.
+    /// order (0: one per two cores on the CPU but two on 2 or 3 cores, at most 4; one on a GPU).
+    /// Each session holds its own activations (~115 MiB for ESPNet): on 2 cores `--sessions 1`
+    /// needs less memory but is ~20 % slower.
     #[arg(long, env = "ROADTRUTH_SESSIONS", default_value_t = 0)]
     pub sessions: usize,
 

@@ -75,19 +75,21 @@ impl RuntimeOptions {
 }
 
 /// Sessions when none are asked for: on the CPU one per two cores (each then gets two intra-op
-/// threads), at most [`MAX_AUTO_SESSIONS`]; one on an accelerator (it runs one call at a time
-/// anyway). On 2 cores that is one session: two sessions of one thread were ~18 % faster there
-/// but peaked at ~530 MiB against ~380 MiB for ESPNet (BENCHMARKS.md, issue 24), over the
-/// 400 MB the defaults are held to; `--sessions 2` asks for them.
+/// threads) but at least two where there are two cores, at most [`MAX_AUTO_SESSIONS`]; one on an
+/// accelerator (it runs one call at a time anyway). On 2 cores two sessions of one thread each
+/// run ESPNet ~20 % faster than one of two threads (an operator split over two threads waits
+/// for the slower half), and since the pose topics are read ahead and the last `ConvTranspose`
+/// runs without its column buffer they fit the 400 MB the defaults are held to: 348–357 MiB
+/// on a 108-frame KITTI drive (BENCHMARKS.md, issue 24).
 #[must_use]
 pub fn auto_sessions(device: crate::Device, cores: usize) -> usize {
     match device {
-        crate::Device::Cpu => (cores / 2).clamp(1, MAX_AUTO_SESSIONS),
+        crate::Device::Cpu => (cores / 2).max(cores.min(2)).clamp(1, MAX_AUTO_SESSIONS),
         _ => 1,
     }
 }
 
-/// At most this many sessions by default (each holds its own activations: ~150 MiB for ESPNet).
+/// At most this many sessions by default (each holds its own activations: ~115 MiB for ESPNet).
 pub const MAX_AUTO_SESSIONS: usize = 4;
 
 /// Where a library path came from, for messages.
@@ -250,7 +252,9 @@ mod tests {
     fn sessions_and_threads_resolve_for_the_cores() {
         use crate::Device;
         assert_eq!(auto_sessions(Device::Cpu, 1), 1);
-        assert_eq!(auto_sessions(Device::Cpu, 2), 1);
+        assert_eq!(auto_sessions(Device::Cpu, 2), 2, "one thread each");
+        assert_eq!(auto_sessions(Device::Cpu, 3), 2);
+        assert_eq!(auto_sessions(Device::Cpu, 4), 2, "two threads each");
         assert_eq!(auto_sessions(Device::Cpu, 8), 4);
         assert_eq!(auto_sessions(Device::Cpu, 64), MAX_AUTO_SESSIONS);
         assert_eq!(auto_sessions(Device::Cuda, 8), 1);
