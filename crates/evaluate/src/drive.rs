@@ -145,7 +145,11 @@ pub fn stream(
     let selected = source.recording.select(&main_topics);
     let mut poses_done = false;
 
-    let mut state = StreamState {
+    let mut feed = Feed {
+        engine,
+        roles,
+        extra_topics,
+        consumer,
         images: BTreeMap::new(),
         next_index: 0,
         ready: Vec::new(),
@@ -155,7 +159,7 @@ pub fn stream(
         if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
             return Err(EvalError::Cancelled);
         }
-        let Some(message) = state.take(message)? else {
+        let Some(message) = feed.take(message)? else {
             continue;
         };
         if let Some(ahead) = ahead.as_mut() {
@@ -163,32 +167,33 @@ pub fn stream(
             while let Some(pose) =
                 ahead.next_if(|m| m.as_ref().map_or(true, |m| m.log_time.ns() <= horizon))
             {
-                if let Some(pose) = state.take(pose)? {
-                    state.feed(engine, roles, extra_topics, consumer, pose)?;
-                }
+                feed.result(pose)?;
             }
             if !poses_done && ahead.peek().is_none() {
                 poses_done = true;
-                engine.poses_finished(&mut state.ready);
+                feed.engine.poses_finished(&mut feed.ready);
             }
         }
-        state.feed(engine, roles, extra_topics, consumer, message)?;
+        feed.message(message)?;
     }
     for pose in ahead.into_iter().flatten() {
         if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
             return Err(EvalError::Cancelled);
         }
-        if let Some(pose) = state.take(pose)? {
-            state.feed(engine, roles, extra_topics, consumer, pose)?;
-        }
+        feed.result(pose)?;
     }
-    engine.finish(&mut state.ready);
-    consumer.frames(&mut state.ready, &mut state.images, true)?;
-    Ok(state.messages_skipped)
+    feed.engine.finish(&mut feed.ready);
+    feed.consumer
+        .frames(&mut feed.ready, &mut feed.images, true)?;
+    Ok(feed.messages_skipped)
 }
 
-/// What [`stream`] carries from message to message.
-struct StreamState {
+/// What [`stream`] feeds each message into, and what it carries from message to message.
+struct Feed<'a> {
+    engine: &'a mut Engine,
+    roles: &'a Roles,
+    extra_topics: &'a [&'a str],
+    consumer: &'a mut dyn Consumer,
     /// Images wait here (raw, still compressed if they came so) until their truth is out.
     images: BTreeMap<u64, Payload>,
     next_index: u64,
@@ -196,7 +201,7 @@ struct StreamState {
     messages_skipped: usize,
 }
 
-impl StreamState {
+impl Feed<'_> {
     /// The message, or `None` for one that could not be decoded (it costs its frame, not the
     /// drive); an error where reading cannot go on.
     fn take(
@@ -214,79 +219,62 @@ impl StreamState {
         }
     }
 
-    /// One message into the engine, and the frames it let out to the consumer.
-    fn feed(
-        &mut self,
-        engine: &mut Engine,
-        roles: &Roles,
-        extra_topics: &[&str],
-        consumer: &mut dyn Consumer,
-        message: Message,
-    ) -> Result<(), EvalError> {
-        feed(
-            engine,
-            roles,
-            extra_topics,
-            consumer,
-            message,
-            &mut self.images,
-            &mut self.next_index,
-            &mut self.ready,
-        );
-        consumer.frames(&mut self.ready, &mut self.images, false)
+    /// [`Self::take`], then [`Self::message`].
+    fn result(&mut self, message: Result<Message, RecordingError>) -> Result<(), EvalError> {
+        match self.take(message)? {
+            Some(m) => self.message(m),
+            None => Ok(()),
+        }
     }
-}
 
-#[allow(
-    clippy::too_many_arguments,
-    reason = "the stream's state, passed once per message"
-)]
-fn feed(
-    engine: &mut Engine,
-    roles: &Roles,
-    extra_topics: &[&str],
-    consumer: &mut dyn Consumer,
-    message: Message,
-    images: &mut BTreeMap<u64, Payload>,
-    next_index: &mut u64,
-    out: &mut Vec<FrameTruth>,
-) {
-    let topic = &*message.topic;
-    let payload = if extra_topics.contains(&topic) {
-        let Some(p) = consumer.intercept(topic, message.payload) else {
-            engine.push_clock(message.log_time, out);
-            return;
-        };
-        p
-    } else {
-        message.payload
-    };
-    match payload {
-        Payload::PointCloud(cloud) if topic == roles.lidar => engine.push_scan(cloud, out),
-        Payload::Image(_) | Payload::CompressedImage(_) if topic == roles.camera => {
-            let (stamp, frame_id) = match &payload {
-                Payload::Image(i) => (i.stamp, i.frame_id.clone()),
-                Payload::CompressedImage(i) => (i.stamp, i.frame_id.clone()),
-                _ => (Stamp(0), String::new()),
+    /// One message into the engine, and the frames it let out to the consumer.
+    fn message(&mut self, message: Message) -> Result<(), EvalError> {
+        self.push(message);
+        self.consumer
+            .frames(&mut self.ready, &mut self.images, false)
+    }
+
+    fn push(&mut self, message: Message) {
+        let (engine, roles, out) = (&mut *self.engine, self.roles, &mut self.ready);
+        let topic = &*message.topic;
+        let payload = if self.extra_topics.contains(&topic) {
+            let Some(p) = self.consumer.intercept(topic, message.payload) else {
+                engine.push_clock(message.log_time, out);
+                return;
             };
-            let index = *next_index;
-            *next_index += 1;
-            images.insert(index, payload);
-            engine.push_frame(
-                FrameInput {
-                    index,
-                    stamp,
-                    frame_id,
-                },
-                out,
-            );
+            p
+        } else {
+            message.payload
+        };
+        match payload {
+            Payload::PointCloud(cloud) if topic == roles.lidar => engine.push_scan(cloud, out),
+            Payload::Image(_) | Payload::CompressedImage(_) if topic == roles.camera => {
+                let (stamp, frame_id) = match &payload {
+                    Payload::Image(i) => (i.stamp, i.frame_id.clone()),
+                    Payload::CompressedImage(i) => (i.stamp, i.frame_id.clone()),
+                    _ => (Stamp(0), String::new()),
+                };
+                let index = self.next_index;
+                self.next_index += 1;
+                self.images.insert(index, payload);
+                engine.push_frame(
+                    FrameInput {
+                        index,
+                        stamp,
+                        frame_id,
+                    },
+                    out,
+                );
+            }
+            Payload::CameraInfo(info) => engine.push_camera_info(&info),
+            Payload::Gnss(fix) if roles.gnss.as_deref() == Some(topic) => {
+                engine.push_gnss(&fix, out);
+            }
+            Payload::Odometry(odometry) if roles.odometry.as_deref() == Some(topic) => {
+                engine.push_odometry(&odometry, out);
+            }
+            Payload::Transforms(transforms) => engine.push_transforms(&transforms, out),
+            _ => engine.push_clock(message.log_time, out),
         }
-        Payload::CameraInfo(info) => engine.push_camera_info(&info),
-        Payload::Gnss(fix) if roles.gnss.as_deref() == Some(topic) => engine.push_gnss(&fix, out),
-        Payload::Odometry(odometry) if roles.odometry.as_deref() == Some(topic) => {
-            engine.push_odometry(&odometry, out);
-        }
-        Payload::Transforms(transforms) => engine.push_transforms(&transforms, out),
-        _ => engine.push_clock(message.log_time, out),
     }
 }

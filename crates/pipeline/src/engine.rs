@@ -460,15 +460,14 @@ impl Engine {
         }
         let future = self.config.params.accumulate.future_scans;
         let period = self.sweep_period_s();
-        let wait = if self.poses_done {
-            0.0
-        } else {
-            (lookahead + (future as f64 + 2.0) * period)
-                .max(self.config.params.geolocation.max_interpolation_gap_s)
-        };
         // The frame's future scans are in once the data are that far past it, however far
         // ahead the poses are (the same point of the stream when they are not).
         let data_wait = (future as f64 + 2.0) * period;
+        let wait = if self.poses_done {
+            0.0
+        } else {
+            (lookahead + data_wait).max(self.config.params.geolocation.max_interpolation_gap_s)
+        };
         while let Some(frame) = self.frames.front() {
             // A frame goes out at a fixed point of the stream — once the recording's clock is
             // `wait` past its stamp (its future scans, the path look-ahead and the GNSS

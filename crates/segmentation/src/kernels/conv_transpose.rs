@@ -134,6 +134,21 @@ struct Dims {
     kw: usize,
 }
 
+impl Dims {
+    /// `[cin, cout, h, w, kh, kw]` from a tensor's dims; `None` where one is negative.
+    fn of(d: [i64; 6]) -> Option<Self> {
+        let [cin, cout, h, w, kh, kw] = d.map(|v| usize::try_from(v).ok());
+        Some(Self {
+            cin: cin?,
+            cout: cout?,
+            h: h?,
+            w: w?,
+            kh: kh?,
+            kw: kw?,
+        })
+    }
+}
+
 fn conv_transpose(ctx: &ComputeContext, strides: &[i64], fused: bool) -> ort::Result<()> {
     let missing = || ort::Error::new("ConvTranspose: an input is missing");
     let x_value = ctx.input(0)?.ok_or_else(missing)?;
@@ -145,21 +160,11 @@ fn conv_transpose(ctx: &ComputeContext, strides: &[i64], fused: bool) -> ort::Re
         Some(b) => Some(b.try_extract_tensor::<f32>()?.1),
         None => None,
     };
-    let usize_of = |d: i64| usize::try_from(d).ok();
     let dims = match (&xs[..], &ws[..]) {
         (&[n, cin, h, w], &[wcin, cout, kh, kw])
             if cin == wcin && strides == [kh, kw] && n >= 0 =>
         {
-            (|| {
-                Some(Dims {
-                    cin: usize_of(cin)?,
-                    cout: usize_of(cout)?,
-                    h: usize_of(h)?,
-                    w: usize_of(w)?,
-                    kh: usize_of(kh)?,
-                    kw: usize_of(kw)?,
-                })
-            })()
+            Dims::of([cin, cout, h, w, kh, kw])
         }
         _ => None,
     }
